@@ -1,0 +1,346 @@
+//! The controller model of DESIGN section 2 (the paper's eq. 1): a dynamic bicycle model in the road-aligned
+//! frame with the rear lateral force from a Fiala tyre driven by the controller's friction value, discretised
+//! by forward Euler, with analytic Jacobians of the discrete step.
+//!
+//! State `x = [s, d, dpsi, psidot, vx, vy]` (m, m, rad, rad/s, m/s, m/s), input `u = [Fyf, Fx]` (N, N).
+
+use nalgebra::{Matrix6, Matrix6x2, Vector2, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ConfigError, check};
+use crate::params::VehicleParams;
+use crate::tyre::{fiala, fiala_with_derivatives};
+
+/// Vehicle state `[s, d, dpsi, psidot, vx, vy]` in m, m, rad, rad/s, m/s, m/s.
+pub type State = Vector6<f64>;
+/// Input `[Fyf, Fx]`: front lateral force and total longitudinal force, N.
+pub type Input = Vector2<f64>;
+
+/// Indices into [`State`] and [`Input`].
+pub mod idx {
+    /// Arc length along the reference line, m.
+    pub const S: usize = 0;
+    /// Lateral offset from the reference line, positive left, m.
+    pub const D: usize = 1;
+    /// Heading relative to the reference line tangent, rad.
+    pub const DPSI: usize = 2;
+    /// Yaw rate, rad/s.
+    pub const PSIDOT: usize = 3;
+    /// Longitudinal velocity in the vehicle frame, m/s.
+    pub const VX: usize = 4;
+    /// Lateral velocity in the vehicle frame, m/s.
+    pub const VY: usize = 5;
+    /// Front lateral tyre force, N.
+    pub const FYF: usize = 0;
+    /// Total longitudinal force, N.
+    pub const FX: usize = 1;
+}
+
+/// Discretisation of the controller model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Discretization {
+    /// Control and prediction step Ts, s. Default 0.1.
+    pub ts: f64,
+    /// Prediction horizon N, steps. Default 50 (5 s).
+    pub horizon: usize,
+}
+
+/// Largest horizon any fixed-capacity buffer (candidates, plans, shared-memory payloads) holds, steps.
+pub const MAX_HORIZON: usize = 64;
+
+impl Default for Discretization {
+    fn default() -> Self {
+        Self { ts: 0.1, horizon: 50 }
+    }
+}
+
+impl Discretization {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::in_range("ts", self.ts, 1e-3, 1.0)?;
+        if self.horizon == 0 || self.horizon > MAX_HORIZON {
+            return Err(ConfigError::new(
+                "horizon",
+                format!("must be in 1..={MAX_HORIZON} steps, got {}", self.horizon),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The forward-Euler step `x+ = x + Ts f(x, u)` linearised at a point: `x+ ~ next + a (x - x0) + b (u - u0)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linearization {
+    /// `d x+ / d x = I + Ts df/dx`.
+    pub a: Matrix6<f64>,
+    /// `d x+ / d u = Ts df/du`.
+    pub b: Matrix6x2<f64>,
+    /// `x+` at the linearisation point.
+    pub next: State,
+}
+
+/// The controller model with its constants folded in once, so evaluation on the hot path is a few flops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerModel {
+    pub vehicle: VehicleParams,
+    /// Step Ts, s.
+    pub ts: f64,
+    fz_rear: f64,
+    /// Fzr / (m g): the rear share of the total longitudinal force under the static-load split.
+    rear_share: f64,
+}
+
+impl ControllerModel {
+    pub fn new(vehicle: VehicleParams, ts: f64) -> Self {
+        Self {
+            vehicle,
+            ts,
+            fz_rear: vehicle.fz_rear(),
+            rear_share: vehicle.fz_rear() / vehicle.weight(),
+        }
+    }
+
+    /// Rear lateral force Fyr, N: `fiala(alpha_r; C_ar, sqrt((mu Fzr)^2 - Fxr^2))` with `Fxr = Fx Fzr / (m g)`.
+    /// When `|Fxr|` exceeds `mu Fzr` the rear tyre has no lateral capacity left and the force is zero.
+    #[inline]
+    pub fn rear_lateral_force(&self, x: &State, u: &Input, mu: f64) -> f64 {
+        let p = &self.vehicle;
+        let alpha_r = ((x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min)).atan();
+        fiala(
+            alpha_r,
+            p.cornering_stiffness_rear,
+            self.rear_capacity(u[idx::FX], mu),
+        )
+    }
+
+    /// Lateral capacity left on the rear axle, N, after the longitudinal force `fx` (N) is split by static load.
+    #[inline]
+    pub fn rear_capacity(&self, fx: f64, mu: f64) -> f64 {
+        let fxr = fx * self.rear_share;
+        let peak = mu * self.fz_rear;
+        (peak * peak - fxr * fxr).max(0.0).sqrt()
+    }
+
+    /// Continuous-time dynamics `f_c(x, u)` on a road of local curvature `kappa` (1/m, > 0 left).
+    #[inline]
+    pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
+        let p = &self.vehicle;
+        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
+        let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
+        let (sin, cos) = dpsi.sin_cos();
+        let sdot = (vx * cos - vy * sin) / (1.0 - d * kappa);
+        let fyr = self.rear_lateral_force(x, u, mu);
+        State::new(
+            sdot,
+            vx * sin + vy * cos,
+            r - kappa * sdot,
+            (p.lf * fyf - p.lr * fyr) / p.yaw_inertia,
+            fx / p.mass,
+            (fyf + fyr) / p.mass - vx * r,
+        )
+    }
+
+    /// One forward-Euler step `x + Ts f_c(x, u)`.
+    #[inline]
+    pub fn step(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
+        x + self.ts * self.derivative(x, u, mu, kappa)
+    }
+
+    /// The Euler step and its analytic Jacobians at `(x, u)`. The curvature is piecewise constant along the
+    /// road, so its derivative with respect to `s` is zero wherever it is defined.
+    pub fn linearize(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> Linearization {
+        let p = &self.vehicle;
+        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
+        let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
+        let (sin, cos) = dpsi.sin_cos();
+        let den = 1.0 - d * kappa;
+        let along = vx * cos - vy * sin;
+        let sdot = along / den;
+
+        // Rear tyre: alpha_r = atan(q), q = (vy - lr r) / max(vx, v_min).
+        let vx_c = vx.max(p.v_min);
+        let q = (vy - p.lr * r) / vx_c;
+        let alpha_r = q.atan();
+        let dalpha_dq = 1.0 / (1.0 + q * q);
+        let dq_dvx = if vx > p.v_min { -q / vx_c } else { 0.0 };
+        let fxr = fx * self.rear_share;
+        let peak = mu * self.fz_rear;
+        let cap2 = peak * peak - fxr * fxr;
+        let (fmax_r, dfmax_dfx) = if cap2 > 0.0 {
+            let fmax = cap2.sqrt();
+            (fmax, -fxr * self.rear_share / fmax)
+        } else {
+            (0.0, 0.0)
+        };
+        let (fyr, dfyr_dalpha, dfyr_dfmax) =
+            fiala_with_derivatives(alpha_r, p.cornering_stiffness_rear, fmax_r);
+        let dfyr_dq = dfyr_dalpha * dalpha_dq;
+        let dfyr_dvy = dfyr_dq / vx_c;
+        let dfyr_dr = -dfyr_dq * p.lr / vx_c;
+        let dfyr_dvx = dfyr_dq * dq_dvx;
+        let dfyr_dfx = dfyr_dfmax * dfmax_dfx;
+
+        let mut jx = Matrix6::<f64>::zeros();
+        // sdot
+        let dsdot = [
+            0.0,
+            along * kappa / (den * den),
+            (-vx * sin - vy * cos) / den,
+            0.0,
+            cos / den,
+            -sin / den,
+        ];
+        for (j, v) in dsdot.iter().enumerate() {
+            jx[(idx::S, j)] = *v;
+            // dpsidot = psidot - kappa sdot
+            jx[(idx::DPSI, j)] = -kappa * v;
+        }
+        jx[(idx::DPSI, idx::PSIDOT)] += 1.0;
+        // ddot
+        jx[(idx::D, idx::DPSI)] = vx * cos - vy * sin;
+        jx[(idx::D, idx::VX)] = sin;
+        jx[(idx::D, idx::VY)] = cos;
+        // psiddot
+        let iz = p.yaw_inertia;
+        jx[(idx::PSIDOT, idx::PSIDOT)] = -p.lr * dfyr_dr / iz;
+        jx[(idx::PSIDOT, idx::VX)] = -p.lr * dfyr_dvx / iz;
+        jx[(idx::PSIDOT, idx::VY)] = -p.lr * dfyr_dvy / iz;
+        // vydot
+        let m = p.mass;
+        jx[(idx::VY, idx::PSIDOT)] = dfyr_dr / m - vx;
+        jx[(idx::VY, idx::VX)] = dfyr_dvx / m - r;
+        jx[(idx::VY, idx::VY)] = dfyr_dvy / m;
+
+        let mut ju = Matrix6x2::<f64>::zeros();
+        ju[(idx::PSIDOT, idx::FYF)] = p.lf / iz;
+        ju[(idx::PSIDOT, idx::FX)] = -p.lr * dfyr_dfx / iz;
+        ju[(idx::VX, idx::FX)] = 1.0 / m;
+        ju[(idx::VY, idx::FYF)] = 1.0 / m;
+        ju[(idx::VY, idx::FX)] = dfyr_dfx / m;
+
+        let xdot = State::new(
+            sdot,
+            vx * sin + vy * cos,
+            r - kappa * sdot,
+            (p.lf * fyf - p.lr * fyr) / iz,
+            fx / m,
+            (fyf + fyr) / m - vx * r,
+        );
+        Linearization {
+            a: Matrix6::identity() + self.ts * jx,
+            b: self.ts * ju,
+            next: x + self.ts * xdot,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn model() -> ControllerModel {
+        ControllerModel::new(VehicleParams::default(), 0.1)
+    }
+
+    /// Random states over the operating envelope; a third of them are pushed near or past the rear
+    /// sliding limit, some with large sideslip, some at low speed around v_min.
+    fn random_point(rng: &mut ChaCha8Rng, m: &ControllerModel) -> (State, Input, f64, f64) {
+        let p = &m.vehicle;
+        let mu = rng.random_range(0.3..1.2);
+        let kappa = [0.0, 0.01, -0.025, 0.025][rng.random_range(0..4)];
+        let vx = match rng.random_range(0..4) {
+            0 => rng.random_range(1.2..3.0),
+            _ => rng.random_range(3.0..25.0),
+        };
+        let r = rng.random_range(-0.6..0.6);
+        let fx = rng.random_range(-0.9..0.9) * mu * p.weight();
+        let vy = match rng.random_range(0..3) {
+            // near the sliding limit of the rear tyre
+            0 => {
+                let fmax = m.rear_capacity(fx, mu);
+                let alpha_sl = (3.0 * fmax / p.cornering_stiffness_rear).atan();
+                let alpha =
+                    alpha_sl * rng.random_range(0.9..0.999) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                alpha.tan() * vx + p.lr * r
+            }
+            // large sideslip (sliding)
+            1 => rng.random_range(-0.4..0.4) * vx,
+            _ => rng.random_range(-1.0..1.0),
+        };
+        let x = State::new(
+            rng.random_range(0.0..100.0),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-0.5..0.5),
+            r,
+            vx,
+            vy,
+        );
+        let u = Input::new(rng.random_range(-8000.0..8000.0), fx);
+        (x, u, mu, kappa)
+    }
+
+    #[test]
+    fn jacobians_match_central_finite_differences() {
+        let m = model();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut checked = 0;
+        for _ in 0..3000 {
+            let (x, u, mu, kappa) = random_point(&mut rng, &m);
+            let lin = m.linearize(&x, &u, mu, kappa);
+            assert!((lin.next - m.step(&x, &u, mu, kappa)).norm() == 0.0);
+            // Central differences are only meaningful where the model is smooth on both sides of the
+            // probe: skip points within a probe step of a kink (sliding limit, vx = v_min, zero capacity).
+            let p = &m.vehicle;
+            let alpha_r = ((x[5] - p.lr * x[3]) / x[4].max(p.v_min)).atan();
+            let fmax = m.rear_capacity(u[1], mu);
+            let alpha_sl = (3.0 * fmax / p.cornering_stiffness_rear).atan();
+            if (alpha_r.abs() - alpha_sl).abs() < 1e-4 || (x[4] - p.v_min).abs() < 1e-3 || fmax < 1.0 {
+                continue;
+            }
+            for j in 0..6 {
+                let h = 1e-6 * (1.0 + x[j].abs());
+                let mut xp = x;
+                let mut xm = x;
+                xp[j] += h;
+                xm[j] -= h;
+                let fd = (m.step(&xp, &u, mu, kappa) - m.step(&xm, &u, mu, kappa)) / (2.0 * h);
+                for i in 0..6 {
+                    let an = lin.a[(i, j)];
+                    assert!(
+                        (an - fd[i]).abs() <= 1e-6 * (1.0 + an.abs()),
+                        "A[{i},{j}] analytic {an} vs fd {} at x {x:?} u {u:?} mu {mu} kappa {kappa}",
+                        fd[i]
+                    );
+                }
+            }
+            for j in 0..2 {
+                let h = 1e-4 * (1.0 + u[j].abs());
+                let mut up = u;
+                let mut um = u;
+                up[j] += h;
+                um[j] -= h;
+                let fd = (m.step(&x, &up, mu, kappa) - m.step(&x, &um, mu, kappa)) / (2.0 * h);
+                for i in 0..6 {
+                    let an = lin.b[(i, j)];
+                    assert!(
+                        (an - fd[i]).abs() <= 1e-6 * (1e-4 + an.abs()) + 1e-12,
+                        "B[{i},{j}] analytic {an} vs fd {} at x {x:?} u {u:?} mu {mu}",
+                        fd[i]
+                    );
+                }
+            }
+            checked += 1;
+        }
+        assert!(checked > 2000, "only {checked} points were away from kinks");
+    }
+
+    #[test]
+    fn straight_running_is_an_equilibrium_of_the_lateral_dynamics() {
+        let m = model();
+        let x = State::new(0.0, 0.0, 0.0, 0.0, 15.0, 0.0);
+        let xdot = m.derivative(&x, &Input::zeros(), 0.8, 0.0);
+        assert_eq!(xdot, State::new(15.0, 0.0, 0.0, 0.0, 0.0, 0.0));
+    }
+}
