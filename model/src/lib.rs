@@ -6,6 +6,8 @@
 //! - [`polytope`]: the adaptive input set U(mu) = {u : H u <= h};
 //! - [`road`]: the reference line, the footprint, off-road and obstacle tests;
 //! - [`cost`]: the cost J shared by the checker, the optimizer and the closed-loop metric;
+//! - [`scene`]: road, obstacles, friction estimate and cost reference of a tick;
+//! - [`trajectory`]: fixed-capacity trajectories and candidates laid out for shared memory.
 
 pub mod cost;
 pub mod dynamics;
@@ -13,6 +15,8 @@ pub mod error;
 pub mod params;
 pub mod polytope;
 pub mod road;
+pub mod scene;
+pub mod trajectory;
 pub mod tyre;
 
 pub use cost::CostWeights;
@@ -21,3 +25,5 @@ pub use error::ConfigError;
 pub use params::{ActuatorLimits, VehicleParams};
 pub use polytope::{InputPolytope, InputViolation, PolytopeConfig};
 pub use road::{Obstacle, Pose, Road, RoadConfig, SegmentConfig};
+pub use scene::{MAX_OBSTACLES, Scene};
+pub use trajectory::{Candidate, CandidateOrigin, Trajectory};

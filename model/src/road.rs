@@ -185,7 +185,7 @@ impl Road {
     /// The piece that holds `s` (the first one for `s < 0`, the last one past the end).
     #[inline]
     pub fn segment_at(&self, s: f64) -> &RoadSegment {
-        let used = &self.segments[..self.segment_count as usize];
+        let used = &self.segments[..(self.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)];
         let i = used.iter().rposition(|seg| seg.s_start <= s).unwrap_or(0);
         &used[i]
     }
