@@ -1,0 +1,2 @@
+//! Placeholder until the benchmark lands; replaced by the real criterion benchmark.
+fn main() {}
