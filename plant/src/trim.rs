@@ -119,7 +119,7 @@ pub fn steady_cornering(
             z[j] += dz[j];
         }
     }
-    if !(norm < 1e-9) || z[1].abs() > vehicle.max_steer {
+    if norm.is_nan() || norm >= 1e-9 || z[1].abs() > vehicle.max_steer {
         return Err(TrimError::NoConvergence {
             speed,
             curvature,
