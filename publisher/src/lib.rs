@@ -1,1 +1,185 @@
-//! placeholder
+//! The scene stage of saarti: what the planner is told about the world each tick (DESIGN sections 8, 9).
+//!
+//! It owns the road and the obstacles (static and known from detection on), the cost reference `s_0` (where
+//! the critical situation was detected) and the friction estimate `identifyFrictionCoefficient` of the paper:
+//! the adaptive strategy uses `mu_asm` until the estimator has converged (100 ms by default) and from then on
+//! the true friction under the vehicle one delay earlier; the non-adaptive strategy uses `mu_asm` throughout.
+//! The estimate reads the true friction map because the paper assumes a state-of-the-art estimator and
+//! models only its convergence time.
+
+use serde::{Deserialize, Serialize};
+
+use model::error::{ConfigError, check};
+use model::{Obstacle, Road, Scene, State, idx};
+
+/// How the controller learns the friction coefficient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrictionAdaptation {
+    /// Re-estimate mu every tick and adapt U(mu) to it (SAA-RTI).
+    Adaptive,
+    /// Assume `mu_asm` throughout.
+    Fixed,
+}
+
+/// The friction estimator's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Friction assumed before the estimate converges, and always by the non-adaptive strategy. Default 0.8.
+    pub mu_asm: f64,
+    /// Convergence time of the estimator, s. Default 0.1.
+    pub delay: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            mu_asm: 0.8,
+            delay: 0.1,
+        }
+    }
+}
+
+impl EstimatorConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::friction("mu_asm", self.mu_asm)?;
+        check::in_range("delay", self.delay, 0.0, 10.0)?;
+        Ok(())
+    }
+}
+
+/// Builds the [`Scene`] of each tick from the measured state.
+#[derive(Debug, Clone)]
+pub struct ScenePublisher<F> {
+    road: Road,
+    obstacles: Vec<Obstacle>,
+    adaptation: FrictionAdaptation,
+    estimator: EstimatorConfig,
+    /// True friction mu_act(s), the estimator's source.
+    true_friction: F,
+    /// Arc length where the situation was detected, m.
+    s_ref: f64,
+    /// Arc lengths of the vehicle at past ticks, m, newest last; kept as long as the delay needs.
+    positions: std::collections::VecDeque<f64>,
+    delay_ticks: usize,
+}
+
+impl<F: Fn(f64) -> f64> ScenePublisher<F> {
+    /// `ts` is the control tick, s; the delay is rounded to whole ticks.
+    pub fn new(
+        road: Road,
+        obstacles: &[Obstacle],
+        adaptation: FrictionAdaptation,
+        estimator: EstimatorConfig,
+        true_friction: F,
+        s_ref: f64,
+        ts: f64,
+    ) -> Self {
+        let delay_ticks = (estimator.delay / ts).round() as usize;
+        Self {
+            road,
+            obstacles: obstacles.to_vec(),
+            adaptation,
+            estimator,
+            true_friction,
+            s_ref,
+            positions: std::collections::VecDeque::with_capacity(delay_ticks + 1),
+            delay_ticks,
+        }
+    }
+
+    /// The friction estimate mu_t for the state measured at this tick (call once per tick, in order).
+    pub fn estimate_friction(&mut self, x: &State) -> f64 {
+        self.positions.push_back(x[idx::S]);
+        if self.positions.len() > self.delay_ticks + 1 {
+            self.positions.pop_front();
+        }
+        match self.adaptation {
+            FrictionAdaptation::Fixed => self.estimator.mu_asm,
+            FrictionAdaptation::Adaptive => {
+                if self.positions.len() <= self.delay_ticks {
+                    self.estimator.mu_asm
+                } else {
+                    (self.true_friction)(self.positions[0])
+                }
+            }
+        }
+    }
+
+    /// The scene for the state measured at this tick.
+    pub fn scene(&mut self, x: &State) -> Scene {
+        let mu = self.estimate_friction(x);
+        Scene::new(self.road, &self.obstacles, mu, self.s_ref)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::RoadConfig;
+
+    fn at(s: f64) -> State {
+        State::new(s, 0.0, 0.0, 0.0, 10.0, 0.0)
+    }
+
+    fn publisher(adaptation: FrictionAdaptation) -> ScenePublisher<impl Fn(f64) -> f64> {
+        let map = |s: f64| if s < 1.5 { 0.55 } else { 0.95 };
+        ScenePublisher::new(
+            Road::new(&RoadConfig::default()),
+            &[Obstacle {
+                s: 15.0,
+                d: 0.0,
+                radius: 1.0,
+            }],
+            adaptation,
+            EstimatorConfig::default(),
+            map,
+            0.0,
+            0.1,
+        )
+    }
+
+    #[test]
+    fn adaptive_uses_the_assumption_for_the_delay_then_the_delayed_truth() {
+        let mut p = publisher(FrictionAdaptation::Adaptive);
+        // t = 0: not converged yet
+        assert_eq!(p.scene(&at(0.0)).mu, 0.8);
+        // t = 0.1: the true friction at the position of t = 0
+        assert_eq!(p.scene(&at(1.0)).mu, 0.55);
+        // t = 0.2: position at t = 0.1 (1.0 m) is still wet, although the vehicle is on dry road now
+        assert_eq!(p.scene(&at(2.0)).mu, 0.55);
+        assert_eq!(p.scene(&at(3.0)).mu, 0.95);
+    }
+
+    #[test]
+    fn fixed_never_adapts() {
+        let mut p = publisher(FrictionAdaptation::Fixed);
+        for s in [0.0, 1.0, 2.0, 3.0] {
+            assert_eq!(p.scene(&at(s)).mu, 0.8);
+        }
+    }
+
+    #[test]
+    fn scene_carries_road_obstacles_and_reference() {
+        let mut p = publisher(FrictionAdaptation::Adaptive);
+        let scene = p.scene(&at(0.0));
+        assert_eq!(scene.obstacles().len(), 1);
+        assert_eq!(scene.s_ref, 0.0);
+        assert_eq!(scene.road.d_max, 3.5);
+    }
+
+    #[test]
+    fn bad_estimator_settings_are_refused() {
+        let c = EstimatorConfig {
+            mu_asm: 0.0,
+            ..EstimatorConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "mu_asm");
+        let c = EstimatorConfig {
+            delay: f64::NAN,
+            ..EstimatorConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "delay");
+    }
+}
