@@ -7,11 +7,13 @@
 //! - [`road`]: the reference line, the footprint, off-road and obstacle tests;
 //! - [`cost`]: the cost J shared by the checker, the optimizer and the closed-loop metric;
 //! - [`scene`]: road, obstacles, friction estimate and cost reference of a tick;
-//! - [`trajectory`]: fixed-capacity trajectories and candidates laid out for shared memory.
+//! - [`trajectory`]: fixed-capacity trajectories and candidates laid out for shared memory;
+//! - [`msg`]: every payload of the shared-memory pipeline.
 
 pub mod cost;
 pub mod dynamics;
 pub mod error;
+pub mod msg;
 pub mod params;
 pub mod polytope;
 pub mod road;
