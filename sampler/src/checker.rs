@@ -1,0 +1,625 @@
+//! The checker of DESIGN section 6: feasibility of each candidate, its cost J, and the running selection of
+//! a tick accumulated over several batches.
+
+use model::polytope::{BOX_ROWS, MAX_FRICTION_FACETS};
+use model::road::MAX_ROAD_SEGMENTS;
+use model::{
+    Candidate, ConfigError, CostWeights, Input, InputPolytope, MAX_HORIZON, Obstacle, Pose, Road, Scene,
+    State, VehicleParams, idx,
+};
+use rayon::prelude::*;
+
+use crate::config::CheckerConfig;
+
+/// Bits of [`Choice::reasons`]: why a candidate was pruned. A candidate carries every reason it fails.
+pub mod reasons {
+    /// Some `u_k` lies outside the friction polygon U1(mu_t).
+    pub const FRICTION: u32 = 1 << 0;
+    /// Some `u_k` lies outside the actuator box U2.
+    pub const ACTUATOR: u32 = 1 << 1;
+    /// Some footprint pose leaves the drivable band.
+    pub const OFF_ROAD: u32 = 1 << 2;
+    /// Some footprint pose touches or overlaps an obstacle (clearance <= 0).
+    pub const COLLISION: u32 = 1 << 3;
+    /// Some `vx_k < 0`.
+    pub const NEGATIVE_SPEED: u32 = 1 << 4;
+    /// The candidate cannot be assessed: its length is 0 or above `MAX_HORIZON`, or it holds a value that
+    /// is not finite. Such a candidate is never chosen over one that can be assessed.
+    pub const MALFORMED: u32 = 1 << 5;
+}
+
+/// How many candidates were checked and why they were pruned. Counts are by every reason: a candidate that
+/// both leaves the friction polygon and hits an obstacle adds one to `friction` and one to `collision`, so
+/// the reason counts can add up to more than `total - feasible`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CheckCounts {
+    pub total: u32,
+    pub feasible: u32,
+    pub friction: u32,
+    pub actuator: u32,
+    pub off_road: u32,
+    pub collision: u32,
+    pub negative_speed: u32,
+    pub malformed: u32,
+}
+
+impl CheckCounts {
+    /// Candidates pruned for at least one reason.
+    pub fn infeasible(&self) -> u32 {
+        self.total - self.feasible
+    }
+
+    fn count(&mut self, failed: u32) {
+        self.total = self.total.saturating_add(1);
+        if failed == 0 {
+            self.feasible = self.feasible.saturating_add(1);
+        }
+        for (bit, slot) in [
+            (reasons::FRICTION, &mut self.friction),
+            (reasons::ACTUATOR, &mut self.actuator),
+            (reasons::OFF_ROAD, &mut self.off_road),
+            (reasons::COLLISION, &mut self.collision),
+            (reasons::NEGATIVE_SPEED, &mut self.negative_speed),
+            (reasons::MALFORMED, &mut self.malformed),
+        ] {
+            if failed & bit != 0 {
+                *slot = slot.saturating_add(1);
+            }
+        }
+    }
+
+    fn merge(&mut self, other: &CheckCounts) {
+        self.total = self.total.saturating_add(other.total);
+        self.feasible = self.feasible.saturating_add(other.feasible);
+        self.friction = self.friction.saturating_add(other.friction);
+        self.actuator = self.actuator.saturating_add(other.actuator);
+        self.off_road = self.off_road.saturating_add(other.off_road);
+        self.collision = self.collision.saturating_add(other.collision);
+        self.negative_speed = self.negative_speed.saturating_add(other.negative_speed);
+        self.malformed = self.malformed.saturating_add(other.malformed);
+    }
+}
+
+/// The verdict on one candidate.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    /// [`Candidate::index`].
+    pub index: u32,
+    /// Why it was pruned, bits of [`reasons`]; 0 when feasible.
+    pub reasons: u32,
+    /// Cost J (`CostWeights::trajectory` with `s_ref = scene.s_ref`); infinite when malformed.
+    pub cost: f64,
+    /// Violation measure (see the crate documentation); 0 when feasible, infinite when malformed.
+    pub violation: f64,
+    /// Smallest clearance between the footprint and any obstacle over the poses the reach filter let
+    /// through, m; `INFINITY` when no pose came within reach of an obstacle (or there is none).
+    pub min_clearance: f64,
+}
+
+impl Choice {
+    const NONE: Choice = Choice {
+        index: 0,
+        reasons: 0,
+        cost: f64::INFINITY,
+        violation: f64::INFINITY,
+        min_clearance: f64::INFINITY,
+    };
+
+    pub fn feasible(&self) -> bool {
+        self.reasons == 0
+    }
+
+    /// Feasible candidates rank by (cost, index); the index breaks ties so the result does not depend on
+    /// the order of checking.
+    fn cheaper_than(&self, other: &Choice) -> bool {
+        self.cost
+            .total_cmp(&other.cost)
+            .then(self.index.cmp(&other.index))
+            .is_lt()
+    }
+
+    /// Infeasible candidates rank by (violation, index).
+    fn less_violating_than(&self, other: &Choice) -> bool {
+        self.violation
+            .total_cmp(&other.violation)
+            .then(self.index.cmp(&other.index))
+            .is_lt()
+    }
+}
+
+/// Whether the tick has a warm start, and of which kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SelectionStatus {
+    /// No candidate was checked.
+    Empty,
+    /// The cheapest feasible candidate was chosen.
+    Feasible,
+    /// No candidate was feasible; the least-violating one was chosen.
+    LeastViolating,
+}
+
+/// The running result of a tick, accumulated over batches with [`Checker::check`] or [`Selection::merge`].
+/// Plain `#[repr(C)]` data with no padding, so it can be copied into a shared-memory message.
+///
+/// The result is the same for any split into batches and any checking order: counts are sums, and each of
+/// the two kept candidates is the minimum of a total order with the index as the last key.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Selection {
+    pub counts: CheckCounts,
+    /// 1 when `best_feasible` holds a candidate, else 0.
+    pub has_feasible: u32,
+    /// 1 when `least_violating` holds a candidate, else 0.
+    pub has_infeasible: u32,
+    /// Cheapest feasible candidate so far.
+    pub best_feasible: Choice,
+    /// Least-violating infeasible candidate so far.
+    pub least_violating: Choice,
+}
+
+impl Default for Selection {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Selection {
+    /// Nothing checked yet.
+    pub const fn new() -> Self {
+        Self {
+            counts: CheckCounts {
+                total: 0,
+                feasible: 0,
+                friction: 0,
+                actuator: 0,
+                off_road: 0,
+                collision: 0,
+                negative_speed: 0,
+                malformed: 0,
+            },
+            has_feasible: 0,
+            has_infeasible: 0,
+            best_feasible: Choice::NONE,
+            least_violating: Choice::NONE,
+        }
+    }
+
+    /// Add the verdict on one candidate.
+    pub fn add(&mut self, choice: &Choice) {
+        self.counts.count(choice.reasons);
+        if choice.feasible() {
+            if self.has_feasible == 0 || choice.cheaper_than(&self.best_feasible) {
+                self.best_feasible = *choice;
+                self.has_feasible = 1;
+            }
+        } else if self.has_infeasible == 0 || choice.less_violating_than(&self.least_violating) {
+            self.least_violating = *choice;
+            self.has_infeasible = 1;
+        }
+    }
+
+    /// Fold another partial selection of the same tick into this one.
+    pub fn merge(&mut self, other: &Selection) {
+        self.counts.merge(&other.counts);
+        if other.has_feasible != 0
+            && (self.has_feasible == 0 || other.best_feasible.cheaper_than(&self.best_feasible))
+        {
+            self.best_feasible = other.best_feasible;
+            self.has_feasible = 1;
+        }
+        if other.has_infeasible != 0
+            && (self.has_infeasible == 0 || other.least_violating.less_violating_than(&self.least_violating))
+        {
+            self.least_violating = other.least_violating;
+            self.has_infeasible = 1;
+        }
+    }
+
+    pub fn status(&self) -> SelectionStatus {
+        if self.has_feasible != 0 {
+            SelectionStatus::Feasible
+        } else if self.has_infeasible != 0 {
+            SelectionStatus::LeastViolating
+        } else {
+            SelectionStatus::Empty
+        }
+    }
+
+    /// The warm start: the cheapest feasible candidate, else the least-violating one.
+    pub fn chosen(&self) -> Option<&Choice> {
+        match self.status() {
+            SelectionStatus::Feasible => Some(&self.best_feasible),
+            SelectionStatus::LeastViolating => Some(&self.least_violating),
+            SelectionStatus::Empty => None,
+        }
+    }
+
+    /// The chosen candidate if it is in `batch` (to copy it out before the batch is released).
+    pub fn chosen_in<'a>(&self, batch: &'a [Candidate]) -> Option<&'a Candidate> {
+        let index = self.chosen()?.index;
+        batch.iter().find(|c| c.index == index)
+    }
+}
+
+/// Checks candidates against U(mu_t), the road and the obstacles, and ranks them by J.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Checker {
+    config: CheckerConfig,
+    vehicle: VehicleParams,
+    weights: CostWeights,
+    footprint: Footprint,
+}
+
+/// The rectangle of the vehicle relative to its centre of mass, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Footprint {
+    /// Largest distance from the centre of mass to a point of the footprint.
+    radius: f64,
+    /// Largest distance along the vehicle's x axis from the centre of mass to the front or rear face.
+    overhang: f64,
+    /// Offset of the footprint's centre ahead of the centre of mass.
+    center_offset: f64,
+    half_length: f64,
+    half_width: f64,
+}
+
+/// Clearances the Frenet formula gives above this are accepted without the model's Cartesian test, m.
+/// Far above the formula's error (about 1e-12 m), so the verdict is the model's.
+const FRENET_CLEARANCE_MARGIN: f64 = 1e-6;
+/// The Frenet formula's series for `sin` and `cos` are used up to this angle along the arc, rad.
+const FRENET_MAX_ANGLE: f64 = 0.2;
+
+/// What is fixed for one scene and input set, computed once per batch rather than per candidate.
+struct Tick<'a> {
+    scene: &'a Scene,
+    input_set: &'a InputPolytope,
+    /// Inputs with `(Fyf/a)^2 + (Fx/b)^2` below this are inside every friction facet, so the facets need
+    /// not be evaluated: the inscribed polygon contains the ellipse shrunk by `cos(pi / n)`.
+    inner_ellipse_level: f64,
+    inv_semi_axis_fyf: f64,
+    inv_semi_axis_fx: f64,
+    /// Friction budget `mu m g`, N: the unit of input excess in the violation measure.
+    force_unit: f64,
+    /// Largest |curvature| of the road, 1/m.
+    kappa_max: f64,
+    /// Bound on how far a footprint corner's offset from the line can differ from its offset along the
+    /// normal through the centre of mass, m (see `Checker::surely_on_road`).
+    sagitta: f64,
+    obstacles: [ObstacleZone; model::MAX_OBSTACLES],
+}
+
+/// An obstacle with what the checker precomputes for it.
+#[derive(Debug, Clone, Copy, Default)]
+struct ObstacleZone {
+    obstacle: Obstacle,
+    /// Beyond this |s - s_obs| (m) `Road::obstacle_in_reach` is certainly false.
+    window: f64,
+    /// The constant-curvature piece that holds the obstacle: `[s_lo, s_hi)` (m) and its curvature (1/m).
+    s_lo: f64,
+    s_hi: f64,
+    kappa: f64,
+}
+
+impl Checker {
+    pub fn new(
+        config: &CheckerConfig,
+        vehicle: VehicleParams,
+        weights: CostWeights,
+    ) -> Result<Self, ConfigError> {
+        config.validate()?;
+        vehicle.validate().map_err(|e| e.within("vehicle"))?;
+        weights.validate().map_err(|e| e.within("cost"))?;
+        let center_offset = vehicle.footprint_center_offset();
+        let half_length = 0.5 * vehicle.length;
+        let half_width = 0.5 * vehicle.width;
+        let overhang = center_offset.abs() + half_length;
+        Ok(Self {
+            config: *config,
+            vehicle,
+            weights,
+            footprint: Footprint {
+                radius: overhang.hypot(half_width),
+                overhang,
+                center_offset,
+                half_length,
+                half_width,
+            },
+        })
+    }
+
+    pub fn config(&self) -> &CheckerConfig {
+        &self.config
+    }
+
+    pub fn vehicle(&self) -> &VehicleParams {
+        &self.vehicle
+    }
+
+    pub fn weights(&self) -> &CostWeights {
+        &self.weights
+    }
+
+    /// Check `batch` in parallel on the rayon pool and fold the result into `selection`.
+    pub fn check(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        let tick = self.tick(scene, input_set);
+        let part = batch
+            .par_iter()
+            .with_min_len(16)
+            .fold(Selection::new, |mut acc, candidate| {
+                acc.add(&self.assess_in(&tick, candidate));
+                acc
+            })
+            .reduce(Selection::new, |mut a, b| {
+                a.merge(&b);
+                a
+            });
+        selection.merge(&part);
+    }
+
+    /// As [`Checker::check`], on the calling thread.
+    pub fn check_serial(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        let tick = self.tick(scene, input_set);
+        for candidate in batch {
+            selection.add(&self.assess_in(&tick, candidate));
+        }
+    }
+
+    /// The verdict on one candidate.
+    pub fn assess(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
+        self.assess_in(&self.tick(scene, input_set), candidate)
+    }
+
+    fn tick<'a>(&self, scene: &'a Scene, input_set: &'a InputPolytope) -> Tick<'a> {
+        let n = input_set.friction_rows.max(1) as f64;
+        // Shrink a little more than cos(pi/n) so rounding in the facet offsets cannot matter.
+        let inner = (std::f64::consts::PI / n).cos() * (1.0 - 1e-9);
+        let road = &scene.road;
+        let pieces = &road.segments[..(road.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)];
+        let kappa_max = pieces.iter().map(|seg| seg.curvature.abs()).fold(0.0, f64::max);
+        let mut obstacles = [ObstacleZone::default(); model::MAX_OBSTACLES];
+        for (zone, obstacle) in obstacles.iter_mut().zip(scene.obstacles()) {
+            // The piece `Road::segment_at` picks for the obstacle, and the s-range it picks it for.
+            let i = pieces
+                .iter()
+                .rposition(|seg| seg.s_start <= obstacle.s)
+                .unwrap_or(0);
+            *zone = ObstacleZone {
+                obstacle: *obstacle,
+                window: self.reach_window(road, obstacle, kappa_max),
+                s_lo: if i == 0 {
+                    f64::NEG_INFINITY
+                } else {
+                    pieces[i].s_start
+                },
+                s_hi: pieces.get(i + 1).map_or(f64::INFINITY, |seg| seg.s_start),
+                kappa: pieces[i].curvature,
+            };
+        }
+        Tick {
+            scene,
+            input_set,
+            inner_ellipse_level: inner * inner,
+            inv_semi_axis_fyf: 1.0 / input_set.semi_axis_fyf,
+            inv_semi_axis_fx: 1.0 / input_set.semi_axis_fx,
+            force_unit: input_set.semi_axis_fx,
+            kappa_max,
+            sagitta: kappa_max * self.footprint.radius * self.footprint.radius,
+            obstacles,
+        }
+    }
+
+    /// `Road::obstacle_in_reach` is `|s - s_obs| (2/pi) shrink <= reach` with a shrink that only gets larger
+    /// when the curvature is smaller; with the road's largest curvature this gives an s-window outside of
+    /// which it is false for every s, so it need not be called there.
+    fn reach_window(&self, road: &Road, obstacle: &Obstacle, kappa_max: f64) -> f64 {
+        let v = &self.vehicle;
+        let reach = 0.5 * v.length.hypot(v.width) + v.footprint_center_offset().abs() + obstacle.radius;
+        let band = road.d_min.abs().max(road.d_max.abs()).max(obstacle.d.abs()) + reach;
+        let shrink = (1.0 - kappa_max * band).max(0.05);
+        // 1% wider than the bound, so rounding at the edge of the window cannot skip a pose in reach.
+        1.01 * reach / (std::f64::consts::FRAC_2_PI * shrink)
+    }
+
+    fn assess_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> Choice {
+        let traj = &candidate.trajectory;
+        let n = traj.len as usize;
+        let malformed = Choice {
+            index: candidate.index,
+            reasons: reasons::MALFORMED,
+            cost: f64::INFINITY,
+            violation: f64::INFINITY,
+            min_clearance: f64::NEG_INFINITY,
+        };
+        if n == 0 || n > MAX_HORIZON {
+            return malformed;
+        }
+        let scene = tick.scene;
+        let road = &scene.road;
+        let obstacles = &tick.obstacles[..scene.obstacles().len()];
+        let tolerance = self.config.input_tolerance;
+        let w = &self.config.violation_weights;
+        let (mut input_excess, mut road_excess, mut penetration, mut reverse) = (0.0, 0.0, 0.0, 0.0);
+        let mut failed = 0u32;
+        let mut cost = 0.0;
+        let mut min_clearance = f64::INFINITY;
+        for k in 0..=n {
+            let xs = &traj.states[k];
+            if !xs.iter().all(|v| v.is_finite()) {
+                return malformed;
+            }
+            let x = State::from(*xs);
+            if x[idx::VX] < 0.0 {
+                failed |= reasons::NEGATIVE_SPEED;
+                reverse -= x[idx::VX];
+            }
+            let pose = Pose {
+                s: x[idx::S],
+                d: x[idx::D],
+                dpsi: x[idx::DPSI],
+            };
+            if !self.surely_on_road(tick, road, &pose) {
+                let margin = road.road_margin(&self.vehicle, &pose);
+                if margin < 0.0 {
+                    failed |= reasons::OFF_ROAD;
+                    road_excess -= margin;
+                }
+            }
+            for zone in obstacles {
+                let obstacle = &zone.obstacle;
+                if (pose.s - obstacle.s).abs() > zone.window {
+                    continue;
+                }
+                let clearance = match self.frenet_clearance(zone, &pose) {
+                    Some(c) if c > FRENET_CLEARANCE_MARGIN => c,
+                    _ => road.obstacle_clearance(&self.vehicle, &pose, obstacle),
+                };
+                min_clearance = min_clearance.min(clearance);
+                if clearance <= 0.0 {
+                    failed |= reasons::COLLISION;
+                    penetration -= clearance;
+                }
+            }
+            if k < n {
+                let us = &traj.inputs[k];
+                if !us.iter().all(|v| v.is_finite()) {
+                    return malformed;
+                }
+                let u = Input::from(*us);
+                let [friction, actuator] = self.input_excess(tick, &u);
+                if friction > tolerance {
+                    failed |= reasons::FRICTION;
+                }
+                if actuator > tolerance {
+                    failed |= reasons::ACTUATOR;
+                }
+                input_excess += friction.max(0.0) + actuator.max(0.0);
+                cost += self.weights.stage(&x, &u, scene.s_ref);
+            } else {
+                cost += self.weights.terminal(&x, scene.s_ref);
+            }
+        }
+        let violation = if failed == 0 {
+            0.0
+        } else {
+            w.input * input_excess / tick.force_unit
+                + w.road * road_excess
+                + w.collision * penetration
+                + w.speed * reverse
+        };
+        Choice {
+            index: candidate.index,
+            reasons: failed,
+            cost,
+            violation,
+            min_clearance,
+        }
+    }
+
+    /// Whether `Road::road_margin` is certainly >= 0, without evaluating it. A corner at `(lx, ly)` in the
+    /// vehicle frame sits at `pn = d + lx sin dpsi + ly cos dpsi` along the normal through the centre of
+    /// mass, so `|pn - d| <= overhang |dpsi| + width/2` (and at most the footprint radius). Its offset from
+    /// the line differs from `pn` by less than the sagitta `|kappa| pt^2 / (2 (1 - |kappa| |pn|))` with
+    /// `|pt|` <= radius, which is at most `kappa_max radius^2` while `kappa_max |pn| <= 1/2`. Inside both
+    /// edges by more than that, no corner can be off the road.
+    #[inline]
+    fn surely_on_road(&self, tick: &Tick<'_>, road: &Road, pose: &Pose) -> bool {
+        let fp = &self.footprint;
+        let spread = (fp.overhang * pose.dpsi.abs() + fp.half_width).min(fp.radius);
+        if tick.kappa_max * (pose.d.abs() + spread) > 0.5 {
+            return false;
+        }
+        let half = spread + tick.sagitta + 1e-9;
+        pose.d - half > road.d_min && pose.d + half < road.d_max
+    }
+
+    /// The footprint's clearance from the obstacle computed in the road frame, or `None` when the pose is
+    /// not on the obstacle's constant-curvature piece (or too far along it for the series). On one arc of
+    /// curvature `kappa`, with `theta = kappa (s_obs - s)`, the obstacle's centre seen from the centre of
+    /// mass in the line's tangent/normal frame is `((1 - kappa d_obs) ds sin(theta)/theta,
+    /// d_obs cos(theta) + ds (1 - cos(theta))/theta - d)` exactly; rotating by `dpsi` gives the vehicle frame
+    /// and the rest is `Road::obstacle_clearance`'s box distance. The series truncation is below 1e-12 m.
+    #[inline]
+    fn frenet_clearance(&self, zone: &ObstacleZone, pose: &Pose) -> Option<f64> {
+        if !(pose.s >= zone.s_lo && pose.s < zone.s_hi) {
+            return None;
+        }
+        let obstacle = &zone.obstacle;
+        let kappa = zone.kappa;
+        let ds = obstacle.s - pose.s;
+        let theta = kappa * ds;
+        if theta.abs() > FRENET_MAX_ANGLE {
+            return None;
+        }
+        let t2 = theta * theta;
+        let sinc = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0));
+        let versinc = 0.5 * theta * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)));
+        let cos_theta = 1.0 - theta * versinc;
+        let rx = (1.0 - kappa * obstacle.d) * ds * sinc;
+        let ry = obstacle.d * cos_theta + ds * versinc - pose.d;
+        let (sin, cos) = pose.dpsi.sin_cos();
+        let fp = &self.footprint;
+        let lx = cos * rx + sin * ry - fp.center_offset;
+        let ly = -sin * rx + cos * ry;
+        let (qx, qy) = (lx.abs() - fp.half_length, ly.abs() - fp.half_width);
+        let (ox, oy) = (qx.max(0.0), qy.max(0.0));
+        // sqrt rather than hypot: the terms are a few metres, far from overflow, and sqrt is much cheaper.
+        let outside = (ox * ox + oy * oy).sqrt();
+        let inside = qx.max(qy).min(0.0);
+        Some(outside + inside - obstacle.radius)
+    }
+
+    /// `[friction, actuator]`: the largest signed distance past a facet of U1(mu) and past the actuator box,
+    /// N, equal to `InputPolytope::violation` (a maximum does not depend on the order it is taken in, so
+    /// splitting it over independent accumulators changes nothing but the speed). The friction facets are
+    /// skipped inside the inner ellipse, where they cannot be active (-inf then stands for "inside").
+    #[inline]
+    fn input_excess(&self, tick: &Tick<'_>, u: &Input) -> [f64; 2] {
+        let set = tick.input_set;
+        let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
+        let (a, b) = (fyf * tick.inv_semi_axis_fyf, fx * tick.inv_semi_axis_fx);
+        let n = (set.friction_rows as usize).min(MAX_FRICTION_FACETS);
+        let friction = if a * a + b * b <= tick.inner_ellipse_level {
+            f64::NEG_INFINITY
+        } else {
+            largest_row_excess(&set.normals[..n], &set.offsets[..n], fyf, fx)
+        };
+        let actuator = largest_row_excess(
+            &set.normals[n..n + BOX_ROWS],
+            &set.offsets[n..n + BOX_ROWS],
+            fyf,
+            fx,
+        );
+        [friction, actuator]
+    }
+}
+
+/// `max_i (n_i . u - h_i)` over the given rows, four at a time.
+#[inline]
+fn largest_row_excess(normals: &[[f64; 2]], offsets: &[f64], fyf: f64, fx: f64) -> f64 {
+    let mut acc = [f64::NEG_INFINITY; 4];
+    let rows = normals.chunks_exact(4).zip(offsets.chunks_exact(4));
+    for (nrm, off) in rows {
+        for lane in 0..4 {
+            acc[lane] = acc[lane].max(nrm[lane][0] * fyf + nrm[lane][1] * fx - off[lane]);
+        }
+    }
+    let tail = normals.len() - normals.len() % 4;
+    for (nrm, off) in normals[tail..].iter().zip(&offsets[tail..]) {
+        acc[0] = acc[0].max(nrm[0] * fyf + nrm[1] * fx - off);
+    }
+    acc[0].max(acc[1]).max(acc[2].max(acc[3]))
+}
