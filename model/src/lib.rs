@@ -13,6 +13,7 @@
 pub mod cost;
 pub mod dynamics;
 pub mod error;
+pub mod ipc;
 pub mod msg;
 pub mod params;
 pub mod polytope;
