@@ -57,6 +57,11 @@ pub struct PlantStateMsg {
     pub last_command: [f64; 2],
     /// Tyre forces the road delivered for it `(Fyf, Fyr, Fxf, Fxr)`, N.
     pub actual_forces: [f64; 4],
+    /// Steering angle the actuator held over that tick, rad.
+    pub steer: f64,
+    /// Smallest footprint margin inside the road and clearance from the obstacles during that tick, m.
+    pub min_road_margin: f64,
+    pub min_obstacle_clearance: f64,
     /// True friction under the vehicle.
     pub mu_act: f64,
     /// 1 when the footprint touched an obstacle, 2 when it left the road, 3 both; 0 otherwise.
@@ -90,7 +95,8 @@ pub struct CandidateBatchHeader {
     pub total_candidates: u32,
 }
 
-/// The element type of the `sampler/candidates` slices, with a versioned type name.
+/// The element type of the `sampler/candidates` slices (its type name `saarti::Candidate::v1` carries the
+/// layout version too).
 pub type CandidatePayload = Candidate;
 
 /// Counts of the checker, by reason (a candidate is counted under every reason it fails).

@@ -75,6 +75,7 @@ pub enum CandidateOrigin {
 /// One candidate trajectory with the grid point it was sampled from.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("saarti::Candidate::v1")]
 pub struct Candidate {
     /// Position of the candidate in this tick's set (grid index; the previous plan comes last).
     pub index: u32,
