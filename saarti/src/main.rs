@@ -1,34 +1,197 @@
-//! `saarti`: until the closed loop lands, a plant-only demo: full braking in steady cornering on the
-//! R = 100 m curve at 15 m/s on a wet road, printing the stopping distance.
+//! `saarti`: the command-line front end. Parsing happens in two stages (raw flags, then validated
+//! settings); errors in flags or scenario files end the program with exit code 2 and a message naming what
+//! is wrong. Progress and logs go to stderr through tracing; stdout holds the result (with `--json`, the last
+//! line is one JSON object).
 
-use model::{Input, Road, RoadConfig, VehicleParams, idx};
-use plant::{FrictionMap, Plant, steady_cornering};
+use std::path::PathBuf;
+use std::process::ExitCode;
 
-fn main() -> std::process::ExitCode {
-    let vehicle = VehicleParams::default();
-    let (speed, curvature, mu) = (15.0, 0.01, 0.55);
-    let trim = match steady_cornering(&vehicle, speed, curvature, mu) {
-        Ok(trim) => trim,
-        Err(e) => {
-            eprintln!("saarti: {e}");
-            return std::process::ExitCode::from(2);
+use clap::{Parser, Subcommand, ValueEnum};
+
+use saarti::run::{Clock, Mode, RunOptions};
+use saarti::scenario::Scenario;
+use saarti::strategy::Strategy;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "saarti",
+    version,
+    about = "SAA-RTI: sampling augmented adaptive RTI for emergency evasion at the limits of handling"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run one scenario in closed loop.
+    Run(RunArgs),
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy)]
+enum StrategyArg {
+    SaaRti,
+    NonAdaptive,
+    SssMpc,
+}
+
+impl From<StrategyArg> for Strategy {
+    fn from(s: StrategyArg) -> Self {
+        match s {
+            StrategyArg::SaaRti => Strategy::SaaRti,
+            StrategyArg::NonAdaptive => Strategy::NonAdaptive,
+            StrategyArg::SssMpc => Strategy::SssMpc,
         }
-    };
-    let road = Road::new(&RoadConfig::constant_curvature(curvature));
-    let mut plant = Plant::new(vehicle, road, FrictionMap::uniform(mu), &[], trim.state);
-    let brake = Input::new(trim.command[idx::FYF], -vehicle.weight());
-    let mut time = 0.0;
-    while plant.state()[idx::VX] > 0.0 && time < 20.0 {
-        plant.advance(&brake, mu, 0.1);
-        time += 0.1;
     }
-    let x = plant.state();
-    println!(
-        "full braking from {speed} m/s on R = {} m, mu = {mu}: stopped after {:.2} m in {time:.1} s, d = {:.2} m (ideal straight-line distance {:.2} m)",
-        1.0 / curvature,
-        x[idx::S],
-        x[idx::D],
-        speed * speed / (2.0 * mu * vehicle.gravity)
-    );
-    std::process::ExitCode::SUCCESS
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy)]
+enum ModeArg {
+    Inproc,
+    Ipc,
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy)]
+enum ClockArg {
+    Lockstep,
+    Realtime,
+}
+
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// A named initial condition (straight-20, curve-15, tight-10) or a TOML scenario file.
+    #[arg(long, default_value = "curve-15")]
+    scenario: String,
+    /// True road friction, uniform along the road (wet 0.55, dry 0.95); overrides the scenario's map.
+    #[arg(long)]
+    mu_act: Option<f64>,
+    #[arg(long, value_enum, default_value = "saa-rti")]
+    strategy: StrategyArg,
+    /// Distance of the obstacle ahead of the start, m (replaces the scenario's obstacles by one).
+    #[arg(long)]
+    obstacle_ds: Option<f64>,
+    /// Lateral offset of that obstacle, m (positive left).
+    #[arg(long)]
+    obstacle_d: Option<f64>,
+    #[arg(long, value_enum, default_value = "inproc")]
+    mode: ModeArg,
+    #[arg(long, value_enum, default_value = "lockstep")]
+    clock: ClockArg,
+    /// iceoryx2 namespace of the pipeline's services (ipc mode).
+    #[arg(long, default_value = "saarti")]
+    namespace: String,
+    /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
+    #[arg(long)]
+    spin: bool,
+    /// Write the per-tick records, timings, the summary and a picture of the run into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object on the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// An error that ends the program, with its exit code.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl Failure {
+    fn usage(message: impl Into<String>) -> Self {
+        Self {
+            code: 2,
+            message: message.into(),
+        }
+    }
+
+    fn runtime(message: impl Into<String>) -> Self {
+        Self {
+            code: 1,
+            message: message.into(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("saarti: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+/// Turn raw flags into a validated scenario and options.
+fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
+    let mut scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    if let Some(mu) = args.mu_act {
+        model::error::check::friction("--mu-act", mu).map_err(|e| Failure::usage(e.to_string()))?;
+        scenario.friction = plant::FrictionMap::uniform(mu);
+    }
+    if args.obstacle_ds.is_some() || args.obstacle_d.is_some() {
+        let ds = args
+            .obstacle_ds
+            .or(scenario.obstacles.first().map(|o| o.ds))
+            .unwrap_or(15.0);
+        let d = args
+            .obstacle_d
+            .or(scenario.obstacles.first().map(|o| o.d))
+            .unwrap_or(0.0);
+        model::error::check::non_negative("--obstacle-ds", ds).map_err(|e| Failure::usage(e.to_string()))?;
+        model::error::check::finite("--obstacle-d", d).map_err(|e| Failure::usage(e.to_string()))?;
+        let radius = scenario.obstacles.first().map_or(1.0, |o| o.radius);
+        scenario.obstacles = vec![saarti::scenario::ObstacleSpec { ds, d, radius }];
+    }
+    scenario
+        .validate()
+        .map_err(|e| Failure::usage(format!("scenario: {e}")))?;
+    let namespace = model::ipc::Namespace::new(&args.namespace)
+        .map_err(|e| Failure::usage(format!("--namespace: {e}")))?;
+    let options = RunOptions {
+        strategy: args.strategy.into(),
+        mode: match args.mode {
+            ModeArg::Inproc => Mode::Inproc,
+            ModeArg::Ipc => Mode::Ipc,
+        },
+        clock: match args.clock {
+            ClockArg::Lockstep => Clock::Lockstep,
+            ClockArg::Realtime => Clock::Realtime,
+        },
+        namespace,
+        spin: args.spin,
+    };
+    Ok((scenario, options))
+}
+
+fn run(args: RunArgs) -> Result<(), Failure> {
+    let (scenario, options) = run_settings(&args)?;
+    let outcome = saarti::run::run(&scenario, &options).map_err(|e| Failure::runtime(e.to_string()))?;
+    if let Some(dir) = &args.out {
+        saarti::output::write_run(dir, &scenario, &options, &outcome)
+            .map_err(|e| Failure::runtime(e.to_string()))?;
+        tracing::info!(dir = %dir.display(), "wrote records, timings, summary and picture");
+    }
+    let summary = &outcome.summary;
+    println!("{}", summary.human());
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(summary).map_err(|e| Failure::runtime(e.to_string()))?
+        );
+    }
+    Ok(())
 }
