@@ -1,1 +1,112 @@
-//! placeholder
+//! One RTI-SQP step of SAA-RTI (Svensson et al., IROS 2019, eq. 4 and Algorithm 1) solved with Clarabel.
+//!
+//! The problem ([`OptimizerConfig`]: horizon, bound widths, obstacle clearance, objective) is kept apart
+//! from the solver ([`SolverSettings`]: Clarabel's tolerances and switches). An [`Optimizer`] is built once
+//! per horizon; each tick [`Optimizer::step`] (or [`Optimizer::prepare`] before the state is known and
+//! [`Optimizer::feedback`] after) linearises the controller model along the warm start `X^`, writes the QP's
+//! numbers into the solver in place, solves, and returns `u*_0`, `X*`, slacks, costs, status and timings
+//! ([`StepResult`]). [`Optimizer::solve_to_convergence`] iterates the same QP to a fixed point (converged
+//! SQP). The public API is in SI units; the scaling below is internal.
+//!
+//! # The QP
+//!
+//! Variables are deviations from the linearisation point `(x_bar, u_bar)` (the warm start in an RTI step):
+//! `dx_k = x_k - x_bar_k` (SI), `v_k = (u_k - u_bar_k) / 1000` (kN), and the slacks
+//! `sigma = [sigma_s, sigma_d, sigma_vx]` (m, m, m/s). They are ordered stage by stage,
+//!
+//! ```text
+//! z = [dx_0 (6), v_0 (2), dx_1, v_1, ..., dx_{N-1}, v_{N-1}, dx_N (6), sigma (3)]   n = 8 N + 9
+//! ```
+//!
+//! and the rows of `A z + s = b` are
+//!
+//! | rows | count | cone | meaning |
+//! |---|---|---|---|
+//! | initial state | 6 | zero | `dx_0 = x_t - x_bar_0` |
+//! | dynamics `k = 0..N-1` | 6 N | zero | `dx_{k+1} - A_k dx_k - 1000 B_k v_k = f(x_bar_k, u_bar_k) - x_bar_{k+1}` |
+//! | input polytope `k = 0..N-1` | r N | nonnegative | `H v_k <= (h - H u_bar_k) / 1000` over the `r` essential rows |
+//! | soft bounds `k = 0..N` | 6 (N + 1) | nonnegative | `±(x_k - x_bar_k) - sigma_f <= ...` for `s`, `d`, `vx` |
+//! | slacks | 3 | nonnegative | `-sigma <= 0` |
+//!
+//! so `x_{k+1} = A_k (x_k - x^_k) + B_k (u_k - u^_k) + f(x^_k, u^_k)` holds exactly as in eq. 4, with the
+//! defect term vanishing for a warm start that satisfies the model. `A_k`, `B_k` keep the 21 + 5 entries
+//! the model can make nonzero (a test checks the model never leaves them), `H` both normal components per
+//! row; structural zeros stay explicit, so the pattern depends only on `N` and `r`. The soft bounds are
+//! those of DESIGN section 7 ([`bounds::stage_bounds`]): `s` and `vx` windows around the warm start, the `d`
+//! window cut to the centre-of-mass road band and, where the footprint overlaps an obstacle's `s`-range,
+//! to the side the warm start passes on, each relaxed by one slack shared over the horizon.
+//!
+//! The objective is `1/2 z'Pz + q'z` with a diagonal `P`: for [`Objective::MinimizeCost`],
+//! `J = sum_{k<N} e_k'Q e_k + u_k'R u_k + e_N'Qf e_N` (`e = x - [s_ref, 0, ...]`, DESIGN section 4) expanded
+//! around `x_bar`, plus the slack penalty `sum_f beta_f sigma_f^2 + l_f sigma_f` (`CostWeights::
+//! slack_quadratic` and `slack_linear`: the quadratic term is the paper's `sigma' beta sigma`; the linear
+//! term makes the penalty exact, so small violations are not traded for cost). `P` does not depend on the
+//! linearisation point, so only `q` changes from tick to tick. [`Objective::TrackWarmStart`] (the SSS-MPC
+//! baseline) replaces `J` by `sum (x - x^)'Qt (x - x^) + (u - u^)'Rt (u - u^)` with the same constraints.
+//!
+//! Scaling: forces in N (~1e4) against states of ~1-10 would spread the KKT matrix over eight more orders
+//! of magnitude; with inputs in kN the entries of `A` lie within 1e-3..1e2 before Clarabel's equilibration.
+//! Deviation variables also keep `s` (tens of metres) small.
+//!
+//! Essential rows ([`essential::EssentialRows`]): the KKT factorisation and solves cost about 40-60 ns per
+//! KKT row here, and `U(mu)` has 20 rows by default of which only 11-13 bound the set for `mu <= 1` (the
+//! steering and braking box rows lie outside the friction polygon; the polygon's facets above the 4 kN drive
+//! limit lie outside the box). The QP keeps only the rows that contribute an edge, which leaves the set, and
+//! so the QP, unchanged and cuts the KKT from 2024 to 1674 rows at N = 50 on a wet road. The pattern depends
+//! on their number, so a change of `mu` that uncovers or covers a facet rebuilds the solver once.
+//!
+//! # Update or rebuild
+//!
+//! Clarabel's data can be overwritten in place (`update_P`, `update_A`, `update_q`, `update_b`, which need
+//! presolve off and structural zeros kept) or the solver rebuilt from the data every tick
+//! ([`QpRefresh`]). Measured on the benchmark scene (N = 50, wet curve, obstacle; `rti_step` bench, see
+//! `benches/benches/rti_step.rs` for the command), writing the data and updating in place takes about
+//! 15-25 µs, while a rebuild takes about 1.0 ms (equilibration 0.2 ms, AMD ordering and symbolic
+//! factorisation 0.7 ms) and gives the same solution; the solve itself is the same in both. So
+//! [`QpRefresh::Update`] is the default: the solver is built once in [`Optimizer::new`] from nominal data
+//! (straight road, 15 m/s, `mu = 0.8`), whose Ruiz equilibration is then kept (rebuilt only with the
+//! pattern). The test `an_updated_solver_gives_the_same_solution_as_a_freshly_built_one` checks that an
+//! updated solver and a fresh one agree to 1e-6.
+//!
+//! # Settings
+//!
+//! Each default of [`SolverSettings`] says why on its field. In short: iterative refinement off (it ran its
+//! 10 steps on every solve against Clarabel's 1e-13 target and nearly tripled the time, 6.2 ms against 2.2
+//! ms, without changing the objective beyond 1e-8), gap tolerances 1e-4 relative / 1e-5 absolute and
+//! feasibility 1e-6 (2-3 iterations fewer than 1e-8; the objective moves by < 3e-6 relative), equilibration
+//! on (without it the slack-heavy QPs take 17-19 iterations instead of 15), presolve off (nothing to remove,
+//! and it forbids updates), QDLDL, static regularisation 1e-8, iteration limit 30, no time limit (lockstep
+//! runs must not depend on the machine's load).
+//!
+//! # Outcomes
+//!
+//! [`QpStatus`] documents each outcome. `Solved` and `AlmostSolved` apply `u*_0`. Every other outcome
+//! (`MaxIterations`, `MaxTime`, `Infeasible`, `NumericalError`, `InvalidInput`, `SetupFailed`) applies the
+//! warm start's `u^_0` and returns the warm start as the plan, with `applied_fallback = true`: the warm start
+//! satisfies the same model and, when the checker found it feasible, the same `U(mu)`, so it is the safe
+//! thing to do (paper, section IV-B).
+//!
+//! # Converged SQP
+//!
+//! [`Optimizer::solve_to_convergence`] relinearises and recentres the bounds at each iterate, keeps the
+//! obstacle sides of the initial guess, solves each QP to tight tolerances, and accepts steps with a filter
+//! on (model defect, objective) and Levenberg-Marquardt damping. It converges to 1e-6 and beyond where the
+//! optimum is smooth (braking in lane, the dry 100 m curve: 5-160 QPs). Where the optimum brakes at the
+//! friction polygon's pure-braking vertex `Fx = -mu m g` while the vehicle moves sideways, the controller
+//! model's rear capacity `sqrt(max(0, (mu Fzr)^2 - Fxr^2))` is zero there and not differentiable, and below
+//! about 11 m/s its Euler-discretised rear-slip mode is unstable (multiplier -1.3 at 10 m/s, -27 at
+//! `v_min`); the SQP then ends within about 1e-1..1e-4 of a fixed point with a much lower cost than its
+//! initial guess and reports [`SqpStatus::Stalled`] or [`SqpStatus::MaxIterations`].
+
+pub mod bounds;
+pub mod config;
+pub mod essential;
+pub mod fixtures;
+mod optimizer;
+pub mod outcome;
+mod qp;
+
+pub use bounds::{PassingSide, PassingSides, StageBounds};
+pub use config::{BoundWidth, Objective, OptimizerConfig, QpRefresh, SolverSettings, TrackingWeights};
+pub use optimizer::{Optimizer, SqpResult, StepResult, StepTimings, max_scaled_difference};
+pub use outcome::{QpStatus, SqpStatus};

@@ -1,0 +1,219 @@
+//! The soft state bounds of DESIGN section 7 around a trajectory: `s`, `d` and `vx` windows that grow along
+//! the horizon, the road band and the obstacle-free side.
+
+use model::{MAX_OBSTACLES, Obstacle, Scene, Trajectory, VehicleParams, idx};
+
+use crate::config::OptimizerConfig;
+
+/// Which side of an obstacle a trajectory passes on (`d` positive to the left).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PassingSide {
+    /// The centre of mass passes at `d > d_obs`: the bound is `d_k >= d_obs + clearance`.
+    Left,
+    /// The centre of mass passes at `d <= d_obs`: the bound is `d_k <= d_obs - clearance`.
+    Right,
+}
+
+/// The side chosen for each obstacle of a scene, in the scene's order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PassingSides {
+    /// Number of obstacles in use.
+    pub count: usize,
+    pub sides: [PassingSide; MAX_OBSTACLES],
+}
+
+impl PassingSides {
+    /// The sides `trajectory` takes (first `horizon + 1` states). For each obstacle the side is read at the
+    /// step whose footprint centre is nearest the obstacle in `s`, and then applies at every step of the
+    /// obstacle's window. For a trajectory that is clear of the obstacle this equals deciding step by step
+    /// (`d^_k > d_obs`), and it never gives contradictory sides at neighbouring steps of a trajectory that
+    /// grazes the window while crossing `d_obs`.
+    pub fn of(trajectory: &Trajectory, horizon: usize, scene: &Scene, vehicle: &VehicleParams) -> Self {
+        let mut sides = [PassingSide::Right; MAX_OBSTACLES];
+        let obstacles = scene.obstacles();
+        for (side, obstacle) in sides.iter_mut().zip(obstacles) {
+            let mut nearest = (f64::INFINITY, 0.0);
+            for x in &trajectory.states[..=horizon] {
+                let gap = (footprint_centre_s(vehicle, x) - obstacle.s).abs();
+                if gap < nearest.0 {
+                    nearest = (gap, x[idx::D]);
+                }
+            }
+            *side = if nearest.1 > obstacle.d {
+                PassingSide::Left
+            } else {
+                PassingSide::Right
+            };
+        }
+        Self {
+            count: obstacles.len(),
+            sides,
+        }
+    }
+
+    pub fn as_slice(&self) -> &[PassingSide] {
+        &self.sides[..self.count]
+    }
+}
+
+/// Absolute soft bounds `[lower, upper]` at one step, before slack: `s` (m), `d` (m), `vx` (m/s).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageBounds {
+    pub s: [f64; 2],
+    pub d: [f64; 2],
+    pub vx: [f64; 2],
+}
+
+/// Arc length of the footprint centre of a state, m.
+#[inline]
+fn footprint_centre_s(vehicle: &VehicleParams, x: &[f64; 6]) -> f64 {
+    x[idx::S] + vehicle.footprint_center_offset() * x[idx::DPSI].cos()
+}
+
+/// Whether the footprint at state `x` overlaps the obstacle's `s`-range widened by `margin` (m). The
+/// footprint's `s`-extent is that of the rectangle rotated by `dpsi`; curvature's stretching of `s` at an
+/// offset `d` (a factor `1 - kappa d`, 2 % at 2 m on a 100 m radius) is neglected.
+#[inline]
+fn in_window(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin: f64) -> bool {
+    let (sin, cos) = x[idx::DPSI].sin_cos();
+    let half_extent = 0.5 * vehicle.length * cos.abs() + 0.5 * vehicle.width * sin.abs();
+    (footprint_centre_s(vehicle, x) - obstacle.s).abs() <= half_extent + obstacle.radius + margin
+}
+
+/// Bounds at every step `0..=horizon` around `centre`, written to `out[..=horizon]`:
+/// - `s_k` in `s_bar_k ± s_bound(k)`, `vx_k` in `[max(0, vx_bar_k - vx_bound(k)), vx_bar_k + vx_bound(k)]`;
+/// - `d_k` in `d_bar_k ± d_bound(k)`, cut to the centre-of-mass band `[d_min + w/2, d_max - w/2]` and, at
+///   the steps where the footprint of `centre` overlaps an obstacle's window, to the side in `sides`:
+///   `d_k >= d_obs + clearance` (left) or `d_k <= d_obs - clearance` (right), with
+///   `clearance = radius + w/2 + obstacle_clearance_margin`.
+///
+/// The intervals may be empty or exclude `centre` (a warm start that leaves the road or passes too close):
+/// the slacks then absorb the difference, so the QP stays feasible.
+pub fn stage_bounds(
+    config: &OptimizerConfig,
+    vehicle: &VehicleParams,
+    centre: &Trajectory,
+    scene: &Scene,
+    sides: &PassingSides,
+    out: &mut [StageBounds],
+) {
+    let half_width = 0.5 * vehicle.width;
+    let (road_lo, road_hi) = (scene.road.d_min + half_width, scene.road.d_max - half_width);
+    let obstacles = scene.obstacles();
+    for (k, (x, bound)) in centre
+        .states
+        .iter()
+        .zip(out.iter_mut())
+        .take(config.horizon + 1)
+        .enumerate()
+    {
+        let ws = config.s_bound.at(k);
+        let wd = config.d_bound.at(k);
+        let wv = config.vx_bound.at(k);
+        let mut d = [(x[idx::D] - wd).max(road_lo), (x[idx::D] + wd).min(road_hi)];
+        for (obstacle, side) in obstacles.iter().zip(sides.as_slice()) {
+            if !in_window(vehicle, x, obstacle, config.obstacle_window_margin) {
+                continue;
+            }
+            let clearance = obstacle.radius + half_width + config.obstacle_clearance_margin;
+            match side {
+                PassingSide::Left => d[0] = d[0].max(obstacle.d + clearance),
+                PassingSide::Right => d[1] = d[1].min(obstacle.d - clearance),
+            }
+        }
+        *bound = StageBounds {
+            s: [x[idx::S] - ws, x[idx::S] + ws],
+            d,
+            vx: [(x[idx::VX] - wv).max(0.0), x[idx::VX] + wv],
+        };
+    }
+}
+
+/// The smallest slacks `[sigma_s, sigma_d, sigma_vx]` with which `trajectory` satisfies `bounds` at steps
+/// `0..=horizon`: zero for a trajectory inside every bound.
+pub fn required_slack(bounds: &[StageBounds], trajectory: &Trajectory, horizon: usize) -> [f64; 3] {
+    let mut sigma = [0.0_f64; 3];
+    for (b, x) in bounds.iter().zip(&trajectory.states).take(horizon + 1) {
+        for (f, (interval, value)) in [(b.s, x[idx::S]), (b.d, x[idx::D]), (b.vx, x[idx::VX])]
+            .into_iter()
+            .enumerate()
+        {
+            sigma[f] = sigma[f].max(interval[0] - value).max(value - interval[1]);
+        }
+    }
+    sigma
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::{Road, RoadConfig};
+
+    fn straight_at(d: f64, vx: f64, horizon: usize) -> Trajectory {
+        let mut t = Trajectory::zeroed();
+        t.len = horizon as u32;
+        for k in 0..=horizon {
+            t.states[k] = [vx * 0.1 * k as f64, d, 0.0, 0.0, vx, 0.0];
+        }
+        t
+    }
+
+    #[test]
+    fn bounds_grow_along_the_horizon_and_respect_the_road() {
+        let config = OptimizerConfig {
+            horizon: 10,
+            ..OptimizerConfig::default()
+        };
+        let vehicle = VehicleParams::default();
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[], 0.8, 0.0);
+        let t = straight_at(2.0, 0.5, 10);
+        let sides = PassingSides::of(&t, 10, &scene, &vehicle);
+        let mut out = [StageBounds::default(); 11];
+        stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
+        assert_eq!(out[0].s, [-2.0, 2.0]);
+        assert!((out[10].s[1] - (0.5 + 4.0)).abs() < 1e-12);
+        // the road's left edge at 3.5 - 0.92 cuts d + 2
+        assert!((out[0].d[1] - 2.58).abs() < 1e-12);
+        assert!((out[10].d[0] - (2.0 - 2.4)).abs() < 1e-12);
+        // vx never below 0
+        assert_eq!(out[3].vx[0], 0.0);
+        assert_eq!(required_slack(&out, &t, 10), [0.0; 3]);
+    }
+
+    #[test]
+    fn an_obstacle_cuts_d_on_the_side_the_trajectory_takes_inside_its_window_only() {
+        let config = OptimizerConfig {
+            horizon: 20,
+            ..OptimizerConfig::default()
+        };
+        let vehicle = VehicleParams::default();
+        let obstacle = Obstacle {
+            s: 10.0,
+            d: 0.0,
+            radius: 1.0,
+        };
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let t = straight_at(-2.2, 10.0, 20);
+        let sides = PassingSides::of(&t, 20, &scene, &vehicle);
+        assert_eq!(sides.as_slice(), &[PassingSide::Right]);
+        let mut out = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
+        let clearance = 1.0 + 0.92;
+        for (k, b) in out.iter().enumerate() {
+            let centre = t.states[k][0] - 0.19;
+            let overlaps = (centre - 10.0).abs() <= 2.0 + 1.0;
+            if overlaps {
+                assert!((b.d[1] + clearance).abs() < 1e-12, "step {k}: {:?}", b.d);
+            } else {
+                let free = -2.2 + config.d_bound.at(k);
+                assert!((b.d[1] - free).abs() < 1e-12, "step {k}: {:?}", b.d);
+            }
+        }
+        assert!(out.iter().any(|b| (b.d[1] + clearance).abs() < 1e-12));
+        assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
+        // the same path 0.5 m closer to the obstacle needs 0.22 m of lateral slack
+        let close = straight_at(-1.7, 10.0, 20);
+        let sigma = required_slack(&out, &close, 20);
+        assert!((sigma[1] - 0.22).abs() < 1e-12, "{sigma:?}");
+    }
+}
