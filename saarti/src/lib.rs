@@ -3,6 +3,7 @@
 
 pub mod output;
 pub mod pipeline;
+pub mod process;
 pub mod record;
 pub mod render;
 pub mod run;
@@ -11,3 +12,14 @@ pub mod stages;
 pub mod strategy;
 pub mod summary;
 pub mod svg;
+
+/// Logs to stderr through tracing (`RUST_LOG` filters; default `info`).
+pub fn init_logging() {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
+}

@@ -116,13 +116,18 @@ pub struct InprocLoop {
     plan: PlanMsg,
 }
 
-fn zeroed_messages() -> (SceneMsg, WarmStartMsg, PlanMsg) {
+/// A scene message with no obstacles, to be overwritten.
+pub fn empty_scene() -> SceneMsg {
     let road = model::Road::new(&model::RoadConfig::default());
-    let scene = SceneMsg {
+    SceneMsg {
         header: MsgHeader::new(0),
         scene: model::Scene::new(road, &[], 1.0, 0.0),
-    };
-    let warm = WarmStartMsg {
+    }
+}
+
+/// A zeroed warm-start message, to be overwritten.
+pub fn empty_warm_start() -> WarmStartMsg {
+    WarmStartMsg {
         header: MsgHeader::new(0),
         candidate: Candidate::zeroed(),
         cost: 0.0,
@@ -131,8 +136,12 @@ fn zeroed_messages() -> (SceneMsg, WarmStartMsg, PlanMsg) {
         min_clearance: 0.0,
         counts: Default::default(),
         upstream_compute_ns: [0; 2],
-    };
-    let plan = PlanMsg {
+    }
+}
+
+/// A zeroed plan message, to be overwritten.
+pub fn empty_plan() -> PlanMsg {
+    PlanMsg {
         header: MsgHeader::new(0),
         input: [0.0; 2],
         mu: 0.0,
@@ -149,8 +158,7 @@ fn zeroed_messages() -> (SceneMsg, WarmStartMsg, PlanMsg) {
         warm_start_clearance: 0.0,
         counts: Default::default(),
         upstream_compute_ns: [0; 3],
-    };
-    (scene, warm, plan)
+    }
 }
 
 /// One tick's outcome in the in-process loop.
@@ -165,7 +173,6 @@ impl InprocLoop {
         let plant = PlantStage::new(scenario)?;
         let sampler = SamplerStage::new(scenario)?;
         let state = plant.initial_state();
-        let (scene, warm, plan) = zeroed_messages();
         Ok(Self {
             publisher: PublisherStage::new(scenario, strategy),
             checker: CheckerStage::new(scenario)?,
@@ -174,9 +181,9 @@ impl InprocLoop {
             sampler,
             plant,
             state,
-            scene,
-            warm,
-            plan,
+            scene: empty_scene(),
+            warm: empty_warm_start(),
+            plan: empty_plan(),
         })
     }
 

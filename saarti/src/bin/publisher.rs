@@ -1,0 +1,5 @@
+//! The `publisher` process of the pipeline: a thin wrapper around the stage code that `--mode inproc` runs.
+
+fn main() -> std::process::ExitCode {
+    saarti::process::stage_main("publisher", saarti::process::publisher_main)
+}
