@@ -106,76 +106,47 @@ impl SamplerConfig {
     }
 }
 
-/// The lateral tracking law: `Fyf = Fyf_ff - K(vx) e`, a discrete LQR on the Euler-linearised lateral error
-/// `e = [d, dpsi, psidot, vy] - reference`, gain-scheduled over `vx`.
-///
-/// The position and heading weights fade with speed as `min(1, vx / fade_speed)^2`: at a standstill the
-/// vehicle cannot move sideways or turn without sliding, so the law then only damps yaw rate and lateral
-/// velocity (and the lateral-position mode, which has no control authority at `vx = 0`, drops out of the
-/// Riccati equation instead of making it diverge).
+/// The lateral tracking law (see [`crate::tracking`]): an outer loop turns the lateral error into a desired
+/// yaw rate, and an inner two-step plan reaches it while holding the rear axle's slip at its quasi-static
+/// value, with the exact rear tyre force.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackingConfig {
-    /// LQR state weights on the errors of `[d, dpsi, psidot, vy]`, 1/m^2, 1/rad^2, s^2/rad^2, s^2/m^2.
-    /// Default `[1/0.3^2, 1/0.1^2, 1/0.3^2, 1/0.5^2]`.
-    pub state_weights: [f64; 4],
-    /// LQR weight on the front lateral force, 1/N^2. Default `1/3000^2`.
-    pub input_weight: f64,
-    /// Speed below which position and heading tracking fade out, m/s. Default 3.
+    /// Natural frequency w of the outer loop on the lateral offset, rad/s. Default 2.0.
+    pub path_frequency: f64,
+    /// Damping ratio of the outer loop. Default 0.9.
+    pub path_damping: f64,
+    /// Share of the yaw-rate error the inner plan removes over its two steps, in (0, 1]. Default 0.3.
+    pub yaw_rate_share: f64,
+    /// Below this speed the path terms fade out (linearly in the gain, so quadratically in the stiffness),
+    /// m/s. Default 3.
     pub fade_speed: f64,
-    /// Gains are computed on a grid `0, step, 2 step, ..` up to this speed and held beyond it, m/s. Default 40.
-    pub schedule_max_speed: f64,
-    /// Spacing of the gain grid, m/s; gains are interpolated linearly in between. Default 0.25.
-    pub schedule_step: f64,
     /// The law's front force command is limited to +- this, N. Default 20 000. Keep it above the actuator
     /// box (10 kN by default): then a candidate the limit acts on is infeasible anyway, and the limit only
-    /// keeps a candidate whose tracking failed (rear tyre sliding under high gains) finite instead of
-    /// diverging to infinity.
+    /// keeps a candidate whose tracking failed (typically a rear tyre sliding under braking near the
+    /// friction limit, which leaves the rear axle no lateral capacity) finite instead of diverging.
     pub max_front_force: f64,
 }
 
 impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
-            state_weights: [1.0 / 0.09, 1.0 / 0.01, 1.0 / 0.09, 1.0 / 0.25],
-            input_weight: 1.0 / 9.0e6,
+            path_frequency: 2.0,
+            path_damping: 0.9,
+            yaw_rate_share: 0.3,
             fade_speed: 3.0,
-            schedule_max_speed: 40.0,
-            schedule_step: 0.25,
             max_front_force: 20_000.0,
         }
     }
 }
 
 impl TrackingConfig {
-    /// Largest number of points of the gain grid.
-    pub const MAX_SCHEDULE_POINTS: usize = 10_000;
-
     pub fn validate(&self) -> Result<(), ConfigError> {
-        for (i, q) in self.state_weights.iter().enumerate() {
-            check::non_negative(&format!("state_weights[{i}]"), *q)?;
-        }
-        // Yaw rate and lateral velocity must be weighted: they carry the low-speed instability of the
-        // Euler-discretised rear tyre, and a zero weight would leave it unstabilised at a standstill.
-        for i in [2, 3] {
-            check::positive(&format!("state_weights[{i}]"), self.state_weights[i])?;
-        }
-        check::positive("input_weight", self.input_weight)?;
+        check::positive("path_frequency", self.path_frequency)?;
+        check::positive("path_damping", self.path_damping)?;
+        check::in_range("yaw_rate_share", self.yaw_rate_share, 1e-3, 1.0)?;
         check::positive("fade_speed", self.fade_speed)?;
-        check::positive("schedule_max_speed", self.schedule_max_speed)?;
-        check::positive("schedule_step", self.schedule_step)?;
         check::positive("max_front_force", self.max_front_force)?;
-        if self.schedule_max_speed / self.schedule_step > Self::MAX_SCHEDULE_POINTS as f64 {
-            return Err(ConfigError::new(
-                "schedule_step",
-                format!(
-                    "{} m/s up to {} m/s gives more than {} gain points",
-                    self.schedule_step,
-                    self.schedule_max_speed,
-                    Self::MAX_SCHEDULE_POINTS
-                ),
-            ));
-        }
         Ok(())
     }
 }

@@ -78,7 +78,7 @@ pub use config::{CheckerConfig, MAX_CANDIDATES, SamplerConfig, TrackingConfig, V
 pub use error::SamplerError;
 pub use frenet::{FrenetState, LateralQuintic};
 pub use sampler::Sampler;
-pub use tracking::GainSchedule;
+pub use tracking::{LateralReference, TrackingLaw};
 
 #[cfg(doc)]
 use model::{Candidate, Scene};

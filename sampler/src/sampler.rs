@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::config::SamplerConfig;
 use crate::error::SamplerError;
 use crate::frenet::{FrenetState, LateralQuintic};
-use crate::tracking::GainSchedule;
+use crate::tracking::{LateralReference, TrackingLaw};
 
 /// Candidates rolled out together on one thread (see `Sampler::fill_sampled`).
 const LANES: usize = 4;
@@ -22,8 +22,9 @@ pub struct Sampler {
     config: SamplerConfig,
     model: ControllerModel,
     horizon: usize,
-    schedule: GainSchedule,
-    feed_forward: FeedForward,
+    law: TrackingLaw,
+    /// m / Ts, kg/s: the force that changes vx by 1 m/s in one step.
+    mass_per_step: f64,
 
     // Per tick, set by `prepare`.
     prepared: bool,
@@ -33,39 +34,15 @@ pub struct Sampler {
     road: Road,
     lateral_targets: Vec<f64>,
     accelerations: Vec<f64>,
-    quintics: Vec<LateralQuintic>,
-    /// `(d, d', d'', d''')` of quintic `q` at step `k` is `references[q * horizon + k]`.
-    references: Vec<[f64; 4]>,
+    /// Per duration and step, the quintic's part fixed by the initial state (target 0) and its part per
+    /// metre of target: the reference of target d_T is `free + d_T unit`.
+    references: Vec<[LateralReference; 2]>,
     previous: Trajectory,
     has_previous: bool,
 }
 
-/// Constants of the steady-state feed-forward of the tracking law.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct FeedForward {
-    /// Mass m, kg.
-    mass: f64,
-    /// Step Ts, s.
-    ts: f64,
-    /// m / Ts, kg/s: the force that changes vx by 1 m/s in one step.
-    mass_per_step: f64,
-    /// Distance CoM to rear axle lr, m.
-    lr: f64,
-    /// `m lr / L`: steady-state front force per unit of lateral acceleration `vx r`, kg.
-    front_share_mass: f64,
-    /// `Iz / L`: front force per unit of yaw acceleration, kg m.
-    yaw_inertia_per_wheelbase: f64,
-    /// Largest magnitude of the law's front force command, N.
-    max_front_force: f64,
-    /// `m lf / (L C_ar)`: how steady-state sideslip `vy = r (lr - k vx^2)` falls with speed, s^2/m.
-    sideslip_gradient: f64,
-    /// Speed below which position and heading tracking fade out, m/s.
-    fade_speed: f64,
-}
-
 impl Sampler {
-    /// A sampler for the given vehicle and discretisation (`horizon` steps of `ts`). Validates all three and
-    /// solves the tracking law's Riccati equations.
+    /// A sampler for the given vehicle and discretisation (`horizon` steps of `ts`). Validates all three.
     pub fn new(
         config: &SamplerConfig,
         vehicle: VehicleParams,
@@ -77,27 +54,13 @@ impl Sampler {
             .validate()
             .map_err(|e| e.within("discretization"))?;
         let model = ControllerModel::new(vehicle, discretization.ts);
-        let schedule = GainSchedule::new(&model, &config.tracking)?;
         let horizon = discretization.horizon;
-        let pairs = config.lateral_targets * config.durations.len();
-        let feed_forward = FeedForward {
-            mass: vehicle.mass,
-            ts: discretization.ts,
-            mass_per_step: vehicle.mass / discretization.ts,
-            lr: vehicle.lr,
-            front_share_mass: vehicle.mass * vehicle.lr / vehicle.wheelbase(),
-            yaw_inertia_per_wheelbase: vehicle.yaw_inertia / vehicle.wheelbase(),
-            max_front_force: config.tracking.max_front_force,
-            sideslip_gradient: vehicle.mass * vehicle.lf
-                / (vehicle.wheelbase() * vehicle.cornering_stiffness_rear),
-            fade_speed: config.tracking.fade_speed,
-        };
         Ok(Self {
             config: config.clone(),
             model,
             horizon,
-            schedule,
-            feed_forward,
+            law: TrackingLaw::new(&model, &config.tracking),
+            mass_per_step: vehicle.mass / discretization.ts,
             prepared: false,
             x0: State::zeros(),
             frenet: FrenetState::default(),
@@ -105,8 +68,7 @@ impl Sampler {
             road: Road::new(&RoadConfig::default()),
             lateral_targets: vec![0.0; config.lateral_targets],
             accelerations: vec![0.0; config.accelerations],
-            quintics: vec![LateralQuintic::default(); pairs],
-            references: vec![[0.0; 4]; pairs * horizon],
+            references: vec![[LateralReference::default(); 2]; config.durations.len() * horizon],
             previous: Trajectory::zeroed(),
             has_previous: false,
         })
@@ -158,19 +120,13 @@ impl Sampler {
             strongest_braking,
             self.config.max_acceleration,
         );
-
-        let fr = self.frenet;
-        let n_dur = self.config.durations.len();
-        let ts = self.model.ts;
-        for (i_lat, &target) in self.lateral_targets.iter().enumerate() {
-            for (i_dur, &duration) in self.config.durations.iter().enumerate() {
-                let pair = i_lat * n_dur + i_dur;
-                let q = LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, target, duration);
-                self.quintics[pair] = q;
-                let refs = &mut self.references[pair * self.horizon..(pair + 1) * self.horizon];
-                for (k, r) in refs.iter_mut().enumerate() {
-                    *r = q.evaluate(k as f64 * ts);
-                }
+        let (fr, ts, n) = (self.frenet, self.model.ts, self.horizon);
+        for (i_dur, &duration) in self.config.durations.iter().enumerate() {
+            let free = LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, 0.0, duration);
+            let unit = LateralQuintic::new(0.0, 0.0, 0.0, 1.0, duration);
+            for (k, slot) in self.references[i_dur * n..(i_dur + 1) * n].iter_mut().enumerate() {
+                let t = k as f64 * ts;
+                *slot = [reference(&free, t, ts), reference(&unit, t, ts)];
             }
         }
 
@@ -259,11 +215,6 @@ impl Sampler {
         &self.config
     }
 
-    /// The tracking law's gain schedule.
-    pub fn gains(&self) -> &GainSchedule {
-        &self.schedule
-    }
-
     /// Frenet initial state of this tick.
     pub fn frenet_state(&self) -> &FrenetState {
         &self.frenet
@@ -279,12 +230,11 @@ impl Sampler {
         &self.accelerations
     }
 
-    /// Lateral quintic of (lateral target `i_lat`, duration `i_dur`) this tick.
-    pub fn quintic(&self, i_lat: usize, i_dur: usize) -> Option<&LateralQuintic> {
-        if i_lat >= self.lateral_targets.len() || i_dur >= self.config.durations.len() {
-            return None;
-        }
-        self.quintics.get(i_lat * self.config.durations.len() + i_dur)
+    /// The lateral quintic of sampled candidate `index` this tick.
+    pub fn quintic(&self, index: usize) -> Option<LateralQuintic> {
+        let (target, duration, _) = self.grid_point(index)?;
+        let fr = &self.frenet;
+        Some(LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, target, duration))
     }
 
     /// `(lateral target, duration, acceleration)` grid indices of sampled candidate `index`; the
@@ -330,33 +280,46 @@ impl Sampler {
     #[allow(clippy::needless_range_loop)]
     fn fill_sampled<const L: usize>(&self, first: usize, group: &mut [Candidate; L]) {
         let n = self.horizon;
-        let n_dur = self.config.durations.len();
-        let mut refs: [&[[f64; 4]]; L] = [&[]; L];
+        let ts = self.model.ts;
+        let mut references: [&[[LateralReference; 2]]; L] = [&[]; L];
+        let mut targets = [0.0; L];
         let mut accelerations = [0.0; L];
         for (lane, candidate) in group.iter_mut().enumerate() {
             let index = first + lane;
             let (i_lat, i_dur, i_acc) = self.split(index);
-            let pair = i_lat * n_dur + i_dur;
-            refs[lane] = &self.references[pair * n..(pair + 1) * n];
+            references[lane] = &self.references[i_dur * n..(i_dur + 1) * n];
+            targets[lane] = self.lateral_targets[i_lat];
             accelerations[lane] = self.accelerations[i_acc];
             candidate.index = index as u32;
             candidate.origin = CandidateOrigin::Sampled as u32;
-            candidate.lateral_target = self.lateral_targets[i_lat];
+            candidate.lateral_target = targets[lane];
             candidate.duration = self.config.durations[i_dur];
-            candidate.acceleration = self.accelerations[i_acc];
+            candidate.acceleration = accelerations[lane];
             candidate.trajectory.len = n as u32;
             candidate.trajectory.states[0] = self.x0.into();
         }
         let mut x = [self.x0; L];
-        let (vx0, ts) = (self.x0[idx::VX], self.model.ts);
+        let vx0 = self.x0[idx::VX];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
             for lane in 0..L {
                 let xl = &x[lane];
                 let kappa = self.road.curvature_at(xl[idx::S]);
-                // Piecewise-affine speed profile applied to vx: vx_ref(t) = max(vx0 + a t, 0).
+                // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
                 let speed_target = (vx0 + accelerations[lane] * t_next).max(0.0);
-                let mut u = self.tracking_input(xl, kappa, &refs[lane][k], speed_target);
+                let fx = self.mass_per_step * (speed_target - xl[idx::VX]);
+                let [free, unit] = references[lane][k];
+                let target = targets[lane];
+                let reference = LateralReference {
+                    d: free.d + target * unit.d,
+                    d_dot: free.d_dot + target * unit.d_dot,
+                    d_ddot_ahead: free.d_ddot_ahead + target * unit.d_ddot_ahead,
+                };
+                let capacity = self.model.rear_capacity(fx, self.mu);
+                let fyf = self
+                    .law
+                    .front_force(xl, speed_target, &reference, kappa, capacity);
+                let mut u = Input::new(fyf, fx);
                 let next = self.roll(xl, &mut u, kappa);
                 let traj = &mut group[lane].trajectory;
                 traj.inputs[k] = u.into();
@@ -368,8 +331,8 @@ impl Sampler {
 
     fn fill_previous(&self, index: usize, candidate: &mut Candidate) {
         let plan = &self.previous;
-        candidate.index = index as u32;
         let last = plan.len as usize - 1;
+        candidate.index = index as u32;
         candidate.origin = CandidateOrigin::PreviousPlan as u32;
         candidate.lateral_target = f64::NAN;
         candidate.duration = f64::NAN;
@@ -396,46 +359,21 @@ impl Sampler {
     fn roll(&self, x: &State, u: &mut Input, kappa: f64) -> State {
         let next = self.model.step(x, u, self.mu, kappa);
         if next[idx::VX] < 0.0 && x[idx::VX] >= 0.0 && u[idx::FX] < 0.0 {
-            let ff = &self.feed_forward;
-            u[idx::FX] = -(ff.mass * x[idx::VX] / ff.ts) * (1.0 - 1e-9);
+            u[idx::FX] = -(self.mass_per_step * x[idx::VX]) * (1.0 - 1e-9);
             return self.model.step(x, u, self.mu, kappa);
         }
         next
     }
+}
 
-    /// The tracking law (see the crate documentation): `Fx` tracks the speed profile deadbeat, `Fyf` is the
-    /// front force the reference path needs (steady cornering plus yaw acceleration) plus LQR feedback on
-    /// the lateral error, limited to `max_front_force`.
-    #[inline]
-    fn tracking_input(&self, x: &State, kappa: f64, reference: &[f64; 4], speed_target: f64) -> Input {
-        let ff = &self.feed_forward;
-        let [d_ref, d_ref_dot, d_ref_ddot, d_ref_jerk] = *reference;
-        let vx = x[idx::VX].max(0.0);
-        let v_eff = vx.max(ff.fade_speed);
-        // 1/vx at speed, fading to 0 at a standstill where the path cannot be followed anyway.
-        let inv_speed = vx / (v_eff * v_eff);
-        // sdot ~ vx / (1 - d kappa) ~ vx (1 + d kappa) for |d kappa| << 1 (at most 0.09 on a valid road).
-        let s_rate = vx * (1.0 + x[idx::D] * kappa);
-        // Small-angle kinematics of the reference path: course d'/vx, yaw rate kappa sdot + d''/vx, and the
-        // linear-tyre steady-state sideslip vy = r (lr - m lf vx^2 / (L C_ar)).
-        let yaw_rate_ref = kappa * s_rate + d_ref_ddot * inv_speed;
-        let yaw_accel_ref = d_ref_jerk * inv_speed;
-        let sideslip_per_yaw_rate = ff.lr - ff.sideslip_gradient * vx * vx;
-        let sideslip_ref = yaw_rate_ref * sideslip_per_yaw_rate;
-        let course_ref = d_ref_dot * inv_speed;
-        let heading_ref = course_ref - sideslip_ref * inv_speed;
-        // From Iz r' = lf Fyf - lr Fyr and m (vy' + vx r) = Fyf + Fyr with vy' = r' vy/r:
-        // Fyf = Iz r' / L + m lr / L (vy' + vx r).
-        let front_ff = ff.yaw_inertia_per_wheelbase * yaw_accel_ref
-            + ff.front_share_mass * (sideslip_per_yaw_rate * yaw_accel_ref + vx * yaw_rate_ref);
-        let k = self.schedule.at(vx);
-        let feedback = k[0] * (x[idx::D] - d_ref)
-            + k[1] * (x[idx::DPSI] - heading_ref)
-            + k[2] * (x[idx::PSIDOT] - yaw_rate_ref)
-            + k[3] * (x[idx::VY] - sideslip_ref);
-        let fyf = (front_ff - feedback).clamp(-ff.max_front_force, ff.max_front_force);
-        let fx = ff.mass_per_step * (speed_target - x[idx::VX]);
-        Input::new(fyf, fx)
+/// `d, d'` of a quintic at time `t` and `d''` one step `ts` later (s), see [`LateralReference`].
+fn reference(quintic: &LateralQuintic, t: f64, ts: f64) -> LateralReference {
+    let [d, d_dot, _, _] = quintic.evaluate(t);
+    let [_, _, d_ddot_ahead, _] = quintic.evaluate(t + ts);
+    LateralReference {
+        d,
+        d_dot,
+        d_ddot_ahead,
     }
 }
 

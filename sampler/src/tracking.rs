@@ -1,94 +1,186 @@
-//! The lateral tracking law: a discrete LQR on the Euler-linearised lateral dynamics of the controller
-//! model, gain-scheduled over the longitudinal speed.
+//! The lateral tracking law that turns a candidate's lateral reference into front forces.
 //!
-//! Why discrete and why scheduled: forward Euler at `Ts = 0.1 s` turns the rear tyre's stable continuous
-//! lateral mode into an unstable discrete one at low speed (the factor `1 - Ts C_ar / (m vx)` drops below -1
-//! under about 6 m/s with the default vehicle). A law designed in continuous time, or a pure feed-forward,
-//! then makes braking candidates chatter at the rear tyre's saturation. The Riccati equation is solved on
-//! the discrete model `A = I + Ts df/dx`, `B = Ts df/dFyf` itself (taken from
-//! [`ControllerModel::linearize`] at straight running), so the closed loop is stable for the model the
-//! candidates are rolled out with, at every speed of the grid.
+//! ## The difficulty: the Euler-discretised rear axle
+//!
+//! Write `z = vy - lr psidot` for the lateral velocity of the rear axle. One forward-Euler step of the
+//! controller model gives
+//! `z+ = z + Ts (c2 Fyr(z) + c1 Fyf - vx psidot)`, `psidot+ = psidot + Ts (lf Fyf - lr Fyr(z)) / Iz`,
+//! with `c2 = 1/m + lr^2/Iz`, `c1 = 1/m - lf lr/Iz` and `Fyr(z) ~ -C_ar z / max(vx, v_min)`. In continuous
+//! time `z` is a fast, stable mode (time constant `vx / (c2 C_ar)`, 3-50 ms); at `Ts = 0.1 s` its Euler
+//! factor `1 - Ts c2 C_ar / vx` drops below -1 under about 14 m/s with the default vehicle (-27 at a
+//! standstill). And the front force hardly reaches it: `m lf lr / Iz = 0.985`, so `c1` is 1.5 % of `1/m`.
+//! Any fixed linear gain that keeps this mode bounded at low speed is large (1e6 N per m/s below 3 m/s)
+//! and only works for the tyre slope it was designed for: a speed-scheduled LQR, and a finite-horizon LQ
+//! tracking law with preview along the speed profile, were both tried; with a rear tyre slope 10 % below
+//! its cornering stiffness (a quarter of its capacity in use, common under braking on a wet road) their
+//! closed loops are unstable below 7 m/s, and most candidates braking through that range chattered between
+//! the command limits.
+//!
+//! ## The law
+//!
+//! It uses what a fixed gain cannot: the exact rear force. `Fyr` depends on the state and `Fx` but not on
+//! `Fyf`, so one step is affine in `Fyf`, and the next one nearly so (through `Fyr(z+)`, linearised with the
+//! tyre's actual slope at the predicted slip). Each step plans two front forces `(F_k, F_k+1)` so that two
+//! steps ahead
+//! - the rear-axle slip is at its quasi-static value `z* = -vx vc psidot_des / (c2 C_ar)` for the desired
+//!   yaw rate (this is what keeps the unstable mode bounded), and
+//! - the yaw rate has closed a share `yaw_rate_share` of its error to `psidot_des`,
+//!
+//! and applies `F_k` (receding horizon). The desired yaw rate comes from an outer loop on the path:
+//! `a_des = d''_ref(t_k+1) + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)` and
+//! `psidot_des = kappa vx (1 + kappa d) + a_des / vx`, with `w = path_frequency`. Below `fade_speed` the
+//! path terms fade out (`w` and `1/vx` scale with `vx / fade_speed`): at a standstill the vehicle cannot
+//! follow a path, and the law then only brings yaw rate and rear-axle slip to rest.
+//!
+//! The law only shapes the inputs: the states are always the model's own roll-out of them, so its
+//! approximations (small angles in `d'`, the rear tyre evaluated on `tan(alpha) = z / vc` directly, the
+//! next step's `Fx` taken equal to this one's) cost tracking accuracy, never consistency.
 
-use model::{ConfigError, ControllerModel, Input, State, idx};
-use nalgebra::{Matrix4, RowVector4, Vector4};
+use model::{ControllerModel, Input, State, idx};
+use nalgebra::{Matrix4, Vector4};
 
 use crate::config::TrackingConfig;
 
 /// Indices of the lateral states `[d, dpsi, psidot, vy]` in the vehicle state.
 const LATERAL: [usize; 4] = [idx::D, idx::DPSI, idx::PSIDOT, idx::VY];
 
-/// LQR gains `K(vx)` on a uniform speed grid; `Fyf = Fyf_ff - K(vx) e`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GainSchedule {
-    /// Spacing of the grid, m/s.
-    step: f64,
-    /// Gains at `vx = i step`, N/m, N/rad, N s/rad, N s/m.
-    gains: Vec<[f64; 4]>,
+/// The lateral reference of step k: offset and rate at `t_k` (m, m/s) and the acceleration at `t_k+1`
+/// (m/s^2). The acceleration is taken one step ahead because the front force planned at step k changes
+/// the yaw rate from step k + 1 on; without the lead the car trails the reference by about a step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LateralReference {
+    pub d: f64,
+    pub d_dot: f64,
+    pub d_ddot_ahead: f64,
 }
 
-/// Riccati iterations per grid point. At low speed the rear-axle slip mode is nearly uncontrollable by the
-/// front force (see [`GainSchedule`]), so `P` is large and the iteration stalls at a rounding floor of about
-/// 1e-7 relative instead of reaching machine precision; the design is accepted at [`ACCEPTED_CHANGE`] and
-/// then checked for closed-loop stability.
-const RICCATI_ITERATIONS: usize = 5_000;
-/// Relative change of `P` per iteration below which the iteration has settled.
-const SETTLED_CHANGE: f64 = 1e-13;
-/// Relative change of `P` accepted when the iteration stalls at its rounding floor.
-const ACCEPTED_CHANGE: f64 = 1e-5;
+/// The tracking law with the vehicle's constants folded in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingLaw {
+    ts: f64,
+    lr: f64,
+    iz: f64,
+    /// Rear cornering stiffness C_ar, N/rad.
+    c_rear: f64,
+    v_min: f64,
+    /// `1/m + lr^2/Iz`, 1/kg.
+    c2: f64,
+    /// `Ts lf / Iz`: yaw-rate change per N of front force over one step, 1/(N s).
+    beta: f64,
+    /// `Ts (1/m - lf lr/Iz)`: rear-slip change per N of front force over one step, s/kg.
+    gamma: f64,
+    /// `Ts lr / Iz`.
+    ts_lr_per_iz: f64,
+    /// Lower bound of the two-step system's determinant (its value at 0.01 m/s with a sliding rear tyre).
+    min_determinant: f64,
+    config: TrackingConfig,
+}
 
-impl GainSchedule {
-    /// Solve the discrete Riccati equation at every grid speed.
-    pub fn new(model: &ControllerModel, config: &TrackingConfig) -> Result<Self, ConfigError> {
-        config.validate()?;
-        let points = (config.schedule_max_speed / config.schedule_step).ceil() as usize + 1;
-        let mut gains = Vec::with_capacity(points);
-        for i in 0..points {
-            let vx = i as f64 * config.schedule_step;
-            let k = lqr_gain(model, config, vx).ok_or_else(|| {
-                ConfigError::new(
-                    "tracking.state_weights",
-                    format!("the lateral Riccati equation did not converge at vx = {vx} m/s"),
-                )
-            })?;
-            gains.push(k);
+impl TrackingLaw {
+    pub fn new(model: &ControllerModel, config: &TrackingConfig) -> Self {
+        let p = &model.vehicle;
+        let ts = model.ts;
+        let beta = ts * p.lf / p.yaw_inertia;
+        Self {
+            ts,
+            lr: p.lr,
+            iz: p.yaw_inertia,
+            c_rear: p.cornering_stiffness_rear,
+            v_min: p.v_min,
+            c2: 1.0 / p.mass + p.lr * p.lr / p.yaw_inertia,
+            beta,
+            gamma: ts * (1.0 / p.mass - p.lf * p.lr / p.yaw_inertia),
+            ts_lr_per_iz: ts * p.lr / p.yaw_inertia,
+            min_determinant: ts * 0.01 * beta * beta,
+            config: *config,
         }
-        Ok(Self {
-            step: config.schedule_step,
-            gains,
-        })
     }
 
-    /// Gains at speed `vx` (m/s), interpolated linearly, held at the ends of the grid.
+    /// Front lateral force `Fyf` (N) for state `x`, this step's longitudinal force `fx` (N), the speed the
+    /// speed profile sets for the next step `vx_next` (m/s), the lateral reference of this step, the road
+    /// curvature `kappa` (1/m) and the rear axle's lateral capacity under `fx` (`rear_capacity`, N). Limited
+    /// to `max_front_force`.
     #[inline]
-    pub fn at(&self, vx: f64) -> [f64; 4] {
-        let last = self.gains.len() - 1;
-        // `f64::max` maps NaN to 0, so a NaN speed gets the standstill gains, never an out-of-range index.
-        let pos = (vx / self.step).max(0.0);
-        if pos >= last as f64 {
-            return self.gains[last];
-        }
-        let i = pos as usize;
-        let w = pos - i as f64;
-        let (a, b) = (&self.gains[i], &self.gains[i + 1]);
-        [
-            a[0] + w * (b[0] - a[0]),
-            a[1] + w * (b[1] - a[1]),
-            a[2] + w * (b[2] - a[2]),
-            a[3] + w * (b[3] - a[3]),
-        ]
+    pub fn front_force(
+        &self,
+        x: &State,
+        vx_next: f64,
+        reference: &LateralReference,
+        kappa: f64,
+        rear_capacity: f64,
+    ) -> f64 {
+        let ts = self.ts;
+        let cfg = &self.config;
+        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
+        let speed = vx.max(0.0);
+
+        // Free response of this step (Fyf = 0), with the rear force the model will use.
+        let z0 = vy - self.lr * r;
+        let (y0, _) = self.rear_force(z0 / vx.max(self.v_min), rear_capacity);
+        let r1 = r - self.ts_lr_per_iz * y0;
+        let z1 = z0 + ts * (self.c2 * y0 - vx * r);
+        // The next step's rear force and slope at the predicted slip (same Fx assumed).
+        let vc1 = vx_next.max(self.v_min);
+        let (y1, dy_dq) = self.rear_force(z1 / vc1, rear_capacity);
+        let slope = dy_dq / vc1;
+
+        // Outer loop: the yaw rate that makes the lateral offset follow the reference.
+        let fade = (speed / cfg.fade_speed).min(1.0);
+        let w = cfg.path_frequency * fade;
+        let (s, c) = small_angle_sin_cos(dpsi);
+        let d_dot = speed * s + vy * c;
+        let lateral_accel = reference.d_ddot_ahead
+            + 2.0 * cfg.path_damping * w * (reference.d_dot - d_dot)
+            + w * w * (reference.d - d);
+        let v_eff = speed.max(cfg.fade_speed);
+        let yaw_rate_des = kappa * speed * (1.0 + kappa * d) + lateral_accel * speed / (v_eff * v_eff);
+        let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des / (self.c2 * self.c_rear);
+        let yaw_rate_target = r + cfg.yaw_rate_share * (yaw_rate_des - r);
+
+        // Two-step plan (F, G): yaw rate and rear slip two steps ahead, linear in (F, G).
+        let a11 = self.beta - self.ts_lr_per_iz * slope * self.gamma;
+        let a12 = self.beta;
+        let a21 = self.gamma * (1.0 + ts * self.c2 * slope) - ts * vx_next * self.beta;
+        let a22 = self.gamma;
+        let rhs_r = yaw_rate_target - r1 + self.ts_lr_per_iz * y1;
+        let rhs_z = slip_des - (z1 + ts * (self.c2 * y1 - vx_next * r1));
+        let det = (a11 * a22 - a12 * a21).max(self.min_determinant);
+        let force = (rhs_r * a22 - a12 * rhs_z) / det;
+        force.clamp(-cfg.max_front_force, cfg.max_front_force)
     }
 
-    /// Speeds of the grid points, m/s, with their gains.
-    pub fn points(&self) -> impl Iterator<Item = (f64, [f64; 4])> + '_ {
-        self.gains
-            .iter()
-            .enumerate()
-            .map(|(i, k)| (i as f64 * self.step, *k))
+    /// The Fiala rear force (N) and its slope with respect to `q = tan(alpha_r)` (N), evaluated on `q`
+    /// directly: `-sign(q) Fmax (1 - (1 - |q|/q_sl)^3)` below `q_sl = 3 Fmax / C`, `-sign(q) Fmax` above.
+    #[inline]
+    fn rear_force(&self, q: f64, capacity: f64) -> (f64, f64) {
+        if capacity <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let q_sl = 3.0 * capacity / self.c_rear;
+        let magnitude = q.abs();
+        if magnitude < q_sl {
+            let rest = 1.0 - magnitude / q_sl;
+            let force = -q.signum() * capacity * (1.0 - rest * rest * rest);
+            (force, -self.c_rear * rest * rest)
+        } else {
+            (-q.signum() * capacity, 0.0)
+        }
     }
+
+    pub fn config(&self) -> &TrackingConfig {
+        &self.config
+    }
+}
+
+/// `(sin, cos)` to third and second order: the law's kinematics are small-angle anyway.
+#[inline]
+fn small_angle_sin_cos(a: f64) -> (f64, f64) {
+    let a2 = a * a;
+    (a * (1.0 - a2 / 6.0), 1.0 - 0.5 * a2)
 }
 
 /// The Euler-discretised lateral model `(A, B)` at straight running at speed `vx` (m/s), states
-/// `[d, dpsi, psidot, vy]`, input `Fyf`.
+/// `[d, dpsi, psidot, vy]`, input `Fyf`, from [`ControllerModel::linearize`].
 pub fn lateral_model(model: &ControllerModel, vx: f64) -> (Matrix4<f64>, Vector4<f64>) {
     let x = State::new(0.0, 0.0, 0.0, 0.0, vx, 0.0);
     // Friction does not enter the linearisation at zero slip (the Fiala slope there is the cornering
@@ -99,116 +191,84 @@ pub fn lateral_model(model: &ControllerModel, vx: f64) -> (Matrix4<f64>, Vector4
     (a, b)
 }
 
-/// State weights at speed `vx`: position and heading fade out below the fade speed.
-pub fn state_weights(config: &TrackingConfig, vx: f64) -> [f64; 4] {
-    let fade = (vx / config.fade_speed).clamp(0.0, 1.0);
-    let f2 = fade * fade;
-    let q = config.state_weights;
-    [q[0] * f2, q[1] * f2, q[2], q[3]]
-}
-
-/// The infinite-horizon discrete LQR gain at speed `vx`, or `None` when the Riccati iteration does not
-/// settle or its gain does not stabilise the discrete model (an unstabilisable design).
-fn lqr_gain(model: &ControllerModel, config: &TrackingConfig, vx: f64) -> Option<[f64; 4]> {
-    let (a, b) = lateral_model(model, vx);
-    let q = Matrix4::from_diagonal(&Vector4::from(state_weights(config, vx)));
-    let r = config.input_weight;
-    let gain = |p: &Matrix4<f64>| -> RowVector4<f64> {
-        let pb = p * b;
-        // K = (r + B'PB)^-1 B'PA
-        (pb.transpose() * a) / (r + b.dot(&pb))
-    };
-    let mut p = q;
-    let mut change = f64::INFINITY;
-    for _ in 0..RICCATI_ITERATIONS {
-        let k = gain(&p);
-        // Joseph form: P = Q + K'rK + (A - BK)' P (A - BK), symmetric and positive by construction.
-        let closed = a - b * k;
-        let next = q + k.transpose() * r * k + closed.transpose() * p * closed;
-        let next = 0.5 * (next + next.transpose());
-        change = (next - p).abs().max() / next.abs().max().max(f64::MIN_POSITIVE);
-        p = next;
-        if !change.is_finite() {
-            return None;
-        }
-        if change <= SETTLED_CHANGE {
-            break;
-        }
-    }
-    if change > ACCEPTED_CHANGE {
-        return None;
-    }
-    let k = gain(&p);
-    // At a standstill position and heading carry no weight and the law has no authority over them: they
-    // keep their eigenvalue 1. Everywhere else the closed loop must be strictly stable.
-    let bound = if vx > 0.0 { 1.0 - 1e-9 } else { 1.0 + 1e-9 };
-    if spectral_radius(&(a - b * k)) > bound {
-        return None;
-    }
-    Some([k[0], k[1], k[2], k[3]])
-}
-
-/// Largest eigenvalue magnitude of a 4x4 matrix.
-pub fn spectral_radius(m: &Matrix4<f64>) -> f64 {
-    m.complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::VehicleParams;
+    use model::{VehicleParams, tyre};
 
     fn model() -> ControllerModel {
         ControllerModel::new(VehicleParams::default(), 0.1)
     }
 
+    fn spectral_radius(m: &Matrix4<f64>) -> f64 {
+        m.complex_eigenvalues()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max)
+    }
+
+    /// The premise of the law: the discrete lateral model is unstable at low speed and stable at speed.
     #[test]
-    fn the_open_loop_euler_model_is_unstable_at_low_speed() {
-        let (a, _) = lateral_model(&model(), 3.0);
-        assert!(spectral_radius(&a) > 1.5, "{}", spectral_radius(&a));
+    fn the_euler_lateral_model_is_unstable_at_low_speed() {
+        let m = model();
+        let slip_block = |vx: f64| {
+            let (a, _) = lateral_model(&m, vx);
+            Matrix4::from_fn(|i, j| if i >= 2 && j >= 2 { a[(i, j)] } else { 0.0 })
+        };
+        assert!(spectral_radius(&slip_block(0.0)) > 20.0);
+        assert!(spectral_radius(&slip_block(5.0)) > 3.0);
+        let threshold = (1..400)
+            .map(|i| 0.1 * f64::from(i))
+            .find(|&v| spectral_radius(&slip_block(v)) < 1.0)
+            .expect("stable at some speed");
+        assert!((6.0..=14.0).contains(&threshold), "stable from {threshold} m/s");
+        assert!(spectral_radius(&slip_block(20.0)) < 1.0);
     }
 
     #[test]
-    fn the_closed_loop_is_stable_at_every_grid_speed() {
+    fn the_rear_force_on_tan_alpha_is_the_models_fiala() {
         let m = model();
-        let config = TrackingConfig::default();
-        let schedule = GainSchedule::new(&m, &config).expect("the default design converges");
-        for (vx, k) in schedule.points() {
-            let (a, b) = lateral_model(&m, vx);
-            let closed = a - b * RowVector4::from(k);
-            let rho = spectral_radius(&closed);
-            if vx == 0.0 {
-                // At a standstill position and heading have no weight and no authority: they are the
-                // marginal modes (eigenvalue 1) the law leaves alone, and the law must not act on them.
-                assert_eq!((k[0], k[1]), (0.0, 0.0));
-                assert!(rho <= 1.0 + 1e-9, "vx {vx}: {rho}");
-                let damped = Matrix4::from_fn(|i, j| if i >= 2 && j >= 2 { closed[(i, j)] } else { 0.0 });
+        let law = TrackingLaw::new(&m, &TrackingConfig::default());
+        let c = VehicleParams::default().cornering_stiffness_rear;
+        for capacity in [0.0, 500.0, 3400.0, 6200.0] {
+            for i in -100..=100 {
+                let alpha = 0.002 * f64::from(i);
+                let (force, slope) = law.rear_force(alpha.tan(), capacity);
+                let (want, dalpha, _) = tyre::fiala_with_derivatives(alpha, c, capacity);
                 assert!(
-                    spectral_radius(&damped) < 0.99,
-                    "yaw and sideslip are damped at a standstill"
+                    (force - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                    "{alpha}: {force} vs {want}"
                 );
-            } else {
-                assert!(rho < 1.0 - 1e-6, "vx {vx}: spectral radius {rho}");
+                // dF/dq = dF/dalpha * cos^2(alpha)
+                let want_slope = dalpha * alpha.cos().powi(2);
+                assert!((slope - want_slope).abs() <= 1e-6 * (1.0 + want_slope.abs()));
             }
         }
     }
 
+    /// At a standstill with a residual yaw rate (the car pivoting about its rear axle, as it does when it
+    /// stops in a turn) and a small rear-axle slip, the law brings both to rest with small forces, rather
+    /// than leaving the car turning on the spot or letting the unstable slip mode grow. (A slip much larger
+    /// than this cannot be held at a standstill by any admissible force: the Euler factor there is -27 and a
+    /// front force moves the slip by only 1e-6 m/s per N over a step.)
     #[test]
-    fn interpolation_hits_the_grid_and_holds_at_the_ends() {
+    fn a_stopped_car_stops_turning() {
         let m = model();
-        let config = TrackingConfig::default();
-        let schedule = GainSchedule::new(&m, &config).unwrap();
-        let pts: Vec<_> = schedule.points().collect();
-        assert_eq!(schedule.at(pts[8].0), pts[8].1);
-        let mid = schedule.at(0.5 * (pts[8].0 + pts[9].0));
-        for ((m, a), b) in mid.iter().zip(pts[8].1).zip(pts[9].1) {
-            assert!((m - 0.5 * (a + b)).abs() <= 1e-9 * (1.0 + m.abs()));
+        let law = TrackingLaw::new(&m, &TrackingConfig::default());
+        let mu = 0.55;
+        let mut x = State::new(20.0, 0.5, 0.05, 0.03, 0.0, 0.03 * 1.42 + 1e-5);
+        let hold = LateralReference {
+            d: 0.5,
+            ..LateralReference::default()
+        };
+        let mut largest = 0.0f64;
+        for _ in 0..50 {
+            let capacity = m.rear_capacity(0.0, mu);
+            let fyf = law.front_force(&x, 0.0, &hold, 0.0, capacity);
+            largest = largest.max(fyf.abs());
+            x = m.step(&x, &Input::new(fyf, 0.0), mu, 0.0);
         }
-        assert_eq!(schedule.at(1e6), pts.last().unwrap().1);
-        assert_eq!(schedule.at(-3.0), pts[0].1);
-        assert_eq!(schedule.at(f64::NAN), pts[0].1);
+        assert!(x[idx::PSIDOT].abs() < 1e-4 && x[idx::VY].abs() < 1e-4, "{x:?}");
+        assert!(largest < 1_000.0, "largest front force {largest} N");
     }
 }

@@ -40,7 +40,11 @@ pub fn scene(curvature: f64, mu: f64, obstacles: &[Obstacle], s_ref: f64) -> Sce
 /// `ddot = dpsidot = psiddot = vydot = 0` over `(dpsi, psidot, vy, Fyf)`.
 pub fn steady_cornering(vx: f64, kappa: f64, d: f64, mu: f64) -> (State, Input) {
     let model = ControllerModel::new(vehicle(), 0.1);
-    let mut z = [0.0, kappa * vx, 0.0, 0.0];
+    let p = vehicle();
+    // Start from the linear-tyre steady state, which is close enough for Newton's method to converge.
+    let r = kappa * vx / (1.0 - d * kappa);
+    let vy = r * (p.lr - p.mass * p.lf * vx * vx / (p.wheelbase() * p.cornering_stiffness_rear));
+    let mut z = [-(vy / vx).atan(), r, vy, p.mass * p.lr / p.wheelbase() * vx * r];
     let residual = |z: &[f64; 4]| {
         let x = State::new(0.0, d, z[0], z[1], vx, z[2]);
         let f = model.derivative(&x, &Input::new(z[3], 0.0), mu, kappa);
@@ -49,7 +53,7 @@ pub fn steady_cornering(vx: f64, kappa: f64, d: f64, mu: f64) -> (State, Input) 
     for _ in 0..50 {
         let r0 = residual(&z);
         if r0.iter().all(|v| v.abs() < 1e-12) {
-            break;
+            return (State::new(0.0, d, z[0], z[1], vx, z[2]), Input::new(z[3], 0.0));
         }
         let mut jac = nalgebra::Matrix4::zeros();
         for j in 0..4 {
@@ -69,7 +73,7 @@ pub fn steady_cornering(vx: f64, kappa: f64, d: f64, mu: f64) -> (State, Input) 
             z[i] -= step[i];
         }
     }
-    (State::new(0.0, d, z[0], z[1], vx, z[2]), Input::new(z[3], 0.0))
+    panic!("no steady cornering at {vx} m/s on curvature {kappa} 1/m with friction {mu}");
 }
 
 /// All candidates of one tick, generated serially.
