@@ -83,11 +83,12 @@ pub struct SqpResult {
     pub rolled_out_cost: f64,
     /// `J` of the initial guess.
     pub initial_cost: f64,
-    /// Slacks of the last QP.
+    /// The least slacks `[sigma_s, sigma_d, sigma_vx]` with which `trajectory` meets the last QP's bounds (at
+    /// convergence, the QP's own slacks).
     pub slack: [f64; 3],
     /// Scaled size of the last full QP step (see [`max_scaled_difference`]): the convergence measure.
     pub last_step: f64,
-    /// Step length `alpha` the line search took last (1 for a full step).
+    /// Step length `alpha` of the last accepted step (1 for a full step).
     pub last_step_length: f64,
     /// Largest `|x_{k+1} - step(x_k, u_k)|` over states and steps of `trajectory`, SI units.
     pub max_defect: f64,
