@@ -84,6 +84,9 @@ struct RunArgs {
     /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
     #[arg(long)]
     spin: bool,
+    /// Wait for this many extra readers of optimizer/plan (e.g. the Python example) before starting (ipc mode).
+    #[arg(long, default_value_t = 0)]
+    observers: usize,
     /// Write the per-tick records, timings, the summary and a picture of the run into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -167,6 +170,7 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         },
         namespace,
         spin: args.spin,
+        observers: args.observers,
     };
     Ok((scenario, options))
 }

@@ -139,6 +139,8 @@ pub fn run_ipc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, 
             .arg(namespace.as_str())
             .arg("--clock")
             .arg(options.clock.name())
+            .arg("--observers")
+            .arg(options.observers.to_string())
             .arg("--report")
             .arg(report_path(&dir.0, name))
             .stdin(Stdio::piped())
@@ -228,7 +230,7 @@ pub fn run_ipc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, 
         .iter()
         .map(|name| read_report(&report_path(&dir.0, name), name))
         .collect::<Result<_, _>>()?;
-    verify_namespace_empty(namespace)?;
+    report_leftovers(namespace)?;
     outcome_from_reports(scenario, options, &reports)
 }
 
@@ -261,20 +263,25 @@ fn check_children(children: &mut Children, running: bool) -> Result<(), RunError
     Ok(())
 }
 
-/// After the run, nothing of the namespace may remain.
-fn verify_namespace_empty(namespace: &Namespace) -> Result<(), RunError> {
-    let deadline = Instant::now() + Duration::from_secs(2);
+/// After the run nothing of the namespace should remain: every stage released its ports. What remains is
+/// held by processes other than the pipeline's (observers such as the Python example), which the runner
+/// does not own, so it is reported, not removed.
+fn report_leftovers(namespace: &Namespace) -> Result<(), RunError> {
+    let deadline = Instant::now() + Duration::from_secs(1);
     loop {
         let left = list_services(namespace).map_err(|e| pipeline_err(e.to_string()))?;
         if left.is_empty() {
             return Ok(());
         }
         if Instant::now() > deadline {
-            let names: Vec<String> = left.iter().map(|s| s.name.clone()).collect();
-            return Err(pipeline_err(format!(
-                "iceoryx2 services of `{namespace}` remain after the run: {}",
-                names.join(", ")
-            )));
+            let mut names: Vec<String> = left.iter().map(|s| s.name.clone()).collect();
+            names.dedup();
+            tracing::warn!(
+                namespace = %namespace,
+                services = %names.join(", "),
+                "services of the namespace are still held by other processes after the run"
+            );
+            return Ok(());
         }
         std::thread::sleep(Duration::from_millis(20));
     }

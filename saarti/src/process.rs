@@ -53,6 +53,9 @@ pub struct ProcessArgs {
     pub clock: String,
     #[arg(long)]
     pub spin: bool,
+    /// Extra readers of `optimizer/plan` (observers such as the Python example) to wait for before starting.
+    #[arg(long, default_value_t = 0)]
+    pub observers: usize,
     /// Where to write the stage's report (JSON) at the end.
     #[arg(long)]
     pub report: PathBuf,
@@ -65,6 +68,7 @@ pub struct ProcessSettings {
     pub namespace: Namespace,
     pub clock: Clock,
     pub wait_mode: WaitMode,
+    pub observers: usize,
     pub report: PathBuf,
 }
 
@@ -100,6 +104,7 @@ impl ProcessArgs {
             } else {
                 WaitMode::Event
             },
+            observers: self.observers,
             report: self.report.clone(),
         })
     }
@@ -605,9 +610,10 @@ pub fn optimizer_main(settings: ProcessSettings) -> Result<(), ProcessError> {
     let plans = stage.outbox::<PlanMsg>()?;
     let waiter = stage.waiter()?;
     let attached = waiter.attach(&[&states, &scenes, &warm_starts])?;
-    // optimizer/plan is read by the plant and the sampler
+    // optimizer/plan is read by the plant, the sampler and any observers the runner was told about
+    let readers = 2 + settings.observers;
     wait_for_connections("optimizer", || {
-        Ok(need_readers(&plans, 2)?
+        Ok(need_readers(&plans, readers)?
             .or_else(|| need_writer(&states))
             .or_else(|| need_writer(&scenes))
             .or_else(|| need_writer(&warm_starts)))

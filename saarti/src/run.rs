@@ -58,6 +58,8 @@ pub struct RunOptions {
     pub clock: Clock,
     pub namespace: Namespace,
     pub spin: bool,
+    /// Extra readers of `optimizer/plan` to wait for before the run starts (ipc mode).
+    pub observers: usize,
 }
 
 impl RunOptions {
@@ -68,6 +70,7 @@ impl RunOptions {
             clock: Clock::Lockstep,
             namespace: Namespace::default(),
             spin: false,
+            observers: 0,
         }
     }
 }

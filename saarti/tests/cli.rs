@@ -4,7 +4,10 @@
 use std::process::Command;
 
 fn saarti(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_saarti")).args(args).output().expect("saarti runs")
+    Command::new(env!("CARGO_BIN_EXE_saarti"))
+        .args(args)
+        .output()
+        .expect("saarti runs")
 }
 
 fn stderr(out: &std::process::Output) -> String {
@@ -15,7 +18,11 @@ fn stderr(out: &std::process::Output) -> String {
 fn unknown_scenario_is_refused() {
     let out = saarti(&["run", "--scenario", "ice-rink"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("unknown scenario `ice-rink`"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("unknown scenario `ice-rink`"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 #[test]
@@ -38,7 +45,10 @@ fn negative_obstacle_distance_is_refused() {
 fn unknown_flag_and_strategy_are_usage_errors() {
     assert_eq!(saarti(&["run", "--warp-speed"]).status.code(), Some(2));
     assert_eq!(saarti(&["run", "--strategy", "greedy"]).status.code(), Some(2));
-    assert_eq!(saarti(&["run", "--namespace", "bad name!"]).status.code(), Some(2));
+    assert_eq!(
+        saarti(&["run", "--namespace", "bad name!"]).status.code(),
+        Some(2)
+    );
 }
 
 fn scenario_file(name: &str, text: &str) -> std::path::PathBuf {
@@ -69,7 +79,11 @@ fn scenario_file_with_a_wrong_field_names_it() {
     let path = scenario_file("zero.toml", "[discretization]\nhorizon = 0\n");
     let out = saarti(&["run", "--scenario", path.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("discretization.horizon"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("discretization.horizon"),
+        "{}",
+        stderr(&out)
+    );
 
     let path = scenario_file("band.toml", "[road]\nd_min = 1.0\nd_max = -1.0\n");
     let out = saarti(&["run", "--scenario", path.to_str().unwrap()]);
@@ -95,7 +109,14 @@ fn a_scenario_file_sets_every_number_and_runs() {
 #[test]
 fn json_summary_holds_the_contract_fields() {
     let dir = std::env::temp_dir().join(format!("saarti-cli-out-{}", std::process::id()));
-    let out = saarti(&["run", "--mu-act", "0.95", "--json", "--out", dir.to_str().unwrap()]);
+    let out = saarti(&[
+        "run",
+        "--mu-act",
+        "0.95",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
     let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
@@ -123,7 +144,11 @@ fn json_summary_holds_the_contract_fields() {
     }
     let ticks = v["ticks"].as_u64().unwrap() as usize;
     let records = std::fs::read_to_string(dir.join("records.csv")).unwrap();
-    assert_eq!(records.lines().count(), ticks + 1, "a header and one row per tick");
+    assert_eq!(
+        records.lines().count(),
+        ticks + 1,
+        "a header and one row per tick"
+    );
     let svg = std::fs::read_to_string(dir.join("run.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("<polygon") && svg.contains("<circle"));
     assert!(dir.join("summary.json").exists() && dir.join("timing.csv").exists());

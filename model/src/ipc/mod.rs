@@ -105,6 +105,7 @@
 mod batch;
 mod clock;
 mod error;
+mod impostor;
 mod names;
 mod port;
 mod qos;
@@ -115,6 +116,8 @@ mod wait;
 pub use batch::{BatchConfig, BatchInbox, BatchLoan, BatchLoanUninit, BatchOutbox, ReceivedBatch};
 pub use clock::monotonic_ns;
 pub use error::{IpcError, REBUILD_ADVICE};
+#[doc(hidden)]
+pub use impostor::LayoutImpostor;
 pub use names::{MAX_NAMESPACE_LEN, MAX_STAGE_NAME_LEN, Namespace, Topic};
 pub use port::{Inbox, Loan, Message, Outbox, Received};
 pub use qos::{

@@ -1,0 +1,294 @@
+//! The pipeline across real processes: lockstep equals inproc bit for bit, namespaces are isolated, extra
+//! readers do not disturb a run, nothing is left behind, a foreign payload layout is refused, and a dying
+//! child stops the run with its name.
+
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use model::ipc::{LayoutImpostor, Namespace, list_services};
+use saarti::run::{Clock, Mode, RunOptions, RunOutcome, run};
+use saarti::scenario::{Preset, Scenario};
+use saarti::strategy::Strategy;
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+fn unique_namespace(tag: &str) -> Namespace {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    Namespace::new(&format!("t{tag}{}x{n}", std::process::id())).unwrap()
+}
+
+fn options(mode: Mode, namespace: Namespace) -> RunOptions {
+    RunOptions {
+        strategy: Strategy::SaaRti,
+        mode,
+        clock: Clock::Lockstep,
+        namespace,
+        spin: false,
+        observers: 0,
+    }
+}
+
+fn scenario(preset: Preset, mu: f64) -> Scenario {
+    let mut s = Scenario::preset(preset);
+    s.friction = plant::FrictionMap::uniform(mu);
+    s
+}
+
+/// Records compared through their Debug text, which prints every f64 exactly (and NaN as NaN).
+fn fingerprint(outcome: &RunOutcome) -> Vec<String> {
+    outcome.records.iter().map(|r| format!("{r:?}")).collect()
+}
+
+#[test]
+fn lockstep_ipc_gives_the_records_of_inproc() {
+    for preset in Preset::ALL {
+        for mu in [0.55, 0.95] {
+            let sc = scenario(preset, mu);
+            let inproc = run(&sc, &options(Mode::Inproc, Namespace::default())).unwrap();
+            let ns = unique_namespace("eq");
+            let ipc = run(&sc, &options(Mode::Ipc, ns.clone())).unwrap();
+            assert!(!inproc.records.is_empty());
+            assert_eq!(
+                fingerprint(&inproc),
+                fingerprint(&ipc),
+                "{} mu {mu}",
+                preset.name()
+            );
+            assert!(list_services(&ns).unwrap().is_empty(), "services of {ns} remain");
+            for service in [
+                "plant/state",
+                "scene",
+                "sampler/candidates",
+                "checker/warm_start",
+                "optimizer/plan",
+            ] {
+                let hop = ipc
+                    .summary
+                    .timing
+                    .hops_us
+                    .get(service)
+                    .unwrap_or_else(|| panic!("no hop for {service}"));
+                assert!(hop.p50 > 0.0 && hop.max >= hop.p99 && hop.p99 >= hop.p50);
+            }
+        }
+    }
+}
+
+#[test]
+fn two_namespaces_at_once_give_the_records_of_each_alone() {
+    let a = scenario(Preset::Curve15, 0.95);
+    let b = scenario(Preset::Straight20, 0.55);
+    let alone_a = run(&a, &options(Mode::Ipc, unique_namespace("a"))).unwrap();
+    let alone_b = run(&b, &options(Mode::Ipc, unique_namespace("b"))).unwrap();
+    let (ns_a, ns_b) = (unique_namespace("a"), unique_namespace("b"));
+    let (together_a, together_b) = std::thread::scope(|s| {
+        let ha = s.spawn(|| run(&a, &options(Mode::Ipc, ns_a.clone())).unwrap());
+        let hb = s.spawn(|| run(&b, &options(Mode::Ipc, ns_b.clone())).unwrap());
+        (ha.join().unwrap(), hb.join().unwrap())
+    });
+    assert_eq!(fingerprint(&alone_a), fingerprint(&together_a));
+    assert_eq!(fingerprint(&alone_b), fingerprint(&together_b));
+    assert_ne!(fingerprint(&together_a), fingerprint(&together_b));
+}
+
+/// Re-runs this test binary as an observer process (see `observer_process`).
+fn spawn_observer(namespace: &Namespace, count: Option<u64>) -> std::process::Child {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args([
+        "--exact",
+        "observer_process",
+        "--nocapture",
+        "--test-threads",
+        "1",
+    ])
+    .env("SAARTI_TEST_OBSERVER", namespace.as_str())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::null());
+    if let Some(n) = count {
+        cmd.env("SAARTI_TEST_OBSERVER_COUNT", n.to_string());
+    }
+    cmd.spawn().unwrap()
+}
+
+/// Not a test on its own: when `SAARTI_TEST_OBSERVER` is set this is an extra reader of the plan and state
+/// services of that namespace, reading everything until it has seen the given number of plans.
+#[test]
+fn observer_process() {
+    let Ok(ns) = std::env::var("SAARTI_TEST_OBSERVER") else {
+        return;
+    };
+    let count: u64 = std::env::var("SAARTI_TEST_OBSERVER_COUNT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(u64::MAX);
+    let ns = Namespace::new(&ns).unwrap();
+    let (stage, _) = model::ipc::Stage::open(&ns, "observer", model::ipc::WaitMode::Event).unwrap();
+    let plans = stage.inbox::<model::msg::PlanMsg>().unwrap();
+    let states = stage.inbox::<model::msg::PlantStateMsg>().unwrap();
+    let waiter = stage.waiter().unwrap();
+    let attached = waiter.attach(&[&plans, &states]).unwrap();
+    println!("observing");
+    let mut seen = 0;
+    let started = Instant::now();
+    while seen < count && started.elapsed() < Duration::from_secs(60) {
+        if attached.wait(Duration::from_millis(50)).unwrap() == model::ipc::Wake::Shutdown {
+            break;
+        }
+        while states.try_receive().unwrap().is_some() {}
+        while let Some(plan) = plans.try_receive().unwrap() {
+            println!("plan {}", plan.header.tick);
+            seen += 1;
+        }
+    }
+}
+
+fn wait_for_services(ns: &Namespace) {
+    let started = Instant::now();
+    while list_services(ns).unwrap().is_empty() {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the pipeline did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn late_and_killed_readers_do_not_disturb_the_run() {
+    let sc = scenario(Preset::Tight10, 0.55);
+    let reference = run(&sc, &options(Mode::Inproc, Namespace::default())).unwrap();
+    let ns = unique_namespace("obs");
+    let (outcome, _) = std::thread::scope(|s| {
+        let runner = s.spawn(|| run(&sc, &options(Mode::Ipc, ns.clone())).unwrap());
+        wait_for_services(&ns);
+        // one reader joins after the services exist and stays; another joins and is killed mid-run
+        let mut late = spawn_observer(&ns, None);
+        let mut doomed = spawn_observer(&ns, None);
+        std::thread::sleep(Duration::from_millis(30));
+        let _ = doomed.kill();
+        let _ = doomed.wait();
+        let outcome = runner.join().unwrap();
+        let _ = late.kill();
+        let _ = late.wait();
+        (outcome, ())
+    });
+    assert_eq!(fingerprint(&reference), fingerprint(&outcome));
+}
+
+fn scenario_file(sc: &Scenario) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("saarti-pipeline-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!(
+        "scenario-{}.toml",
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::write(&path, toml::to_string(sc).unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn a_foreign_payload_layout_is_refused_with_a_clear_error() {
+    let ns = unique_namespace("lay");
+    let impostor = LayoutImpostor::create(&ns).unwrap();
+    let path = scenario_file(&Scenario::default());
+    let report = path.with_extension("report.json");
+    // the publisher stage reads plant/state: it must refuse the service and exit, not read it
+    let out = Command::new(env!("CARGO_BIN_EXE_publisher"))
+        .args([
+            "--scenario",
+            path.to_str().unwrap(),
+            "--namespace",
+            ns.as_str(),
+            "--report",
+        ])
+        .arg(&report)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("another payload layout") && stderr.contains("plant/state"),
+        "{stderr}"
+    );
+    // and the runner refuses to start a pipeline in a namespace that is in use
+    let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
+        .args(["run", "--mode", "ipc", "--namespace", ns.as_str()])
+        .output()
+        .unwrap();
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("in use"));
+    drop(impostor);
+}
+
+fn child_pid(stage: &str, ns: &Namespace) -> Option<u32> {
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).to_string())
+            .collect();
+        let is_stage = args.first().is_some_and(|a| a.ends_with(&format!("/{stage}")));
+        if is_stage
+            && args
+                .windows(2)
+                .any(|w| w[0] == "--namespace" && w[1] == ns.as_str())
+        {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
+    let ns = unique_namespace("die");
+    let runner = Command::new(env!("CARGO_BIN_EXE_saarti"))
+        .args([
+            "run",
+            "--mode",
+            "ipc",
+            "--clock",
+            "realtime",
+            "--namespace",
+            ns.as_str(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_services(&ns);
+    std::thread::sleep(Duration::from_millis(200));
+    let pid = child_pid("checker", &ns).expect("the checker runs");
+    Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap();
+    let out = runner.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("`checker`"), "{stderr}");
+    // the dead checker's resources are cleaned up at the next start, and the namespace works again
+    let sc = scenario(Preset::Tight10, 0.95);
+    let again = run(&sc, &options(Mode::Ipc, ns.clone())).unwrap();
+    assert!(!again.records.is_empty());
+    assert!(list_services(&ns).unwrap().is_empty());
+}
+
+#[test]
+fn realtime_reports_deadline_misses_and_hops() {
+    let ns = unique_namespace("rt");
+    let mut opts = options(Mode::Ipc, ns);
+    opts.clock = Clock::Realtime;
+    let outcome = run(&scenario(Preset::Tight10, 0.95), &opts).unwrap();
+    let timing = &outcome.summary.timing;
+    assert!(timing.deadline_misses.is_some());
+    assert!(timing.hops_us.contains_key("optimizer/plan"));
+    // at Ts = 0.1 s a run of n ticks takes about n * 0.1 s of wall time
+    assert!(outcome.summary.ticks > 3);
+}
