@@ -623,3 +623,135 @@ fn largest_row_excess(normals: &[[f64; 2]], offsets: &[f64], fyf: f64, fx: f64) 
     }
     acc[0].max(acc[1]).max(acc[2].max(acc[3]))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::{ActuatorLimits, RoadConfig, SegmentConfig};
+
+    fn checker() -> Checker {
+        Checker::new(
+            &CheckerConfig::default(),
+            VehicleParams::default(),
+            CostWeights::default(),
+        )
+        .unwrap()
+    }
+
+    /// A deterministic spread of numbers in [lo, hi) (a Weyl sequence; no RNG needed).
+    fn spread(i: usize, salt: f64, lo: f64, hi: f64) -> f64 {
+        let f = (i as f64 * 0.618_033_988_749_895 + salt).fract();
+        lo + (hi - lo) * f
+    }
+
+    fn roads() -> Vec<Road> {
+        let mut out: Vec<Road> = [0.0, 0.01, -0.025]
+            .iter()
+            .map(|k| Road::new(&RoadConfig::constant_curvature(*k)))
+            .collect();
+        out.push(Road::new(&RoadConfig {
+            segments: vec![
+                SegmentConfig {
+                    length: 30.0,
+                    curvature: 0.0,
+                },
+                SegmentConfig {
+                    length: 40.0,
+                    curvature: 0.02,
+                },
+                SegmentConfig {
+                    length: 50.0,
+                    curvature: -0.01,
+                },
+            ],
+            ..RoadConfig::default()
+        }));
+        out
+    }
+
+    #[test]
+    fn the_road_frame_clearance_equals_the_models() {
+        let c = checker();
+        let vehicle = VehicleParams::default();
+        for road in roads() {
+            let scene = Scene::new(
+                road,
+                &[Obstacle {
+                    s: 45.0,
+                    d: 0.7,
+                    radius: 1.0,
+                }],
+                0.8,
+                0.0,
+            );
+            let polytope = InputPolytope::new(&vehicle, &ActuatorLimits::default(), 0.8, 16);
+            let tick = c.tick(&scene, &polytope);
+            let zone = &tick.obstacles[0];
+            let mut compared = 0;
+            for i in 0..4000 {
+                let pose = Pose {
+                    s: spread(i, 0.1, 35.0, 55.0),
+                    d: spread(i, 0.3, -3.5, 3.5),
+                    dpsi: spread(i, 0.7, -0.5, 0.5),
+                };
+                if let Some(fast) = c.frenet_clearance(zone, &pose) {
+                    let exact = road.obstacle_clearance(&vehicle, &pose, &zone.obstacle);
+                    assert!((fast - exact).abs() < 1e-9, "{pose:?}: {fast} vs {exact}");
+                    compared += 1;
+                }
+            }
+            assert!(compared > 1000, "only {compared} poses on the obstacle's piece");
+        }
+    }
+
+    #[test]
+    fn surely_on_road_implies_the_models_margin_is_not_negative() {
+        let c = checker();
+        let vehicle = VehicleParams::default();
+        for road in roads() {
+            let scene = Scene::new(road, &[], 0.8, 0.0);
+            let polytope = InputPolytope::new(&vehicle, &ActuatorLimits::default(), 0.8, 16);
+            let tick = c.tick(&scene, &polytope);
+            let mut skipped = 0;
+            for i in 0..20_000 {
+                let pose = Pose {
+                    s: spread(i, 0.2, 0.0, 150.0),
+                    d: spread(i, 0.5, -3.0, 3.0),
+                    dpsi: spread(i, 0.9, -0.6, 0.6),
+                };
+                if c.surely_on_road(&tick, &road, &pose) {
+                    skipped += 1;
+                    assert!(road.road_margin(&vehicle, &pose) >= 0.0, "{pose:?}");
+                }
+            }
+            assert!(skipped > 3000, "the filter skipped only {skipped} poses");
+        }
+    }
+
+    #[test]
+    fn the_input_excess_equals_the_polytopes_violation() {
+        let c = checker();
+        let vehicle = VehicleParams::default();
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[], 0.55, 0.0);
+        for n in [4, 16, 33] {
+            for mu in [0.3, 0.55, 0.95] {
+                let polytope = InputPolytope::new(&vehicle, &ActuatorLimits::default(), mu, n);
+                let tick = c.tick(&scene, &polytope);
+                for i in 0..5000 {
+                    let u = Input::new(
+                        spread(i, 0.4, -14_000.0, 14_000.0),
+                        spread(i, 0.8, -18_000.0, 6_000.0),
+                    );
+                    let [friction, actuator] = c.input_excess(&tick, &u);
+                    let want = polytope.violation(&u);
+                    assert_eq!(actuator, want.actuator);
+                    if friction == f64::NEG_INFINITY {
+                        assert!(want.friction < 0.0, "skipped an active facet at {u:?}");
+                    } else {
+                        assert_eq!(friction, want.friction);
+                    }
+                }
+            }
+        }
+    }
+}

@@ -91,3 +91,21 @@ pub fn obstacle_ahead(s: f64, ds: f64, d: f64) -> Obstacle {
         radius: 1.0,
     }
 }
+
+/// Whether two candidates are the same bit for bit (NaN grid fields of the previous plan included), over
+/// the entries in use.
+pub fn same_bits(a: &Candidate, b: &Candidate) -> bool {
+    let n = a.trajectory.len as usize;
+    a.index == b.index
+        && a.origin == b.origin
+        && a.lateral_target.to_bits() == b.lateral_target.to_bits()
+        && a.duration.to_bits() == b.duration.to_bits()
+        && a.acceleration.to_bits() == b.acceleration.to_bits()
+        && a.trajectory.len == b.trajectory.len
+        && (0..=n).all(|k| {
+            (0..6).all(|i| a.trajectory.states[k][i].to_bits() == b.trajectory.states[k][i].to_bits())
+        })
+        && (0..n).all(|k| {
+            (0..2).all(|i| a.trajectory.inputs[k][i].to_bits() == b.trajectory.inputs[k][i].to_bits())
+        })
+}

@@ -1,0 +1,244 @@
+//! Every candidate satisfies the controller model exactly: x_0 is the measured state and each next state is
+//! `model.step` of the stored state and input, bit for bit; and the way a tick is generated (serial,
+//! parallel, in batches) does not change a single bit.
+
+mod common;
+
+use common::*;
+use model::{
+    Candidate, CandidateOrigin, ControllerModel, Input, Road, RoadConfig, Scene, SegmentConfig, State,
+    Trajectory, idx,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A measured state near steady cornering, perturbed: lateral offset, heading, yaw rate and lateral
+/// velocity away from the trim, speeds 5-25 m/s.
+fn random_tick(rng: &mut ChaCha8Rng) -> (State, Input, f64, f64) {
+    let kappa: f64 = [0.0, 0.01, 0.025, -0.01][rng.random_range(0..4)];
+    let mu: f64 = [0.55, 0.8, 0.95][rng.random_range(0..3)];
+    let vx = rng.random_range(5.0..25.0);
+    // R = 40 m at 25 m/s needs more than a wet road has: keep the trim within the friction.
+    let vx = if kappa.abs() * vx * vx > 0.7 * mu * 9.81 {
+        (0.7 * mu * 9.81 / kappa.abs()).sqrt()
+    } else {
+        vx
+    };
+    let (mut x, mut u) = steady_cornering(vx, kappa, rng.random_range(-1.0..1.0), mu);
+    x[idx::S] = rng.random_range(0.0..50.0);
+    x[idx::DPSI] += rng.random_range(-0.05..0.05);
+    x[idx::PSIDOT] += rng.random_range(-0.05..0.05);
+    x[idx::VY] += rng.random_range(-0.1..0.1);
+    u[idx::FX] = rng.random_range(-5000.0..1000.0);
+    (x, u, mu, kappa)
+}
+
+/// A plan of the optimizer's kind: moderate braking and steering.
+fn random_plan(rng: &mut ChaCha8Rng, len: u32) -> Trajectory {
+    let mut plan = Trajectory::zeroed();
+    plan.len = len;
+    for k in 0..len as usize {
+        plan.inputs[k] = [rng.random_range(-2000.0..2000.0), rng.random_range(-3000.0..0.0)];
+    }
+    plan
+}
+
+fn assert_consistent(model: &ControllerModel, road: &Road, mu: f64, x0: &State, candidates: &[Candidate]) {
+    for c in candidates {
+        let t = &c.trajectory;
+        assert_eq!(t.steps(), 50);
+        assert_eq!(t.states[0], <[f64; 6]>::from(*x0), "x_0 of candidate {}", c.index);
+        for k in 0..t.steps() {
+            let x = t.state(k);
+            let next = model.step(&x, &t.input(k), mu, road.curvature_at(x[idx::S]));
+            // Bit for bit: the stored next state is the model's own result, not a re-computation of it.
+            assert_eq!(
+                <[f64; 6]>::from(next),
+                t.states[k + 1],
+                "candidate {} step {k}",
+                c.index
+            );
+        }
+    }
+}
+
+#[test]
+fn every_candidate_satisfies_the_model_exactly_from_the_measured_state() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut sampler = sampler();
+    for tick in 0..10 {
+        let (x, u, mu, kappa) = random_tick(&mut rng);
+        let scene = scene(kappa, mu, &[], 0.0);
+        let plan = random_plan(&mut rng, 50);
+        let previous = (tick % 2 == 0).then_some(&plan);
+        sampler.prepare(&x, &u, &scene, previous).expect("valid tick");
+        let candidates = generate_all(&sampler);
+        assert_eq!(candidates.len(), 1008 + usize::from(previous.is_some()));
+        assert_consistent(sampler.model(), &scene.road, mu, &x, &candidates);
+    }
+}
+
+#[test]
+fn consistency_holds_across_road_pieces_of_different_curvature() {
+    // Straight for 20 m, then a left curve of R = 40 m, then a right curve: candidates cross the joins,
+    // so the curvature of each step is looked up where that step starts.
+    let config = RoadConfig {
+        segments: vec![
+            SegmentConfig {
+                length: 20.0,
+                curvature: 0.0,
+            },
+            SegmentConfig {
+                length: 25.0,
+                curvature: 0.025,
+            },
+            SegmentConfig {
+                length: 100.0,
+                curvature: -0.01,
+            },
+        ],
+        ..RoadConfig::default()
+    };
+    let road = Road::new(&config);
+    let (mut x, u) = steady_cornering(16.0, 0.0, 0.3, DRY);
+    x[idx::S] = 5.0;
+    x[idx::VY] = 0.05;
+    x[idx::PSIDOT] = -0.03;
+    let scene = Scene::new(road, &[], DRY, 5.0);
+    let mut sampler = sampler();
+    sampler.prepare(&x, &u, &scene, None).unwrap();
+    let candidates = generate_all(&sampler);
+    let crossing = candidates
+        .iter()
+        .filter(|c| c.trajectory.states[50][idx::S] > 45.0)
+        .count();
+    assert!(crossing > 100, "only {crossing} candidates reach the second join");
+    assert_consistent(sampler.model(), &road, DRY, &x, &candidates);
+}
+
+#[test]
+fn serial_parallel_and_batched_generation_agree_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (x, u, mu, kappa) = random_tick(&mut rng);
+    let scene = scene(kappa, mu, &[], 0.0);
+    let plan = random_plan(&mut rng, 50);
+    let mut sampler = sampler();
+    sampler.prepare(&x, &u, &scene, Some(&plan)).unwrap();
+    let n = sampler.candidate_count();
+    let serial = generate_all(&sampler);
+    let mut parallel = vec![Candidate::zeroed(); n];
+    sampler.generate_parallel(0, &mut parallel).unwrap();
+    // uneven batches, each starting anywhere (not on a multiple of the interleaving width)
+    let mut batched = vec![Candidate::zeroed(); n];
+    let mut first = 0;
+    for size in [1, 7, 130, 3, 333, 2, 500, 1000].iter().cycle() {
+        if first == n {
+            break;
+        }
+        let end = (first + size).min(n);
+        sampler
+            .generate_parallel(first, &mut batched[first..end])
+            .unwrap();
+        first = end;
+    }
+    for i in 0..n {
+        assert!(
+            same_bits(&serial[i], &parallel[i]),
+            "candidate {i}: serial vs parallel"
+        );
+        assert!(
+            same_bits(&serial[i], &batched[i]),
+            "candidate {i}: serial vs batched"
+        );
+    }
+}
+
+#[test]
+fn candidates_carry_their_grid_point_and_the_previous_plan_comes_last() {
+    let (x, u) = steady_cornering(15.0, 0.01, 0.0, WET);
+    let scene = scene(0.01, WET, &[], 0.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let plan = random_plan(&mut rng, 50);
+    let mut sampler = sampler();
+    sampler.prepare(&x, &u, &scene, Some(&plan)).unwrap();
+    let candidates = generate_all(&sampler);
+    let last = candidates.len() - 1;
+    assert_eq!(sampler.previous_plan_index(), Some(last));
+    for (i, c) in candidates.iter().enumerate() {
+        assert_eq!(c.index as usize, i);
+        if i < last {
+            assert_eq!(c.origin(), Some(CandidateOrigin::Sampled));
+            let (d_t, t, a) = sampler.grid_point(i).unwrap();
+            assert_eq!((c.lateral_target, c.duration, c.acceleration), (d_t, t, a));
+            // deadbeat speed tracking: the first input brakes or drives at exactly m a (rounding aside)
+            assert!((c.trajectory.inputs[0][idx::FX] - 1500.0 * a).abs() < 1e-6);
+        } else {
+            assert_eq!(c.origin(), Some(CandidateOrigin::PreviousPlan));
+            assert!(c.lateral_target.is_nan() && c.duration.is_nan() && c.acceleration.is_nan());
+        }
+    }
+    // The grid: 21 targets across the band with the footprint inside, 4 durations, 12 accelerations
+    // from -mu g to +1 m/s^2.
+    let targets = sampler.lateral_targets();
+    assert_eq!(targets.len(), 21);
+    assert_eq!(
+        (targets[0], targets[10], targets[20]),
+        (-3.5 + 0.92 + 0.1, 0.0, 3.5 - 0.92 - 0.1)
+    );
+    let accelerations = sampler.accelerations();
+    assert_eq!((accelerations[0], accelerations[11]), (-WET * 9.81, 1.0));
+}
+
+#[test]
+fn the_previous_plan_is_shifted_by_one_step_and_rolled_from_the_measured_state() {
+    let (x, u) = steady_cornering(12.0, 0.0, 0.2, DRY);
+    let scene = scene(0.0, DRY, &[], 0.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    // A plan with gentle braking that does not stop the car within the horizon, so no input is changed by
+    // the rule that brakes cannot reverse the car.
+    let mut plan = random_plan(&mut rng, 50);
+    for k in 0..50 {
+        plan.inputs[k][idx::FX] = -500.0 - 10.0 * k as f64;
+    }
+    let mut sampler = sampler();
+    sampler.prepare(&x, &u, &scene, Some(&plan)).unwrap();
+    let index = sampler.previous_plan_index().unwrap();
+    let mut out = [Candidate::zeroed()];
+    sampler.generate(index, &mut out).unwrap();
+    let t = &out[0].trajectory;
+    assert_eq!(t.states[0], <[f64; 6]>::from(x));
+    for k in 0..50 {
+        let expected = plan.inputs[(k + 1).min(49)];
+        assert_eq!(t.inputs[k], expected, "step {k}");
+    }
+    assert_eq!(t.inputs[48], t.inputs[49], "the last input is repeated");
+    assert_consistent(sampler.model(), &scene.road, DRY, &x, &out);
+
+    // A plan that would brake the car backwards is cut off at the stop.
+    let mut hard = plan;
+    for k in 0..50 {
+        hard.inputs[k][idx::FX] = -14_000.0;
+    }
+    sampler.prepare(&x, &u, &scene, Some(&hard)).unwrap();
+    sampler.generate(index, &mut out).unwrap();
+    let t = &out[0].trajectory;
+    assert!((0..=50).all(|k| t.states[k][idx::VX] >= 0.0));
+    assert!(t.inputs[49][idx::FX] > -1.0, "at rest the brakes no longer push");
+    assert_consistent(sampler.model(), &scene.road, DRY, &x, &out);
+}
+
+#[test]
+fn braking_to_a_stop_never_reverses_the_car() {
+    let mut sampler = sampler();
+    for (vx, mu) in [(6.0, WET), (15.0, DRY), (25.0, WET)] {
+        let (x, u) = steady_cornering(vx, 0.0, 0.0, mu);
+        sampler.prepare(&x, &u, &scene(0.0, mu, &[], 0.0), None).unwrap();
+        for c in generate_all(&sampler) {
+            assert!(
+                (0..=50).all(|k| c.trajectory.states[k][idx::VX] >= 0.0),
+                "candidate {}",
+                c.index
+            );
+        }
+    }
+}
