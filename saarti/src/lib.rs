@@ -1,6 +1,7 @@
 //! saarti: the runner that drives the SAA-RTI stages in one process or across processes, and the tools
 //! around it (scenarios, records, pictures).
 
+pub mod montecarlo;
 pub mod output;
 pub mod pipeline;
 pub mod process;
@@ -9,6 +10,7 @@ pub mod render;
 pub mod run;
 pub mod scenario;
 pub mod stages;
+pub mod stats;
 pub mod strategy;
 pub mod summary;
 pub mod svg;

@@ -27,6 +27,50 @@ struct Cli {
 enum Command {
     /// Run one scenario in closed loop.
     Run(RunArgs),
+    /// The Monte Carlo study of the paper's Table II.
+    Montecarlo(MonteCarloArgs),
+    /// Combine the outputs of `montecarlo --shard` runs into the table a single run gives.
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct MonteCarloArgs {
+    /// Obstacle draws per cell (initial condition x road x strategy).
+    #[arg(long, default_value_t = 100)]
+    runs_per_cell: usize,
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    /// Worker threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Run only slice K of N of the draws (1-based), e.g. 2/4; combine the outputs with `saarti merge`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// A TOML scenario whose weights, vehicle and Monte Carlo ranges replace the defaults (the initial
+    /// conditions, roads and obstacles are the study's).
+    #[arg(long)]
+    base: Option<String>,
+    /// Write runs.csv, summary.json and table.txt into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct MergeArgs {
+    /// Output folders of the shards (each holds runs.csv).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Draws per cell of the full study (checked against what the shards hold).
+    #[arg(long, default_value_t = 100)]
+    runs_per_cell: usize,
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy)]
@@ -122,6 +166,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
+        Command::Montecarlo(args) => montecarlo(args),
+        Command::Merge(args) => merge(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -192,4 +238,65 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         );
     }
     Ok(())
+}
+
+fn base_scenario(base: Option<&str>) -> Result<Scenario, Failure> {
+    match base {
+        Some(path) => Scenario::load(path).map_err(|e| Failure::usage(e.to_string())),
+        None => Ok(Scenario::default()),
+    }
+}
+
+fn print_table(table: &saarti::montecarlo::Table, json: bool) -> Result<(), Failure> {
+    print!("{}", table.render());
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(table).map_err(|e| Failure::runtime(e.to_string()))?
+        );
+    }
+    Ok(())
+}
+
+fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
+    use saarti::montecarlo::{Shard, execute_all, table_specs, tabulate, write_study};
+    if args.runs_per_cell == 0 {
+        return Err(Failure::usage("--runs-per-cell must be at least 1"));
+    }
+    let shard = args
+        .shard
+        .as_deref()
+        .map(Shard::parse)
+        .transpose()
+        .map_err(Failure::usage)?;
+    let base = base_scenario(args.base.as_deref())?;
+    let specs = table_specs(&base, args.runs_per_cell, args.seed, shard);
+    tracing::info!(runs = specs.len(), jobs = args.jobs, "Monte Carlo study");
+    let started = std::time::Instant::now();
+    let rows = execute_all(&base, &specs, args.jobs).map_err(Failure::runtime)?;
+    tracing::info!(seconds = started.elapsed().as_secs_f64(), "runs done");
+    let table = tabulate(&rows, args.runs_per_cell, args.seed);
+    if let Some(dir) = &args.out {
+        write_study(dir, &rows, &table).map_err(|e| Failure::runtime(e.to_string()))?;
+    }
+    print_table(&table, args.json)
+}
+
+fn merge(args: MergeArgs) -> Result<(), Failure> {
+    use saarti::montecarlo::{read_rows, tabulate, write_study};
+    let dirs: Vec<&std::path::Path> = args.dirs.iter().map(|d| d.as_path()).collect();
+    let rows = read_rows(&dirs).map_err(Failure::usage)?;
+    let expected = 3 * 2 * 2 * args.runs_per_cell;
+    if rows.len() != expected {
+        tracing::warn!(
+            rows = rows.len(),
+            expected,
+            "the shards do not hold the whole study"
+        );
+    }
+    let table = tabulate(&rows, args.runs_per_cell, args.seed);
+    if let Some(dir) = &args.out {
+        write_study(dir, &rows, &table).map_err(|e| Failure::runtime(e.to_string()))?;
+    }
+    print_table(&table, args.json)
 }
