@@ -121,9 +121,9 @@ mod tests {
 
     #[test]
     fn wilson_interval_known_values() {
-        // 42 of 100: Wilson 95 % interval [0.3271, 0.5190]
+        // 42 of 100: Wilson 95 % interval [0.3280, 0.5179]
         let e = proportion_ci(42, 100);
-        assert!((e.ci95_low - 0.3271).abs() < 1e-3 && (e.ci95_high - 0.5190).abs() < 1e-3);
+        assert!((e.ci95_low - 0.3280).abs() < 1e-4 && (e.ci95_high - 0.5179).abs() < 1e-4);
         let zero = proportion_ci(0, 20);
         assert_eq!(zero.ci95_low, 0.0);
         assert!(zero.ci95_high > 0.1 && zero.ci95_high < 0.2);
