@@ -265,8 +265,9 @@ struct Footprint {
     half_width: f64,
 }
 
-/// Clearances the Frenet formula gives above this are accepted without the model's Cartesian test, m.
-/// Far above the formula's error (about 1e-12 m), so the verdict is the model's.
+/// Clearances the road-frame formula gives further than this from zero (clear or penetrating) are
+/// accepted without the model's Cartesian test, m. Far above the formula's error (about 1e-12 m), so the
+/// verdict is the model's, and the value agrees with it to that error.
 const FRENET_CLEARANCE_MARGIN: f64 = 1e-6;
 /// The Frenet formula's series for `sin` and `cos` are used up to this angle along the arc, rad.
 const FRENET_MAX_ANGLE: f64 = 0.2;
@@ -484,7 +485,7 @@ impl Checker {
                     continue;
                 }
                 let clearance = match self.frenet_clearance(zone, &pose) {
-                    Some(c) if c > FRENET_CLEARANCE_MARGIN => c,
+                    Some(c) if c.abs() > FRENET_CLEARANCE_MARGIN => c,
                     _ => road.obstacle_clearance(&self.vehicle, &pose, obstacle),
                 };
                 min_clearance = min_clearance.min(clearance);
@@ -570,7 +571,7 @@ impl Checker {
         let cos_theta = 1.0 - theta * versinc;
         let rx = (1.0 - kappa * obstacle.d) * ds * sinc;
         let ry = obstacle.d * cos_theta + ds * versinc - pose.d;
-        let (sin, cos) = pose.dpsi.sin_cos();
+        let (sin, cos) = sin_cos(pose.dpsi);
         let fp = &self.footprint;
         let lx = cos * rx + sin * ry - fp.center_offset;
         let ly = -sin * rx + cos * ry;
@@ -605,6 +606,23 @@ impl Checker {
         );
         [friction, actuator]
     }
+}
+
+/// `(sin a, cos a)`: Taylor series to the 11th and 12th power for `|a| <= 0.5` rad (truncation below 3e-14,
+/// much cheaper than the library call, and headings in a manoeuvre are small), the library beyond.
+#[inline]
+fn sin_cos(a: f64) -> (f64, f64) {
+    if a.abs() > 0.5 {
+        return a.sin_cos();
+    }
+    let a2 = a * a;
+    let sin =
+        a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0 * (1.0 - a2 / 110.0)))));
+    let cos = 1.0
+        - a2 / 2.0
+            * (1.0
+                - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0 * (1.0 - a2 / 132.0)))));
+    (sin, cos)
 }
 
 /// `max_i (n_i . u - h_i)` over the given rows, four at a time.
@@ -667,6 +685,15 @@ mod tests {
             ..RoadConfig::default()
         }));
         out
+    }
+
+    #[test]
+    fn the_series_sine_and_cosine_match_the_library() {
+        for i in -1000..=1000 {
+            let a = 0.0007 * f64::from(i);
+            let (s, c) = sin_cos(a);
+            assert!((s - a.sin()).abs() < 5e-14 && (c - a.cos()).abs() < 5e-14, "{a}");
+        }
     }
 
     #[test]

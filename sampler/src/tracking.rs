@@ -73,6 +73,10 @@ pub struct TrackingLaw {
     ts_lr_per_iz: f64,
     /// Lower bound of the two-step system's determinant (its value at 0.01 m/s with a sliding rear tyre).
     min_determinant: f64,
+    /// `1 / fade_speed`, s/m.
+    inv_fade_speed: f64,
+    /// `1 / (c2 C_ar)`, kg rad/N.
+    inv_c2_c_rear: f64,
     config: TrackingConfig,
 }
 
@@ -92,6 +96,8 @@ impl TrackingLaw {
             gamma: ts * (1.0 / p.mass - p.lf * p.lr / p.yaw_inertia),
             ts_lr_per_iz: ts * p.lr / p.yaw_inertia,
             min_determinant: ts * 0.01 * beta * beta,
+            inv_fade_speed: 1.0 / config.fade_speed,
+            inv_c2_c_rear: 1.0 / ((1.0 / p.mass + p.lr * p.lr / p.yaw_inertia) * p.cornering_stiffness_rear),
             config: *config,
         }
     }
@@ -114,27 +120,36 @@ impl TrackingLaw {
         let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
         let speed = vx.max(0.0);
 
-        // Free response of this step (Fyf = 0), with the rear force the model will use.
+        // Free response of this step (Fyf = 0), with the rear force the model will use. Divisions are
+        // few and shared: each step of a roll-out waits for the one before, so latency is what counts.
+        let rear = RearAxle::new(rear_capacity, self.c_rear);
+        let inv_vc0 = 1.0 / vx.max(self.v_min);
         let z0 = vy - self.lr * r;
-        let (y0, _) = self.rear_force(z0 / vx.max(self.v_min), rear_capacity);
+        let (y0, _) = rear.force(z0 * inv_vc0);
         let r1 = r - self.ts_lr_per_iz * y0;
         let z1 = z0 + ts * (self.c2 * y0 - vx * r);
         // The next step's rear force and slope at the predicted slip (same Fx assumed).
         let vc1 = vx_next.max(self.v_min);
-        let (y1, dy_dq) = self.rear_force(z1 / vc1, rear_capacity);
-        let slope = dy_dq / vc1;
+        let inv_vc1 = 1.0 / vc1;
+        let (y1, dy_dq) = rear.force(z1 * inv_vc1);
+        let slope = dy_dq * inv_vc1;
 
         // Outer loop: the yaw rate that makes the lateral offset follow the reference.
-        let fade = (speed / cfg.fade_speed).min(1.0);
+        let fade = (speed * self.inv_fade_speed).min(1.0);
         let w = cfg.path_frequency * fade;
         let (s, c) = small_angle_sin_cos(dpsi);
         let d_dot = speed * s + vy * c;
         let lateral_accel = reference.d_ddot_ahead
             + 2.0 * cfg.path_damping * w * (reference.d_dot - d_dot)
             + w * w * (reference.d - d);
-        let v_eff = speed.max(cfg.fade_speed);
-        let yaw_rate_des = kappa * speed * (1.0 + kappa * d) + lateral_accel * speed / (v_eff * v_eff);
-        let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des / (self.c2 * self.c_rear);
+        // 1 / max(speed, fade_speed), from the reciprocal already taken when it is the same number
+        let inv_v_eff = if speed >= cfg.fade_speed && speed >= self.v_min {
+            inv_vc0
+        } else {
+            self.inv_fade_speed
+        };
+        let yaw_rate_des = kappa * speed * (1.0 + kappa * d) + lateral_accel * speed * inv_v_eff * inv_v_eff;
+        let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des * self.inv_c2_c_rear;
         let yaw_rate_target = r + cfg.yaw_rate_share * (yaw_rate_des - r);
 
         // Two-step plan (F, G): yaw rate and rear slip two steps ahead, linear in (F, G).
@@ -149,26 +164,49 @@ impl TrackingLaw {
         force.clamp(-cfg.max_front_force, cfg.max_front_force)
     }
 
-    /// The Fiala rear force (N) and its slope with respect to `q = tan(alpha_r)` (N), evaluated on `q`
-    /// directly: `-sign(q) Fmax (1 - (1 - |q|/q_sl)^3)` below `q_sl = 3 Fmax / C`, `-sign(q) Fmax` above.
+    pub fn config(&self) -> &TrackingConfig {
+        &self.config
+    }
+}
+
+/// The rear axle's Fiala tyre at a given lateral capacity, evaluated on `q = tan(alpha_r)` directly.
+#[derive(Debug, Clone, Copy)]
+struct RearAxle {
+    capacity: f64,
+    /// `C_ar / (3 Fmax)`: `1 / q_sl`, where the tyre starts to slide at `|q| = q_sl`.
+    inv_q_sl: f64,
+    c_rear: f64,
+}
+
+impl RearAxle {
     #[inline]
-    fn rear_force(&self, q: f64, capacity: f64) -> (f64, f64) {
-        if capacity <= 0.0 {
-            return (0.0, 0.0);
-        }
-        let q_sl = 3.0 * capacity / self.c_rear;
-        let magnitude = q.abs();
-        if magnitude < q_sl {
-            let rest = 1.0 - magnitude / q_sl;
-            let force = -q.signum() * capacity * (1.0 - rest * rest * rest);
-            (force, -self.c_rear * rest * rest)
+    fn new(capacity: f64, c_rear: f64) -> Self {
+        let inv_q_sl = if capacity > 0.0 {
+            c_rear / (3.0 * capacity)
         } else {
-            (-q.signum() * capacity, 0.0)
+            0.0
+        };
+        Self {
+            capacity,
+            inv_q_sl,
+            c_rear,
         }
     }
 
-    pub fn config(&self) -> &TrackingConfig {
-        &self.config
+    /// The force (N) and its slope with respect to `q` (N):
+    /// `-sign(q) Fmax (1 - (1 - |q|/q_sl)^3)` below `q_sl = 3 Fmax / C`, `-sign(q) Fmax` above.
+    #[inline]
+    fn force(&self, q: f64) -> (f64, f64) {
+        if self.capacity <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let rest = 1.0 - q.abs() * self.inv_q_sl;
+        if rest > 0.0 {
+            let force = -q.signum() * self.capacity * (1.0 - rest * rest * rest);
+            (force, -self.c_rear * rest * rest)
+        } else {
+            (-q.signum() * self.capacity, 0.0)
+        }
     }
 }
 
@@ -228,12 +266,12 @@ mod tests {
     #[test]
     fn the_rear_force_on_tan_alpha_is_the_models_fiala() {
         let m = model();
-        let law = TrackingLaw::new(&m, &TrackingConfig::default());
-        let c = VehicleParams::default().cornering_stiffness_rear;
+        let c = m.vehicle.cornering_stiffness_rear;
         for capacity in [0.0, 500.0, 3400.0, 6200.0] {
+            let rear = RearAxle::new(capacity, c);
             for i in -100..=100 {
                 let alpha = 0.002 * f64::from(i);
-                let (force, slope) = law.rear_force(alpha.tan(), capacity);
+                let (force, slope) = rear.force(alpha.tan());
                 let (want, dalpha, _) = tyre::fiala_with_derivatives(alpha, c, capacity);
                 assert!(
                     (force - want).abs() <= 1e-9 * (1.0 + want.abs()),
