@@ -21,19 +21,28 @@
 //!   speed profile `max(v0 + a t, 0)` is applied to **`vx`** (not `sdot`), because `Fx` acts on `vx`
 //!   directly and `vx >= 0` is what the checker tests; `sdot = (vx cos dpsi - vy sin dpsi)/(1 - d kappa)`
 //!   follows within a fraction of a percent for the small heading errors of a manoeuvre.
-//! - **Tracking law** (inputs are never clipped; infeasible candidates are the checker's to prune):
+//! - **Tracking law** ([`TrackingLaw`], module [`tracking`]; inputs are not clipped to `U(mu)`, infeasible
+//!   candidates are the checker's to prune):
 //!   - `Fx_k = m (vx_ref(t_{k+1}) - vx_k) / Ts`: deadbeat on the speed profile, so the first input of a
 //!     candidate is exactly `m a`. Brakes cannot drive the car backwards: a braking force that would make
 //!     `vx` negative (deadbeat to zero, or rounding) is reduced so that `vx` drops to 1e-9 of its value.
-//!   - `Fyf_k = Fyf_ff - K(vx_k) e_k`: `e = [d, dpsi, psidot, vy] - reference`, with the reference from the
-//!     quintic by small-angle kinematics (course `ddot_ref / vx`, yaw rate `kappa sdot + dddot_ref / vx`,
-//!     linear-tyre steady-state sideslip `vy = r (lr - m lf vx^2 / (L C_ar))`) and the steady-state front
-//!     force `Fyf_ff = m lr vx r / L`. `K(vx)` is a discrete LQR gain of the Euler-discretised lateral model
-//!     (from `ControllerModel::linearize`), precomputed on a speed grid (0..40 m/s every 0.25 m/s) and
-//!     interpolated. The discrete design matters: Euler at `Ts = 0.1 s` makes the rear tyre's lateral mode
-//!     unstable below about 6 m/s, so braking candidates would otherwise chatter at the rear tyre's
-//!     saturation. Below 3 m/s the position and heading terms (weights and references) fade out like
-//!     `(vx / 3)^2`: at a standstill the law only damps yaw rate and sideslip. See [`TrackingConfig`].
+//!   - `Fyf_k`: an outer loop turns the lateral error into a desired yaw rate
+//!     (`a_des = d''_ref + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)`, with `d''_ref` one step ahead,
+//!     `psidot_des = kappa vx + a_des / vx`,
+//!     `w` = 2 rad/s, `zeta` = 0.9, fading out below 3 m/s); an inner two-step plan, re-solved every step,
+//!     picks the front force that brings the yaw rate 30 % of the way to it while putting the rear axle's
+//!     lateral velocity `vy - lr psidot` at its quasi-static value, using the exact rear tyre force.
+//!     Why not an LQR: forward Euler at `Ts = 0.1 s` makes the rear axle's slip mode unstable below about
+//!     11 m/s (factor -27 at a standstill), and the front force barely reaches it (`m lf lr / Iz = 0.985`),
+//!     so any fixed gain that holds it is huge and tuned to one tyre slope. A speed-scheduled LQR and a
+//!     finite-horizon LQ tracking law with preview along the speed profile were both built and measured:
+//!     with the rear tyre 10 % below its cornering stiffness (a quarter of its capacity in use) they go
+//!     unstable below 7 m/s, and most candidates braking through that range chattered between the command
+//!     limits. With this law 66-89 % of the 1008 candidates are feasible without an obstacle from 4 to
+//!     20 m/s, straight and on R = 100 m and 40 m curves, wet and dry (12-60 % with the scheduled LQR,
+//!     15-80 % with the preview LQ, both worst at low speed); feasible candidates do not chatter, and a
+//!     car braking to a stop ends at rest. The law's command is limited to +-20 kN (twice the steering box), which only
+//!     keeps failed candidates finite.
 //! - **Dynamic consistency**: `x_0` is the measured state and `x_{k+1} = model.step(x_k, u_k, mu_t,
 //!   road.curvature_at(s_k))` is the stored next state, the very value the model returns, so the check is
 //!   exact (bit-identical), not approximate.
@@ -58,11 +67,13 @@
 //!   plus negative `vx` in m/s, each with a configurable weight (default 1, [`ViolationWeights`]). Summing
 //!   rather than taking the maximum prefers a brief small violation over a long one. It is computed in the
 //!   same single pass as feasibility, at no extra cost.
-//! - **Speed**: one pass per candidate and no early exit (every reason is counted and `J` is needed). Exact
-//!   tests run only where they can fail: the friction facets only outside the ellipse shrunk by `cos(pi/n)`
-//!   (the inscribed polygon contains it), `road_margin` only when `|d|` is within the footprint radius of
-//!   an edge, `obstacle_clearance` only where `Road::obstacle_in_reach` says so (itself skipped outside a
-//!   per-tick s-window).
+//! - **Speed**: one pass per candidate and no early exit (every reason is counted and `J` is needed). The
+//!   model's exact tests run only where they can decide something: the friction facets only outside the
+//!   ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it); `road_margin` only when the
+//!   corners, bounded by heading and the road's sagitta, can reach an edge; and for obstacles, within a
+//!   per-tick s-window a road-frame formula (exact on a constant-curvature piece, equal to the model's
+//!   Cartesian `obstacle_clearance` to 1e-12 m) decides, with the model's function called only when it is
+//!   within 1 um of zero or the pose is on another piece. The verdict is always the model's.
 //! - [`Selection`] and [`CheckCounts`] are `#[repr(C)]` plain data (u32/f64, no padding, no `Vec`), ready to be
 //!   copied into a warm-start message.
 

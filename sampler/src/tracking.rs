@@ -8,7 +8,9 @@
 //! with `c2 = 1/m + lr^2/Iz`, `c1 = 1/m - lf lr/Iz` and `Fyr(z) ~ -C_ar z / max(vx, v_min)`. In continuous
 //! time `z` is a fast, stable mode (time constant `vx / (c2 C_ar)`, 3-50 ms); at `Ts = 0.1 s` its Euler
 //! factor `1 - Ts c2 C_ar / vx` drops below -1 under about 14 m/s with the default vehicle (-27 at a
-//! standstill). And the front force hardly reaches it: `m lf lr / Iz = 0.985`, so `c1` is 1.5 % of `1/m`.
+//! standstill), and the discrete yaw/sideslip block as a whole is unstable below about 11 m/s. (It is
+//! again, mildly, above about 25 m/s, where the lightly damped yaw oscillation's Euler factor passes 1;
+//! the law's feedback covers that.) And the front force hardly reaches it: `m lf lr / Iz = 0.985`, so `c1` is 1.5 % of `1/m`.
 //! Any fixed linear gain that keeps this mode bounded at low speed is large (1e6 N per m/s below 3 m/s)
 //! and only works for the tyre slope it was designed for: a speed-scheduled LQR, and a finite-horizon LQ
 //! tracking law with preview along the speed profile, were both tried; with a rear tyre slope 10 % below
