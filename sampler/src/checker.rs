@@ -269,6 +269,9 @@ struct Footprint {
 /// accepted without the model's Cartesian test, m. Far above the formula's error (about 1e-12 m), so the
 /// verdict is the model's, and the value agrees with it to that error.
 const FRENET_CLEARANCE_MARGIN: f64 = 1e-6;
+/// Road margins `Checker::road_margin` gives further than this from zero are accepted without the model's
+/// `road_margin`, m. Far above their difference (about 1e-14 m), so the verdict is the model's.
+const ROAD_MARGIN_TOLERANCE: f64 = 1e-9;
 /// The Frenet formula's series for `sin` and `cos` are used up to this angle along the arc, rad.
 const FRENET_MAX_ANGLE: f64 = 0.2;
 
@@ -473,7 +476,10 @@ impl Checker {
                 dpsi: x[idx::DPSI],
             };
             if !self.surely_on_road(tick, road, &pose) {
-                let margin = road.road_margin(&self.vehicle, &pose);
+                let margin = match self.road_margin(road, &pose) {
+                    m if m.abs() > ROAD_MARGIN_TOLERANCE => m,
+                    _ => road.road_margin(&self.vehicle, &pose),
+                };
                 if margin < 0.0 {
                     failed |= reasons::OFF_ROAD;
                     road_excess -= margin;
@@ -545,6 +551,34 @@ impl Checker {
         }
         let half = spread + tick.sagitta + 1e-9;
         pose.d - half > road.d_min && pose.d + half < road.d_max
+    }
+
+    /// `Road::road_margin`, m: the same formula (`Road::footprint_corner_offsets`), with the heading's sine
+    /// and cosine from the series of [`sin_cos`] instead of the library call; equal to it to about 1e-14 m.
+    #[inline]
+    fn road_margin(&self, road: &Road, pose: &Pose) -> f64 {
+        let fp = &self.footprint;
+        let kappa = road.curvature_at(pose.s);
+        let (sin, cos) = sin_cos(pose.dpsi);
+        let front = fp.center_offset + fp.half_length;
+        let rear = fp.center_offset - fp.half_length;
+        let corner = |lx: f64, ly: f64| {
+            let pt = lx * cos - ly * sin;
+            let pn = pose.d + lx * sin + ly * cos;
+            let root = ((kappa * pt).powi(2) + (1.0 - kappa * pn).powi(2)).sqrt();
+            (2.0 * pn - kappa * (pt * pt + pn * pn)) / (1.0 + root)
+        };
+        let mut margin = f64::INFINITY;
+        for (lx, ly) in [
+            (front, fp.half_width),
+            (front, -fp.half_width),
+            (rear, fp.half_width),
+            (rear, -fp.half_width),
+        ] {
+            let d = corner(lx, ly);
+            margin = margin.min(d - road.d_min).min(road.d_max - d);
+        }
+        margin
     }
 
     /// The footprint's clearance from the obstacle computed in the road frame, or `None` when the pose is
@@ -752,6 +786,23 @@ mod tests {
                 }
             }
             assert!(skipped > 3000, "the filter skipped only {skipped} poses");
+        }
+    }
+
+    #[test]
+    fn the_road_margin_equals_the_models() {
+        let c = checker();
+        let vehicle = VehicleParams::default();
+        for road in roads() {
+            for i in 0..20_000 {
+                let pose = Pose {
+                    s: spread(i, 0.2, 0.0, 150.0),
+                    d: spread(i, 0.5, -3.6, 3.6),
+                    dpsi: spread(i, 0.9, -0.8, 0.8),
+                };
+                let (fast, exact) = (c.road_margin(&road, &pose), road.road_margin(&vehicle, &pose));
+                assert!((fast - exact).abs() < 1e-12, "{pose:?}: {fast} vs {exact}");
+            }
         }
     }
 
