@@ -1,6 +1,7 @@
 //! saarti: the runner that drives the SAA-RTI stages in one process or across processes, and the tools
 //! around it (scenarios, records, pictures).
 
+pub mod experiments;
 pub mod montecarlo;
 pub mod output;
 pub mod pipeline;

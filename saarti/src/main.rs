@@ -31,6 +31,41 @@ enum Command {
     Montecarlo(MonteCarloArgs),
     /// Combine the outputs of `montecarlo --shard` runs into the table a single run gives.
     Merge(MergeArgs),
+    /// SAA-RTI against state-space sampling with MPC tracking, over random obstacles.
+    CompareSss(CompareArgs),
+    /// Converged SQP from a guess on either side of the obstacle vs SAA-RTI in closed loop.
+    LocalMinima(LocalMinimaArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct CompareArgs {
+    /// Obstacle draws.
+    #[arg(long, default_value_t = 100)]
+    runs: usize,
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    /// The initial condition and road (a preset or a TOML file); the obstacle is drawn per run.
+    #[arg(long, default_value = "curve-15")]
+    scenario: String,
+    /// True road friction, uniform (default: the scenario's).
+    #[arg(long)]
+    mu_act: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Write runs.csv and summary.json into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct LocalMinimaArgs {
+    /// Write summary.json and local_minima.svg into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -168,6 +203,8 @@ fn main() -> ExitCode {
         Command::Run(args) => run(args),
         Command::Montecarlo(args) => montecarlo(args),
         Command::Merge(args) => merge(args),
+        Command::CompareSss(args) => compare_sss(args),
+        Command::LocalMinima(args) => local_minima(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -299,4 +336,54 @@ fn merge(args: MergeArgs) -> Result<(), Failure> {
         write_study(dir, &rows, &table).map_err(|e| Failure::runtime(e.to_string()))?;
     }
     print_table(&table, args.json)
+}
+
+fn write_json(dir: &std::path::Path, name: &str, value: &impl serde::Serialize) -> Result<(), Failure> {
+    saarti::output::ensure_dir(dir).map_err(|e| Failure::runtime(e.to_string()))?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure::runtime(e.to_string()))?;
+    saarti::output::write_text(&dir.join(name), &(text + "\n")).map_err(|e| Failure::runtime(e.to_string()))
+}
+
+fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
+    if args.runs == 0 {
+        return Err(Failure::usage("--runs must be at least 1"));
+    }
+    let mut base = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    if let Some(mu) = args.mu_act {
+        model::error::check::friction("--mu-act", mu).map_err(|e| Failure::usage(e.to_string()))?;
+        base.friction = plant::FrictionMap::uniform(mu);
+    }
+    let (comparison, rows) =
+        saarti::experiments::compare_sss(&base, args.runs, args.seed, args.jobs).map_err(Failure::runtime)?;
+    if let Some(dir) = &args.out {
+        write_json(dir, "summary.json", &comparison)?;
+        saarti::output::write_csv(&dir.join("runs.csv"), &rows)
+            .map_err(|e| Failure::runtime(e.to_string()))?;
+    }
+    print!("{}", comparison.render());
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&comparison).map_err(|e| Failure::runtime(e.to_string()))?
+        );
+    }
+    Ok(())
+}
+
+fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
+    let scenario = saarti::experiments::local_minima_scenario();
+    let outcome = saarti::experiments::local_minima(&scenario).map_err(Failure::runtime)?;
+    if let Some(dir) = &args.out {
+        write_json(dir, "summary.json", &outcome.result)?;
+        saarti::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)
+            .map_err(|e| Failure::runtime(e.to_string()))?;
+    }
+    print!("{}", outcome.result.render());
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&outcome.result).map_err(|e| Failure::runtime(e.to_string()))?
+        );
+    }
+    Ok(())
 }
