@@ -1,1 +1,651 @@
-//! placeholder
+//! Helpers shared by the benchmarks and their helper binaries.
+//!
+//! [`hop`]: the cross-process hop benchmark (`benches/hops.rs`) and its peer process (`hop_peer`,
+//! `src/bin/hop_peer.rs`): the control protocol between the two, the sample payloads, and the serde mirrors
+//! of the payload types that the Unix-socket baseline serialises.
+
+pub mod hop {
+    //! The hop benchmark's two processes: the bench (`benches/hops.rs`) and its peer (`hop_peer`).
+    //!
+    //! The bench starts the peer with one end of a `UnixStream` pair as the peer's stdin. That socket is the
+    //! control channel ([`Command`] / [`Reply`], length-prefixed postcard frames) and, in the baseline
+    //! case, the data channel too. For each case the bench sends [`Command::Setup`]; the peer opens its
+    //! ports, answers [`Reply::Ready`] and echoes pings until a ping with tick [`STOP_TICK`] (iceoryx2) or an
+    //! empty frame (socket) arrives, then answers [`Reply::Done`] with the one-way hops it measured from the
+    //! pings' publish stamps. [`Command::Exit`] (or the bench's death) ends the peer.
+    //!
+    //! Pings and pongs:
+    //! - fixed-size messages (`PlantStateMsg`, `SceneMsg`, `WarmStartMsg`, `PlanMsg`): the ping goes out on
+    //!   the topic's service in the `ping` namespace, the peer answers with a message of the same type (a
+    //!   copy of the one it received, written into its own loan) on the same topic in the `pong`
+    //!   namespace;
+    //! - candidate batches: the ping is a slice of `n` candidates with the `CandidateBatchHeader` user header
+    //!   loaned in place; the peer reads it in place (header, first and last candidate) and answers with a
+    //!   `PlantStateMsg` (the small message) carrying the tick and a checksum of what it read;
+    //! - the baseline does the same over the socket with the serde mirrors of [`wire`], serialised with
+    //!   postcard: the peer deserialises every ping completely and serialises its answer.
+
+    use std::io::{self, Read, Write};
+
+    use model::msg::{
+        CandidateBatchHeader, CheckCountsMsg, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
+        WarmStartMsg,
+    };
+    use model::{Candidate, Obstacle, Road, RoadConfig, Scene, Trajectory};
+    use serde::de::DeserializeOwned;
+    use serde::{Deserialize, Serialize};
+
+    /// Tick of the ping that ends an iceoryx2 case.
+    pub const STOP_TICK: u64 = u64::MAX;
+
+    /// Horizon of the benchmark's trajectories (DESIGN section 11: N = 50).
+    pub const HORIZON: usize = 50;
+
+    /// Candidate batch sizes of the benchmark.
+    pub const BATCH_SIZES: [u32; 4] = [64, 256, 1024, 4096];
+
+    /// What one case sends.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum Payload {
+        PlantState,
+        Scene,
+        WarmStart,
+        Plan,
+        /// A slice of this many candidates.
+        Batch(u32),
+    }
+
+    impl Payload {
+        /// Every payload of the benchmark, small to large.
+        pub const ALL: [Payload; 8] = [
+            Payload::PlantState,
+            Payload::Scene,
+            Payload::WarmStart,
+            Payload::Plan,
+            Payload::Batch(BATCH_SIZES[0]),
+            Payload::Batch(BATCH_SIZES[1]),
+            Payload::Batch(BATCH_SIZES[2]),
+            Payload::Batch(BATCH_SIZES[3]),
+        ];
+
+        /// Name of the case, e.g. `PlantStateMsg` or `candidates_4096`.
+        pub fn name(self) -> String {
+            match self {
+                Payload::PlantState => "PlantStateMsg".into(),
+                Payload::Scene => "SceneMsg".into(),
+                Payload::WarmStart => "WarmStartMsg".into(),
+                Payload::Plan => "PlanMsg".into(),
+                Payload::Batch(n) => format!("candidates_{n}"),
+            }
+        }
+
+        /// Bytes of the ping's payload in shared memory (fixed-capacity layout; user header included).
+        pub fn shm_bytes(self) -> usize {
+            use core::mem::size_of;
+            match self {
+                Payload::PlantState => size_of::<PlantStateMsg>(),
+                Payload::Scene => size_of::<SceneMsg>(),
+                Payload::WarmStart => size_of::<WarmStartMsg>(),
+                Payload::Plan => size_of::<PlanMsg>(),
+                Payload::Batch(n) => size_of::<CandidateBatchHeader>() + n as usize * size_of::<Candidate>(),
+            }
+        }
+    }
+
+    /// How one case moves its messages.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum Transport {
+        /// model::ipc, waiting with `WaitMode::Event` (`spin: false`) or `WaitMode::Spin`.
+        Iceoryx2 { spin: bool },
+        /// postcard-serialised serde mirrors over the control `UnixStream`, length-prefixed.
+        Socket,
+    }
+
+    /// Bench -> peer.
+    #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum Command {
+        /// Open the ports of a case (the iceoryx2 namespaces are unused by the socket transport).
+        Setup {
+            payload: Payload,
+            transport: Transport,
+            ping_namespace: String,
+            pong_namespace: String,
+        },
+        /// Leave.
+        Exit,
+    }
+
+    /// Peer -> bench.
+    #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum Reply {
+        /// The case's ports are open.
+        Ready,
+        /// The case ended; one-way hops of the pings the peer received (warm-up included), from the ping's
+        /// publish stamp to the peer having it (for the socket: deserialised), ns.
+        Done(HopStats),
+        /// The case could not be run.
+        Failed(String),
+    }
+
+    /// Summary of the one-way hops one side measured from publish stamps.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+    pub struct HopStats {
+        pub count: u64,
+        pub median_ns: u64,
+        pub p99_ns: u64,
+    }
+
+    impl HopStats {
+        /// Sorts `hops` and summarises them.
+        pub fn from_hops(hops: &mut [u64]) -> Self {
+            if hops.is_empty() {
+                return Self::default();
+            }
+            hops.sort_unstable();
+            let at = |q: f64| hops[((hops.len() - 1) as f64 * q).round() as usize];
+            Self {
+                count: hops.len() as u64,
+                median_ns: at(0.5),
+                p99_ns: at(0.99),
+            }
+        }
+    }
+
+    /// Writes `value` as one frame (u32 little-endian length, then postcard bytes) with a single write,
+    /// reusing `buf`.
+    pub fn write_frame<T: Serialize>(out: &mut impl Write, buf: &mut Vec<u8>, value: &T) -> io::Result<()> {
+        buf.clear();
+        buf.extend_from_slice(&[0; 4]);
+        let mut owned = postcard::to_extend(value, core::mem::take(buf)).map_err(io::Error::other)?;
+        let len = u32::try_from(owned.len() - 4).map_err(io::Error::other)?;
+        owned[..4].copy_from_slice(&len.to_le_bytes());
+        let result = out.write_all(&owned);
+        *buf = owned;
+        result
+    }
+
+    /// Writes the empty frame that ends a socket case.
+    pub fn write_stop_frame(out: &mut impl Write) -> io::Result<()> {
+        out.write_all(&0u32.to_le_bytes())
+    }
+
+    /// Reads one frame's bytes into `buf`; `false` for the empty frame.
+    pub fn read_frame_bytes(input: &mut impl Read, buf: &mut Vec<u8>) -> io::Result<bool> {
+        let mut len = [0; 4];
+        input.read_exact(&mut len)?;
+        let len = u32::from_le_bytes(len) as usize;
+        // Same length as last time (the steady state of a case): no zeroing.
+        buf.resize(len, 0);
+        input.read_exact(buf)?;
+        Ok(len > 0)
+    }
+
+    /// Reads and decodes one non-empty frame.
+    pub fn read_frame<T: DeserializeOwned>(input: &mut impl Read, buf: &mut Vec<u8>) -> io::Result<T> {
+        if !read_frame_bytes(input, buf)? {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "unexpected empty frame",
+            ));
+        }
+        decode(buf)
+    }
+
+    /// Decodes postcard bytes.
+    pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> io::Result<T> {
+        postcard::from_bytes(bytes).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
+    }
+
+    // ---------------------------------------------------------------------------------------------------
+    // Sample payloads: plausible values, N = HORIZON, every field in use set.
+
+    fn header(tick: u64) -> MsgHeader {
+        MsgHeader {
+            compute_time_ns: 123_456,
+            ..MsgHeader::new(tick)
+        }
+    }
+
+    fn counts() -> CheckCountsMsg {
+        CheckCountsMsg {
+            total: 1009,
+            feasible: 612,
+            friction: 201,
+            actuator: 37,
+            off_road: 98,
+            collision: 143,
+            reverse: 0,
+            _pad: 0,
+        }
+    }
+
+    /// A trajectory of [`HORIZON`] steps along a lane change at 20 m/s.
+    pub fn sample_trajectory(seed: u32) -> Trajectory {
+        let mut t = Trajectory::zeroed();
+        t.len = HORIZON as u32;
+        let offset = f64::from(seed % 97) * 0.01;
+        for (k, x) in t.states.iter_mut().take(HORIZON + 1).enumerate() {
+            let s = k as f64 * 0.05;
+            *x = [
+                20.0 * s,
+                3.5 * (s / 2.5).min(1.0) + offset,
+                0.01 * s,
+                0.002,
+                20.0 - 0.1 * s,
+                0.05,
+            ];
+        }
+        for (k, u) in t.inputs.iter_mut().take(HORIZON).enumerate() {
+            *u = [1500.0 - 10.0 * k as f64, -800.0 + offset];
+        }
+        t
+    }
+
+    /// Candidate `index` of a sampled grid.
+    pub fn sample_candidate(index: u32) -> Candidate {
+        Candidate {
+            index,
+            origin: 0,
+            lateral_target: -3.0 + f64::from(index % 13) * 0.5,
+            duration: 1.0 + f64::from(index % 7) * 0.25,
+            acceleration: -4.0 + f64::from(index % 11) * 0.8,
+            trajectory: sample_trajectory(index),
+        }
+    }
+
+    pub fn sample_plant_state(tick: u64) -> PlantStateMsg {
+        PlantStateMsg {
+            header: header(tick),
+            time: tick as f64 * 0.05,
+            state: [12.3, 0.4, 0.02, 0.01, 19.8, 0.1],
+            last_command: [1500.0, -800.0],
+            actual_forces: [1490.0, 1210.0, -400.0, -395.0],
+            steer: 0.012,
+            min_road_margin: 1.2,
+            min_obstacle_clearance: 3.4,
+            mu_act: 0.8,
+            accident: 0,
+            run_over: 0,
+        }
+    }
+
+    /// The default scenario's scene: one straight road piece and one obstacle.
+    pub fn sample_scene(tick: u64) -> SceneMsg {
+        let road = Road::new(&RoadConfig::default());
+        let obstacles = [Obstacle {
+            s: 40.0,
+            d: 0.0,
+            radius: 1.5,
+        }];
+        SceneMsg {
+            header: header(tick),
+            scene: Scene::new(road, &obstacles, 0.8, 0.0),
+        }
+    }
+
+    pub fn sample_warm_start(tick: u64) -> WarmStartMsg {
+        WarmStartMsg {
+            header: header(tick),
+            candidate: sample_candidate(417),
+            cost: 1234.5,
+            feasible: 1,
+            _pad: 0,
+            min_clearance: 2.1,
+            counts: counts(),
+            upstream_compute_ns: [40_000, 480_000],
+        }
+    }
+
+    pub fn sample_plan(tick: u64) -> PlanMsg {
+        PlanMsg {
+            header: header(tick),
+            input: [1500.0, -800.0],
+            mu: 0.8,
+            trajectory: sample_trajectory(1),
+            status: 0,
+            iterations: 12,
+            fallback: 0,
+            warm_start_feasible: 1,
+            slack: [0.0, 0.01, 0.0],
+            cost: 1100.25,
+            warm_start_cost: 1234.5,
+            warm_start_index: 417,
+            warm_start_origin: 0,
+            warm_start_clearance: 2.1,
+            counts: counts(),
+            upstream_compute_ns: [40_000, 480_000, 520_000],
+        }
+    }
+
+    /// What the peer reads of a batch in place and sends back (in `state[0]` of its answer): touches the
+    /// header, the first and the last candidate.
+    pub fn batch_checksum(header: &CandidateBatchHeader, first: &Candidate, last: &Candidate) -> f64 {
+        let n = (last.trajectory.len as usize).min(model::MAX_HORIZON);
+        f64::from(header.total_candidates)
+            + f64::from(first.index)
+            + f64::from(last.index)
+            + first.trajectory.states[0][4]
+            + last.trajectory.states[n][1]
+    }
+
+    // ---------------------------------------------------------------------------------------------------
+
+    pub mod wire {
+        //! Serde mirrors of the payload types for the socket baseline. The repr(C) types have no serde
+        //! derives; these carry the same content as a serde design would send it: fixed-size fields as
+        //! they are, fixed-capacity arrays cut to the length in use (trajectories: N + 1 states and N
+        //! inputs; the scene: its road pieces and obstacles), so the baseline never sends padding.
+
+        use super::*;
+
+        /// Access to the [`HeaderW`] every mirror starts with.
+        pub trait Wire: Serialize + DeserializeOwned {
+            fn header(&self) -> &HeaderW;
+            fn header_mut(&mut self) -> &mut HeaderW;
+        }
+
+        macro_rules! wire {
+            ($($t:ty),*) => {$(
+                impl Wire for $t {
+                    fn header(&self) -> &HeaderW {
+                        &self.header
+                    }
+                    fn header_mut(&mut self) -> &mut HeaderW {
+                        &mut self.header
+                    }
+                }
+            )*};
+        }
+        wire!(PlantStateW, SceneW, WarmStartW, PlanW);
+
+        impl Wire for BatchW {
+            fn header(&self) -> &HeaderW {
+                &self.header.header
+            }
+            fn header_mut(&mut self) -> &mut HeaderW {
+                &mut self.header.header
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct HeaderW {
+            pub tick: u64,
+            pub publish_time_ns: u64,
+            pub compute_time_ns: u64,
+            pub layout_version: u32,
+            pub flags: u32,
+        }
+
+        impl From<&MsgHeader> for HeaderW {
+            fn from(h: &MsgHeader) -> Self {
+                Self {
+                    tick: h.tick,
+                    publish_time_ns: h.publish_time_ns,
+                    compute_time_ns: h.compute_time_ns,
+                    layout_version: h.layout_version,
+                    flags: h.flags,
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct PlantStateW {
+            pub header: HeaderW,
+            pub time: f64,
+            pub state: [f64; 6],
+            pub last_command: [f64; 2],
+            pub actual_forces: [f64; 4],
+            pub steer: f64,
+            pub min_road_margin: f64,
+            pub min_obstacle_clearance: f64,
+            pub mu_act: f64,
+            pub accident: u32,
+            pub run_over: u32,
+        }
+
+        impl From<&PlantStateMsg> for PlantStateW {
+            fn from(m: &PlantStateMsg) -> Self {
+                Self {
+                    header: (&m.header).into(),
+                    time: m.time,
+                    state: m.state,
+                    last_command: m.last_command,
+                    actual_forces: m.actual_forces,
+                    steer: m.steer,
+                    min_road_margin: m.min_road_margin,
+                    min_obstacle_clearance: m.min_obstacle_clearance,
+                    mu_act: m.mu_act,
+                    accident: m.accident,
+                    run_over: m.run_over,
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct SceneW {
+            pub header: HeaderW,
+            pub mu: f64,
+            pub s_ref: f64,
+            pub d_min: f64,
+            pub d_max: f64,
+            /// `[s_start, curvature, x_start, y_start, heading_start]` of the pieces in use.
+            pub segments: Vec<[f64; 5]>,
+            /// `[s, d, radius]` of the obstacles in use.
+            pub obstacles: Vec<[f64; 3]>,
+        }
+
+        impl From<&SceneMsg> for SceneW {
+            fn from(m: &SceneMsg) -> Self {
+                let road = &m.scene.road;
+                let pieces = (road.segment_count as usize).min(road.segments.len());
+                Self {
+                    header: (&m.header).into(),
+                    mu: m.scene.mu,
+                    s_ref: m.scene.s_ref,
+                    d_min: road.d_min,
+                    d_max: road.d_max,
+                    segments: road.segments[..pieces]
+                        .iter()
+                        .map(|s| [s.s_start, s.curvature, s.x_start, s.y_start, s.heading_start])
+                        .collect(),
+                    obstacles: m.scene.obstacles().iter().map(|o| [o.s, o.d, o.radius]).collect(),
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct TrajectoryW {
+            pub states: Vec<[f64; 6]>,
+            pub inputs: Vec<[f64; 2]>,
+        }
+
+        impl From<&Trajectory> for TrajectoryW {
+            fn from(t: &Trajectory) -> Self {
+                let n = t.steps().min(model::MAX_HORIZON);
+                Self {
+                    states: t.states[..=n].to_vec(),
+                    inputs: t.inputs[..n].to_vec(),
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct CandidateW {
+            pub index: u32,
+            pub origin: u32,
+            pub lateral_target: f64,
+            pub duration: f64,
+            pub acceleration: f64,
+            pub trajectory: TrajectoryW,
+        }
+
+        impl From<&Candidate> for CandidateW {
+            fn from(c: &Candidate) -> Self {
+                Self {
+                    index: c.index,
+                    origin: c.origin,
+                    lateral_target: c.lateral_target,
+                    duration: c.duration,
+                    acceleration: c.acceleration,
+                    trajectory: (&c.trajectory).into(),
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct CountsW {
+            pub total: u32,
+            pub feasible: u32,
+            pub friction: u32,
+            pub actuator: u32,
+            pub off_road: u32,
+            pub collision: u32,
+            pub reverse: u32,
+        }
+
+        impl From<&CheckCountsMsg> for CountsW {
+            fn from(c: &CheckCountsMsg) -> Self {
+                Self {
+                    total: c.total,
+                    feasible: c.feasible,
+                    friction: c.friction,
+                    actuator: c.actuator,
+                    off_road: c.off_road,
+                    collision: c.collision,
+                    reverse: c.reverse,
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct WarmStartW {
+            pub header: HeaderW,
+            pub candidate: CandidateW,
+            pub cost: f64,
+            pub feasible: u32,
+            pub min_clearance: f64,
+            pub counts: CountsW,
+            pub upstream_compute_ns: [u64; 2],
+        }
+
+        impl From<&WarmStartMsg> for WarmStartW {
+            fn from(m: &WarmStartMsg) -> Self {
+                Self {
+                    header: (&m.header).into(),
+                    candidate: (&m.candidate).into(),
+                    cost: m.cost,
+                    feasible: m.feasible,
+                    min_clearance: m.min_clearance,
+                    counts: (&m.counts).into(),
+                    upstream_compute_ns: m.upstream_compute_ns,
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct PlanW {
+            pub header: HeaderW,
+            pub input: [f64; 2],
+            pub mu: f64,
+            pub trajectory: TrajectoryW,
+            pub status: u32,
+            pub iterations: u32,
+            pub fallback: u32,
+            pub warm_start_feasible: u32,
+            pub slack: [f64; 3],
+            pub cost: f64,
+            pub warm_start_cost: f64,
+            pub warm_start_index: u32,
+            pub warm_start_origin: u32,
+            pub warm_start_clearance: f64,
+            pub counts: CountsW,
+            pub upstream_compute_ns: [u64; 3],
+        }
+
+        impl From<&PlanMsg> for PlanW {
+            fn from(m: &PlanMsg) -> Self {
+                Self {
+                    header: (&m.header).into(),
+                    input: m.input,
+                    mu: m.mu,
+                    trajectory: (&m.trajectory).into(),
+                    status: m.status,
+                    iterations: m.iterations,
+                    fallback: m.fallback,
+                    warm_start_feasible: m.warm_start_feasible,
+                    slack: m.slack,
+                    cost: m.cost,
+                    warm_start_cost: m.warm_start_cost,
+                    warm_start_index: m.warm_start_index,
+                    warm_start_origin: m.warm_start_origin,
+                    warm_start_clearance: m.warm_start_clearance,
+                    counts: (&m.counts).into(),
+                    upstream_compute_ns: m.upstream_compute_ns,
+                }
+            }
+        }
+
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct BatchHeaderW {
+            pub header: HeaderW,
+            pub batch: u32,
+            pub batch_count: u32,
+            pub first_index: u32,
+            pub total_candidates: u32,
+        }
+
+        impl From<&CandidateBatchHeader> for BatchHeaderW {
+            fn from(h: &CandidateBatchHeader) -> Self {
+                Self {
+                    header: (&h.header).into(),
+                    batch: h.batch,
+                    batch_count: h.batch_count,
+                    first_index: h.first_index,
+                    total_candidates: h.total_candidates,
+                }
+            }
+        }
+
+        /// A whole candidate batch: header and every candidate's content.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct BatchW {
+            pub header: BatchHeaderW,
+            pub candidates: Vec<CandidateW>,
+        }
+
+        /// The batch of `n` sample candidates for tick `tick`.
+        pub fn sample_batch(tick: u64, n: u32) -> BatchW {
+            BatchW {
+                header: (&batch_header(tick, n)).into(),
+                candidates: (0..n).map(|i| (&sample_candidate(i)).into()).collect(),
+            }
+        }
+
+        /// [`batch_checksum`] of a deserialised batch.
+        pub fn batch_checksum_w(batch: &BatchW) -> f64 {
+            let (Some(first), Some(last)) = (batch.candidates.first(), batch.candidates.last()) else {
+                return f64::NAN;
+            };
+            let n = last.trajectory.states.len().saturating_sub(1);
+            f64::from(batch.header.total_candidates)
+                + f64::from(first.index)
+                + f64::from(last.index)
+                + first.trajectory.states.first().map_or(f64::NAN, |x| x[4])
+                + last.trajectory.states.get(n).map_or(f64::NAN, |x| x[1])
+        }
+    }
+
+    /// The header of a one-batch tick of `n` candidates.
+    pub fn batch_header(tick: u64, n: u32) -> CandidateBatchHeader {
+        CandidateBatchHeader {
+            header: MsgHeader {
+                layout_version: LAYOUT_VERSION,
+                ..MsgHeader::new(tick)
+            },
+            batch: 0,
+            batch_count: 1,
+            first_index: 0,
+            total_candidates: n,
+        }
+    }
+}
