@@ -93,8 +93,10 @@ pub struct Choice {
     pub cost: f64,
     /// Violation measure (see the crate documentation); 0 when feasible, infinite when malformed.
     pub violation: f64,
-    /// Smallest clearance between the footprint and any obstacle over the poses the reach filter let
-    /// through, m; `INFINITY` when no pose came within reach of an obstacle (or there is none).
+    /// Smallest clearance between the footprint and any obstacle over the horizon, m (the model's
+    /// `obstacle_clearance`, to 1e-12 m); taken over the poses within reach of an obstacle (a per-tick
+    /// s-window that contains every pose `Road::obstacle_in_reach` accepts), `INFINITY` when none is, or
+    /// there is no obstacle. `-INFINITY` for a malformed candidate.
     pub min_clearance: f64,
 }
 

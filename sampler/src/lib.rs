@@ -69,8 +69,10 @@
 //!   same single pass as feasibility, at no extra cost.
 //! - **Speed**: one pass per candidate and no early exit (every reason is counted and `J` is needed). The
 //!   model's exact tests run only where they can decide something: the friction facets only outside the
-//!   ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it); `road_margin` only when the
-//!   corners, bounded by heading and the road's sagitta, can reach an edge; and for obstacles, within a
+//!   ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it); the road margin only when the
+//!   corners, bounded by heading and the road's sagitta, can reach an edge, and then by the model's own
+//!   corner formula with a series sine and cosine (the model's `road_margin` itself only within 1e-9 m of
+//!   an edge); and for obstacles, within a
 //!   per-tick s-window a road-frame formula (exact on a constant-curvature piece, equal to the model's
 //!   Cartesian `obstacle_clearance` to 1e-12 m) decides, with the model's function called only when it is
 //!   within 1 um of zero or the pose is on another piece. The verdict is always the model's.
