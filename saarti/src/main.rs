@@ -35,6 +35,14 @@ enum Command {
     CompareSss(CompareArgs),
     /// Converged SQP from a guess on either side of the obstacle vs SAA-RTI in closed loop.
     LocalMinima(LocalMinimaArgs),
+    /// The QoS of every service and the shared memory each publisher preallocates, for a scenario.
+    Shm(ShmArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct ShmArgs {
+    #[arg(long, default_value = "curve-15")]
+    scenario: String,
 }
 
 #[derive(clap::Args, Debug)]
@@ -205,6 +213,7 @@ fn main() -> ExitCode {
         Command::Merge(args) => merge(args),
         Command::CompareSss(args) => compare_sss(args),
         Command::LocalMinima(args) => local_minima(args),
+        Command::Shm(args) => shm(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -385,5 +394,22 @@ fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
             serde_json::to_string(&outcome.result).map_err(|e| Failure::runtime(e.to_string()))?
         );
     }
+    Ok(())
+}
+
+fn shm(args: ShmArgs) -> Result<(), Failure> {
+    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    let batch = saarti::process::batch_config(&scenario);
+    println!(
+        "QoS and preallocated shared memory per publisher, {} candidates per tick in batches of {} (namespace <ns>):\n",
+        scenario.sampler.grid_size() + 1,
+        batch.max_slice_len
+    );
+    print!("{}", model::ipc::qos_table_markdown(batch));
+    let total: usize = model::ipc::memory_table(batch).iter().map(|(_, m)| m.bytes).sum();
+    println!(
+        "\ntotal per pipeline: {total} B ({:.1} MiB)",
+        total as f64 / (1024.0 * 1024.0)
+    );
     Ok(())
 }
