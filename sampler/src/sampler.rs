@@ -302,6 +302,10 @@ impl Sampler {
         let vx0 = self.x0[idx::VX];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
+            // The law of every lane first (plain arithmetic the compiler can interleave), then the model
+            // steps (library calls).
+            let mut inputs = [Input::zeros(); L];
+            let mut kappas = [0.0; L];
             for lane in 0..L {
                 let xl = &x[lane];
                 let kappa = self.road.curvature_at(xl[idx::S]);
@@ -319,10 +323,13 @@ impl Sampler {
                 let fyf = self
                     .law
                     .front_force(xl, speed_target, &reference, kappa, capacity);
-                let mut u = Input::new(fyf, fx);
-                let next = self.roll(xl, &mut u, kappa);
+                inputs[lane] = Input::new(fyf, fx);
+                kappas[lane] = kappa;
+            }
+            for lane in 0..L {
+                let next = self.roll(&x[lane], &mut inputs[lane], kappas[lane]);
                 let traj = &mut group[lane].trajectory;
-                traj.inputs[k] = u.into();
+                traj.inputs[k] = inputs[lane].into();
                 traj.states[k + 1] = next.into();
                 x[lane] = next;
             }

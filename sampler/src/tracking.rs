@@ -77,6 +77,10 @@ pub struct TrackingLaw {
     min_determinant: f64,
     /// `1 / fade_speed`, s/m.
     inv_fade_speed: f64,
+    /// `Ts beta^2`: the two-step system's determinant per m/s of speed.
+    det_per_speed: f64,
+    /// `gamma (k gamma + Ts c2 beta)`: its part per unit of (negative) rear slope.
+    det_per_slope: f64,
     /// `1 / (c2 C_ar)`, kg rad/N.
     inv_c2_c_rear: f64,
     config: TrackingConfig,
@@ -99,6 +103,12 @@ impl TrackingLaw {
             ts_lr_per_iz: ts * p.lr / p.yaw_inertia,
             min_determinant: ts * 0.01 * beta * beta,
             inv_fade_speed: 1.0 / config.fade_speed,
+            det_per_speed: ts * beta * beta,
+            det_per_slope: {
+                let gamma = ts * (1.0 / p.mass - p.lf * p.lr / p.yaw_inertia);
+                let c2 = 1.0 / p.mass + p.lr * p.lr / p.yaw_inertia;
+                gamma * (ts * p.lr / p.yaw_inertia * gamma + ts * c2 * beta)
+            },
             inv_c2_c_rear: 1.0 / ((1.0 / p.mass + p.lr * p.lr / p.yaw_inertia) * p.cornering_stiffness_rear),
             config: *config,
         }
@@ -154,15 +164,15 @@ impl TrackingLaw {
         let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des * self.inv_c2_c_rear;
         let yaw_rate_target = r + cfg.yaw_rate_share * (yaw_rate_des - r);
 
-        // Two-step plan (F, G): yaw rate and rear slip two steps ahead, linear in (F, G).
-        let a11 = self.beta - self.ts_lr_per_iz * slope * self.gamma;
-        let a12 = self.beta;
-        let a21 = self.gamma * (1.0 + ts * self.c2 * slope) - ts * vx_next * self.beta;
-        let a22 = self.gamma;
+        // Two-step plan (F, G): yaw rate and rear slip two steps ahead are linear in (F, G),
+        //   [beta - k S gamma,                 beta ] [F]   [r_t - r1 + k y1              ]
+        //   [gamma (1 + Ts c2 S) - Ts v1 beta, gamma] [G] = [z* - z1 - Ts (c2 y1 - v1 r1)]
+        // with k = Ts lr / Iz and S the rear slope; by Cramer's rule F = (gamma rhs_r - beta rhs_z) / det,
+        // det = Ts v1 beta^2 - S gamma (k gamma + Ts c2 beta) > 0 (S <= 0).
         let rhs_r = yaw_rate_target - r1 + self.ts_lr_per_iz * y1;
         let rhs_z = slip_des - (z1 + ts * (self.c2 * y1 - vx_next * r1));
-        let det = (a11 * a22 - a12 * a21).max(self.min_determinant);
-        let force = (rhs_r * a22 - a12 * rhs_z) / det;
+        let det = (self.det_per_speed * vx_next - self.det_per_slope * slope).max(self.min_determinant);
+        let force = (self.gamma * rhs_r - self.beta * rhs_z) / det;
         force.clamp(-cfg.max_front_force, cfg.max_front_force)
     }
 
