@@ -48,8 +48,8 @@
 //! of magnitude; with inputs in kN the entries of `A` lie within 1e-3..1e2 before Clarabel's equilibration.
 //! Deviation variables also keep `s` (tens of metres) small.
 //!
-//! Essential rows ([`essential::EssentialRows`]): the KKT factorisation and solves cost about 40-60 ns per
-//! KKT row here, and `U(mu)` has 20 rows by default of which only 11-13 bound the set for `mu <= 1` (the
+//! Essential rows ([`essential::EssentialRows`]): an interior-point iteration costs about 90 ns per KKT row
+//! here (factorisation, two solves, residuals), and `U(mu)` has 20 rows by default of which only 11-13 bound the set for `mu <= 1` (the
 //! steering and braking box rows lie outside the friction polygon; the polygon's facets above the 4 kN drive
 //! limit lie outside the box). The QP keeps only the rows that contribute an edge, which leaves the set, and
 //! so the QP, unchanged and cuts the KKT from 2024 to 1674 rows at N = 50 on a wet road. The pattern depends
@@ -58,21 +58,34 @@
 //! # Update or rebuild
 //!
 //! Clarabel's data can be overwritten in place (`update_P`, `update_A`, `update_q`, `update_b`, which need
-//! presolve off and structural zeros kept) or the solver rebuilt from the data every tick
-//! ([`QpRefresh`]). Measured on the benchmark scene (N = 50, wet curve, obstacle; `rti_step` bench, see
-//! `benches/benches/rti_step.rs` for the command), writing the data and updating in place takes about
-//! 15-25 µs, while a rebuild takes about 1.0 ms (equilibration 0.2 ms, AMD ordering and symbolic
-//! factorisation 0.7 ms) and gives the same solution; the solve itself is the same in both. So
-//! [`QpRefresh::Update`] is the default: the solver is built once in [`Optimizer::new`] from nominal data
-//! (straight road, 15 m/s, `mu = 0.8`), whose Ruiz equilibration is then kept (rebuilt only with the
-//! pattern). The test `an_updated_solver_gives_the_same_solution_as_a_freshly_built_one` checks that an
-//! updated solver and a fresh one agree to 1e-6.
+//! presolve off and structural zeros kept) or the solver rebuilt from the data every tick ([`QpRefresh`]).
+//! Measured with `cargo bench -p benches --bench rti_step` (2026-12-12 20:27 UTC, 1-min load 0.6-1.5 on the
+//! 2-core machine; medians): writing the data and updating in place takes 11 µs
+//! (`rti_step/phase/build`), a rebuild 675 µs (`rti_step/phase/build_rebuild`: Ruiz equilibration, AMD
+//! ordering, symbolic factorisation), and the whole step 2.15 ms against 3.09 ms
+//! (`rti_step/refresh/{update,rebuild}`), with the same solution. So [`QpRefresh::Update`] is the default:
+//! the solver is built once in [`Optimizer::new`] from nominal data (straight road, 15 m/s, `mu = 0.8`) and
+//! rebuilt only when the number of essential rows changes; the equilibration computed at that build is kept.
+//! The test `an_updated_solver_gives_the_same_solution_as_a_freshly_built_one` checks that an updated
+//! solver and a fresh one agree to 1e-6.
+//!
+//! # Performance
+//!
+//! Same run, benchmark scene (N = 50, R = 100 m curve at 15 m/s, mu = 0.55, obstacle 15 m ahead, active
+//! lateral slack; 13 interior-point iterations): one RTI step `rti_step/step` 2.05 ms median
+//! (linearise 3.3 µs, build 11 µs, solve 2.24 ms), above the 1.2 ms budget. The KKT system has 1674 rows
+//! and 6295 nonzeros in L; a profile puts 31 % of the step in QDLDL's factorisation (~46 µs per iteration)
+//! and 24 % in its triangular solves (~17 µs each, two per iteration), the rest in Clarabel's
+//! residuals and cone updates, all proportional to the KKT size; this crate's own code is under 2 %. Half
+//! the rows per stage are `U(mu)`: with an 8-facet polygon (7 essential rows instead of 13) the step takes
+//! 1.66 ms (`rti_step/variant/8_facets`). Tolerances looser than the defaults save one or two iterations
+//! at most, equilibration settings none.
 //!
 //! # Settings
 //!
-//! Each default of [`SolverSettings`] says why on its field. In short: iterative refinement off (it ran its
-//! 10 steps on every solve against Clarabel's 1e-13 target and nearly tripled the time, 6.2 ms against 2.2
-//! ms, without changing the objective beyond 1e-8), gap tolerances 1e-4 relative / 1e-5 absolute and
+//! Each default of [`SolverSettings`] says why on its field (measured on the benchmark scene while tuning).
+//! In short: iterative refinement off (it ran its 10 steps on every solve against Clarabel's 1e-13 target
+//! and nearly tripled the time, 6.2 ms against 2.2 ms, without changing the objective beyond 1e-8), gap tolerances 1e-4 relative / 1e-5 absolute and
 //! feasibility 1e-6 (2-3 iterations fewer than 1e-8; the objective moves by < 3e-6 relative), equilibration
 //! on (without it the slack-heavy QPs take 17-19 iterations instead of 15), presolve off (nothing to remove,
 //! and it forbids updates), QDLDL, static regularisation 1e-8, iteration limit 30, no time limit (lockstep
