@@ -78,6 +78,17 @@
 //!   within 1 um of zero or the pose is on another piece. The verdict is always the model's.
 //! - [`Selection`] and [`CheckCounts`] are `#[repr(C)]` plain data (u32/f64, no padding, no `Vec`), ready to be
 //!   copied into a warm-start message.
+//!
+//! ## Performance
+//!
+//! `cargo bench -p benches --bench sample_check` (1009 candidates, N = 50, R = 100 m curve at 15 m/s, wet,
+//! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12: a tick (prepare + generate + check) takes
+//! 2.75 ms median on the rayon pool (generate 1.47 ms, check 0.97 ms) and 4.6 ms serially, against a
+//! budget of 1 ms. Where it goes, serially: 50 400 `ControllerModel::step` calls are 1.15 ms on their own
+//! (the `atan`, `tan`, `atan` and `sin_cos` of the rear tyre and the heading; the consistency requirement
+//! forbids anything but that exact function), the tracking law and bookkeeping about as much again, and
+//! the checker 1.7 ms (51 000 poses, about 33 ns each). Candidates are rolled out four at a time so the
+//! processor overlaps their dependency chains.
 
 pub mod checker;
 pub mod config;
