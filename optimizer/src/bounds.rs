@@ -80,12 +80,40 @@ fn in_window(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin:
     (footprint_centre_s(vehicle, x) - obstacle.s).abs() <= half_extent + obstacle.radius + margin
 }
 
+/// How far the footprint's corners reach past the centre of mass to the left and to the right, m, at the pose
+/// of state `x` on `road` (the model's exact corner offsets, curvature included). At zero heading on a
+/// straight road both are `w / 2`.
+#[inline]
+pub fn lateral_reach(road: &model::Road, vehicle: &VehicleParams, x: &[f64; 6]) -> (f64, f64) {
+    let pose = model::Pose {
+        s: x[idx::S],
+        d: x[idx::D],
+        dpsi: x[idx::DPSI],
+    };
+    let corners = road.footprint_corner_offsets(vehicle, &pose);
+    let left = corners.iter().fold(f64::NEG_INFINITY, |m, c| m.max(c - pose.d));
+    let right = corners.iter().fold(f64::NEG_INFINITY, |m, c| m.max(pose.d - c));
+    (left, right)
+}
+
 /// Bounds at every step `0..=horizon` around `centre`, written to `out[..=horizon]`:
 /// - `s_k` in `s_bar_k ± s_bound(k)`, `vx_k` in `[max(0, vx_bar_k - vx_bound(k)), vx_bar_k + vx_bound(k)]`;
-/// - `d_k` in `d_bar_k ± d_bound(k)`, cut to the centre-of-mass band `[d_min + w/2, d_max - w/2]` and, at
-///   the steps where the footprint of `centre` overlaps an obstacle's window, to the side in `sides`:
-///   `d_k >= d_obs + clearance` (left) or `d_k <= d_obs - clearance` (right), with
+/// - `d_k` in `d_bar_k ± d_bound(k)`, cut to the band where the footprint stays on the road,
+///   `[d_min + reach_right, d_max - reach_left]` with the corners' reach at the pose of `centre` at that step
+///   ([`lateral_reach`]), and, at the steps where the footprint of `centre` overlaps an obstacle's window, to
+///   the side in `sides`: `d_k >= d_obs + clearance` (left) or `d_k <= d_obs - clearance` (right), with
 ///   `clearance = radius + w/2 + obstacle_clearance_margin`.
+///
+/// Where the warm start's footprint is clear of an obstacle in its window by `c` (exact footprint test) the
+/// side bound is relaxed to `d_k <= max(d_obs - clearance, d^_k + c)` (right; mirrored for left): DESIGN's
+/// band assumes a footprint aligned with the road, and a warm start passing at an angle has its centre of
+/// mass nearer than `clearance` while its footprint is clear. Without this, such feasible warm starts
+/// violated the band by 0.2-0.8 m and the QP paid slack for them.
+///
+/// DESIGN section 7 keeps the centre of mass half a width inside the road edges; that is the reach at zero
+/// heading. At a heading of 0.25 rad the front corner reaches 0.5 m further out, and a QP that ignored it
+/// planned the footprint off the road on the dry curve. The reach is that of the warm start's own pose, so a
+/// warm start on the road still meets the bound with zero slack (the Delta = 0 guarantee holds).
 ///
 /// The intervals may be empty or exclude `centre` (a warm start that leaves the road or passes too close):
 /// the slacks then absorb the difference, so the QP stays feasible.
@@ -98,7 +126,6 @@ pub fn stage_bounds(
     out: &mut [StageBounds],
 ) {
     let half_width = 0.5 * vehicle.width;
-    let (road_lo, road_hi) = (scene.road.d_min + half_width, scene.road.d_max - half_width);
     let obstacles = scene.obstacles();
     for (k, (x, bound)) in centre
         .states
@@ -110,15 +137,42 @@ pub fn stage_bounds(
         let ws = config.s_bound.at(k);
         let wd = config.d_bound.at(k);
         let wv = config.vx_bound.at(k);
+        let (reach_left, reach_right) = lateral_reach(&scene.road, vehicle, x);
+        let (road_lo, road_hi) = (scene.road.d_min + reach_right, scene.road.d_max - reach_left);
         let mut d = [(x[idx::D] - wd).max(road_lo), (x[idx::D] + wd).min(road_hi)];
         for (obstacle, side) in obstacles.iter().zip(sides.as_slice()) {
             if !in_window(vehicle, x, obstacle, config.obstacle_window_margin) {
                 continue;
             }
             let clearance = obstacle.radius + half_width + config.obstacle_clearance_margin;
+            // Where the warm start's footprint is clear of the obstacle (exact test), moving the centre of
+            // mass sideways towards it by less than that clearance keeps it clear; this admits a warm start
+            // that passes at an angle, whose centre of mass is nearer than `clearance` while the footprint
+            // is not, so Delta = 0 stays feasible without slack.
+            let pose = model::Pose {
+                s: x[idx::S],
+                d: x[idx::D],
+                dpsi: x[idx::DPSI],
+            };
+            let actual =
+                scene.road.obstacle_clearance(vehicle, &pose, obstacle) - config.obstacle_clearance_margin;
             match side {
-                PassingSide::Left => d[0] = d[0].max(obstacle.d + clearance),
-                PassingSide::Right => d[1] = d[1].min(obstacle.d - clearance),
+                PassingSide::Left => {
+                    let band = obstacle.d + clearance;
+                    d[0] = d[0].max(if actual > 0.0 {
+                        band.min(x[idx::D] - actual)
+                    } else {
+                        band
+                    });
+                }
+                PassingSide::Right => {
+                    let band = obstacle.d - clearance;
+                    d[1] = d[1].min(if actual > 0.0 {
+                        band.max(x[idx::D] + actual)
+                    } else {
+                        band
+                    });
+                }
             }
         }
         *bound = StageBounds {
@@ -156,6 +210,32 @@ mod tests {
             t.states[k] = [vx * 0.1 * k as f64, d, 0.0, 0.0, vx, 0.0];
         }
         t
+    }
+
+    #[test]
+    fn lateral_reach_is_half_the_width_straight_and_grows_with_heading() {
+        let v = VehicleParams::default();
+        let road = Road::new(&RoadConfig::default());
+        let (l, r) = lateral_reach(&road, &v, &[0.0, 0.5, 0.0, 0.0, 10.0, 0.0]);
+        assert!((l - 0.92).abs() < 1e-12 && (r - 0.92).abs() < 1e-12);
+        // heading right: the front corner swings out to the right, the rear corner to the left
+        let (l, r) = lateral_reach(&road, &v, &[0.0, 0.5, -0.25, 0.0, 10.0, 0.0]);
+        let front = v.footprint_center_offset() + 2.0;
+        let rear = 2.0 - v.footprint_center_offset();
+        assert!((r - (front * 0.25f64.sin() + 0.92 * 0.25f64.cos())).abs() < 1e-12);
+        assert!((l - (rear * 0.25f64.sin() + 0.92 * 0.25f64.cos())).abs() < 1e-12);
+        // the bound it gives is where road_margin reaches zero, on a curve too
+        for kappa in [0.0, 0.025] {
+            let road = Road::new(&RoadConfig::constant_curvature(kappa));
+            let x = [10.0, -1.5, -0.25, 0.0, 10.0, 0.0];
+            let (_, r) = lateral_reach(&road, &v, &x);
+            let pose = model::Pose {
+                s: 10.0,
+                d: -1.5,
+                dpsi: -0.25,
+            };
+            assert!((road.road_margin(&v, &pose) - (-1.5 - r - road.d_min)).abs() < 1e-12);
+        }
     }
 
     #[test]
@@ -203,7 +283,20 @@ mod tests {
             let centre = t.states[k][0] - 0.19;
             let overlaps = (centre - 10.0).abs() <= 2.0 + 1.0;
             if overlaps {
-                assert!((b.d[1] + clearance).abs() < 1e-12, "step {k}: {:?}", b.d);
+                // the band, or where the footprint is clearer than the band assumes (its corner only grazes
+                // the obstacle's s-range) the warm start's own clearance
+                let pose = model::Pose {
+                    s: t.states[k][0],
+                    d: -2.2,
+                    dpsi: 0.0,
+                };
+                let actual = scene.road.obstacle_clearance(&vehicle, &pose, &obstacle);
+                let expected = f64::max(-clearance, -2.2 + actual);
+                assert!(
+                    (b.d[1] - expected).abs() < 1e-9,
+                    "step {k}: {:?} vs {expected}",
+                    b.d
+                );
             } else {
                 let free = -2.2 + config.d_bound.at(k);
                 assert!((b.d[1] - free).abs() < 1e-12, "step {k}: {:?}", b.d);
@@ -211,9 +304,9 @@ mod tests {
         }
         assert!(out.iter().any(|b| (b.d[1] + clearance).abs() < 1e-12));
         assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
-        // the same path 0.5 m closer to the obstacle needs 0.22 m of lateral slack
+        // the same path 0.5 m closer to the obstacle needs 0.22 m of lateral slack beside it
         let close = straight_at(-1.7, 10.0, 20);
         let sigma = required_slack(&out, &close, 20);
-        assert!((sigma[1] - 0.22).abs() < 1e-12, "{sigma:?}");
+        assert!((sigma[1] - 0.22).abs() < 1e-9, "{sigma:?}");
     }
 }

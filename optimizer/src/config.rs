@@ -113,6 +113,14 @@ pub struct OptimizerConfig {
     /// `s`-range. A positive margin also covers QP solutions that reach the obstacle earlier or later than
     /// the warm start, at the price of slack when the warm start is still beside its lane there.
     pub obstacle_window_margin: f64,
+    /// Largest change of `Fx` from the linearisation point at any step of one QP, as a share of the friction
+    /// budget `mu m g` (0 turns the limit off). Default 0.25. Why: with the static-load split, braking near
+    /// `-mu m g` leaves the rear tyre no lateral capacity (`sqrt((mu Fzr)^2 - Fxr^2) -> 0`), a loss the
+    /// linearisation at a moderately braking warm start does not see; unlimited, one QP jumped from
+    /// -3.7 m/s^2 to full braking and the car ploughed off the dry curve. The limit is a hard input box
+    /// around the warm start's inputs, so `Delta = 0` stays feasible; successive ticks still reach full
+    /// braking when it pays, each re-linearised where the tyre actually is.
+    pub fx_step_limit: f64,
     /// What the QP minimises. Default [`Objective::MinimizeCost`].
     pub objective: Objective,
     /// Weights of [`Objective::TrackWarmStart`].
@@ -139,6 +147,7 @@ impl Default for OptimizerConfig {
                 per_step: 0.1,
             },
             obstacle_clearance_margin: 0.0,
+            fx_step_limit: 0.25,
             obstacle_window_margin: 0.0,
             objective: Objective::MinimizeCost,
             tracking: TrackingWeights::default(),
@@ -159,6 +168,7 @@ impl OptimizerConfig {
         self.d_bound.validate().map_err(|e| e.within("d_bound"))?;
         self.vx_bound.validate().map_err(|e| e.within("vx_bound"))?;
         check::non_negative("obstacle_clearance_margin", self.obstacle_clearance_margin)?;
+        check::in_range("fx_step_limit", self.fx_step_limit, 0.0, 10.0)?;
         check::non_negative("obstacle_window_margin", self.obstacle_window_margin)?;
         self.tracking.validate().map_err(|e| e.within("tracking"))?;
         if self.input_facets < 4 || self.input_facets > MAX_FRICTION_FACETS {

@@ -160,6 +160,8 @@ pub struct Optimizer {
     hessian_dirty: bool,
     /// Levenberg-Marquardt damping on P's state and input diagonal; nonzero only inside the SQP.
     proximal: f64,
+    /// Inside `solve_to_convergence` (the RTI step limit is off there).
+    sqp_active: bool,
     /// The linearisation point `(x_bar, u_bar)` and bound centres, `len = N`.
     point: Trajectory,
     /// The warm start `X^` (tracked by [`Objective::TrackWarmStart`], its `J` reported), `len = N`.
@@ -244,6 +246,15 @@ fn polytope_is_usable(polytope: &InputPolytope) -> bool {
         })
 }
 
+/// Input rows per stage the `Fx` step limit adds.
+fn step_limit_rows(config: &OptimizerConfig) -> usize {
+    if config.fx_step_limit > 0.0 {
+        crate::qp::STEP_LIMIT_ROWS
+    } else {
+        0
+    }
+}
+
 impl Optimizer {
     /// Validate the configuration and build the QP pattern and the Clarabel solver for horizon N, with nominal
     /// data (a straight run at 15 m/s on a straight road, `mu = 0.8`) so every allocation happens here. With
@@ -267,7 +278,7 @@ impl Optimizer {
         let polytope = InputPolytope::new(&model.vehicle, &limits, NOMINAL_FRICTION, config.input_facets);
         let layout = QpLayout {
             horizon: config.horizon,
-            input_rows: EssentialRows::of(&polytope).len(),
+            input_rows: EssentialRows::of(&polytope).len() + step_limit_rows(&config),
         };
         let mut optimizer = Self {
             clarabel_settings: settings.to_clarabel(),
@@ -279,6 +290,7 @@ impl Optimizer {
             solver: None,
             hessian_dirty: true,
             proximal: 0.0,
+            sqp_active: false,
             point: Trajectory::zeroed(),
             reference: Trajectory::zeroed(),
             bounds: vec![StageBounds::default(); MAX_HORIZON + 1],
@@ -471,6 +483,21 @@ impl Optimizer {
         tolerance: f64,
         max_iterations: usize,
     ) -> SqpResult {
+        self.sqp_active = true;
+        let result = self.converge(x0, initial_guess, scene, polytope, tolerance, max_iterations);
+        self.sqp_active = false;
+        result
+    }
+
+    fn converge(
+        &mut self,
+        x0: &State,
+        initial_guess: &Trajectory,
+        scene: &Scene,
+        polytope: &InputPolytope,
+        tolerance: f64,
+        max_iterations: usize,
+    ) -> SqpResult {
         let horizon = self.config.horizon;
         let vehicle = self.model.vehicle;
         let x0_array: [f64; 6] = (*x0).into();
@@ -649,13 +676,21 @@ impl Optimizer {
             return Err(QpStatus::InvalidInput);
         }
         let essential = EssentialRows::of(polytope);
-        if essential.len() != self.qp.layout.input_rows {
+        // The converged SQP has its own globalisation (filter and Levenberg-Marquardt damping), so its QPs
+        // keep the step-limit rows (same pattern) but with a bound that never binds: 1 MN, where two inputs
+        // of U(mu) differ by at most the actuator range (19 kN by default).
+        let fx_step_limit = (self.config.fx_step_limit > 0.0).then(|| {
+            if self.sqp_active {
+                1e6
+            } else {
+                self.config.fx_step_limit * scene.mu * self.model.vehicle.weight()
+            }
+        });
+        let input_rows = essential.len() + step_limit_rows(&self.config);
+        if input_rows != self.qp.layout.input_rows {
             // Another number of essential rows needs another pattern: allocate it and rebuild the solver.
             // This happens only when mu crosses a value where a facet appears or disappears.
-            self.qp = QpData::new(QpLayout {
-                horizon,
-                input_rows: essential.len(),
-            });
+            self.qp = QpData::new(QpLayout { horizon, input_rows });
             self.solver = None;
             self.set_hessian();
         }
@@ -686,7 +721,7 @@ impl Optimizer {
         for (k, lin) in self.linearizations.iter().enumerate() {
             self.qp.set_dynamics(k, lin, &self.point.states[k + 1]);
             self.qp
-                .set_input_constraints(k, polytope, &essential, &self.point.inputs[k]);
+                .set_input_constraints(k, polytope, &essential, &self.point.inputs[k], fx_step_limit);
         }
         for k in 0..=horizon {
             self.qp.set_bounds(k, &self.bounds[k], &self.point.states[k]);

@@ -58,7 +58,11 @@ pub(crate) const B_PATTERN: [(usize, usize); 5] = [
     (idx::VY, idx::FX),
 ];
 
-/// Index arithmetic of the QP for a horizon `N` and `input_rows` essential rows of the input polytope.
+/// Rows per stage of the step limit on `Fx` (upper and lower), when it is on.
+pub(crate) const STEP_LIMIT_ROWS: usize = 2;
+
+/// Index arithmetic of the QP for a horizon `N` and `input_rows` input rows per stage: the essential rows
+/// of the input polytope, then the [`STEP_LIMIT_ROWS`] of the `Fx` step limit when it is on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct QpLayout {
     pub horizon: usize,
@@ -278,24 +282,41 @@ impl QpData {
         }
     }
 
-    /// `H (u_bar_k + INPUT_SCALE v_k) <= h` over the essential rows (as many as `layout.input_rows`),
-    /// written as `H v_k <= (h - H u_bar_k) / INPUT_SCALE` (kN).
+    /// `H (u_bar_k + INPUT_SCALE v_k) <= h` over the essential rows, written as
+    /// `H v_k <= (h - H u_bar_k) / INPUT_SCALE` (kN), then, with `fx_step_limit` (N), the step limit
+    /// `|INPUT_SCALE v_k[Fx]| <= fx_step_limit` in the remaining [`STEP_LIMIT_ROWS`] rows of the stage.
     pub fn set_input_constraints(
         &mut self,
         k: usize,
         polytope: &InputPolytope,
         essential: &EssentialRows,
         u_bar: &[f64; 2],
+        fx_step_limit: Option<f64>,
     ) {
         let rows = self.layout.input_rows;
         let first = self.layout.input_row(k);
-        debug_assert_eq!(essential.len(), rows);
-        for (i, &row) in essential.as_slice().iter().enumerate() {
-            let (normal, offset) = polytope.row(row);
+        debug_assert_eq!(
+            essential.len() + fx_step_limit.map_or(0, |_| STEP_LIMIT_ROWS),
+            rows
+        );
+        let mut write = |i: usize, normal: [f64; 2], rhs: f64| {
             let base = (k * rows + i) * NU;
             self.a.nzval[self.input_normals[base]] = normal[0];
             self.a.nzval[self.input_normals[base + 1]] = normal[1];
-            self.b[first + i] = (offset - normal[0] * u_bar[0] - normal[1] * u_bar[1]) / INPUT_SCALE;
+            self.b[first + i] = rhs;
+        };
+        for (i, &row) in essential.as_slice().iter().enumerate() {
+            let (normal, offset) = polytope.row(row);
+            write(
+                i,
+                normal,
+                (offset - normal[0] * u_bar[0] - normal[1] * u_bar[1]) / INPUT_SCALE,
+            );
+        }
+        if let Some(limit) = fx_step_limit {
+            let n = essential.len();
+            write(n, [0.0, 1.0], limit / INPUT_SCALE);
+            write(n + 1, [0.0, -1.0], limit / INPUT_SCALE);
         }
     }
 

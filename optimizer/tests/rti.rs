@@ -193,7 +193,8 @@ fn the_sss_mpc_objective_tracks_the_warm_start_and_differs_from_minimising_the_c
             t.objective
         );
         let to_saa = max_scaled_difference(&m.plan, &s.warm, 50);
-        assert!(to_saa > 0.5, "{}: minimising J moved only {to_saa}", case.name);
+        // (the Fx step limit keeps one QP within a quarter of the friction budget of the warm start)
+        assert!(to_saa > 0.1, "{}: minimising J moved only {to_saa}", case.name);
         assert!(t.cost > m.cost, "{}", case.name);
 
         // From a state 0.3 m off the warm start, the tracking plan returns to it.

@@ -98,16 +98,31 @@ fn the_sqp_keeps_the_side_of_the_initial_guess() {
             sqp.cost,
             sqp.initial_cost
         );
-        // where the footprint is beside the obstacle the centre of mass keeps the clearance, up to the slack
+        // beside the obstacle the centre of mass stays on the guess's side and the footprint keeps clear
+        // of it, up to the slack (the bound is the band `clearance` from the centre, or the footprint's own
+        // clearance where it passes at an angle)
         let slack = sqp.slack[1] + 1e-3;
         for k in 0..=50 {
             let x = sqp.trajectory.state(k);
             let beside = (x[idx::S] - 0.19 - obstacle.s).abs() <= 2.0 + obstacle.radius;
             if beside {
                 let d = x[idx::D];
+                let pose = model::Pose {
+                    s: x[idx::S],
+                    d,
+                    dpsi: x[idx::DPSI],
+                };
+                let clear = s
+                    .scene
+                    .road
+                    .obstacle_clearance(&s.model.vehicle, &pose, &obstacle);
+                assert!(
+                    clear >= -slack || (d - obstacle.d).abs() >= clearance - slack,
+                    "step {k}: d {d}, clearance {clear}"
+                );
                 match side {
-                    PassingSide::Left => assert!(d >= obstacle.d + clearance - slack, "step {k}: d {d}"),
-                    PassingSide::Right => assert!(d <= obstacle.d - clearance + slack, "step {k}: d {d}"),
+                    PassingSide::Left => assert!(d > obstacle.d, "step {k}: d {d}"),
+                    PassingSide::Right => assert!(d < obstacle.d, "step {k}: d {d}"),
                 }
             }
         }
