@@ -84,18 +84,14 @@ fn draw_map(
         let (x, y, _) = road.to_cartesian(o.s, o.d);
         svg.circle(&panel, x, y, o.radius * panel.scale_x(), "#d62728", "#8b0000");
     }
-    for layer in layers {
-        if layer.footprint_every > 0 {
-            for pose in layer.poses.iter().step_by(layer.footprint_every) {
-                svg.polygon(
-                    &panel,
-                    &footprint_polygon(road, vehicle, *pose),
-                    "#888888",
-                    layer.colour,
-                    0.35,
-                );
-            }
+    // footprints first, every path on top of them
+    for layer in layers.iter().filter(|l| l.footprint_every > 0) {
+        for pose in layer.poses.iter().step_by(layer.footprint_every) {
+            let corners = footprint_polygon(road, vehicle, *pose);
+            svg.polygon(&panel, &corners, "#888888", layer.colour, 0.35);
         }
+    }
+    for layer in layers {
         let path: Vec<(f64, f64)> = layer
             .poses
             .iter()
@@ -159,14 +155,15 @@ pub fn run_picture(
     let side = mu_true.max(mu_assumed) * vehicle.fz_front() * kn * 1.25;
     let panel = Panel {
         x0: 770.0,
-        y0: 40.0,
+        y0: 80.0,
         w: 300.0,
-        h: 380.0,
+        h: 340.0,
         xmin: -side,
         xmax: side,
         ymin: -big,
         ymax: big * 0.6,
     };
+    svg.clip_to(&panel);
     let clip = |v: f64, lo: f64, hi: f64| v.clamp(lo, hi);
     svg.polyline(
         &panel,
@@ -194,6 +191,7 @@ pub fn run_picture(
         let (ax, ay) = (r.fyf_act * kn, (r.fxf_act + r.fxr_act) * kn);
         svg.circle(&panel, ax, ay, 3.0, "none", "#d62dbf");
     }
+    svg.end_clip();
     svg.axes(
         &panel,
         "front lateral force Fyf [kN]",
@@ -201,10 +199,18 @@ pub fn run_picture(
         &nice_ticks(-side, side, 4),
         &nice_ticks(-big, big * 0.6, 6),
     );
-    svg.text(775.0, 56.0, 11.0, "start", "x commanded   o actual");
+    svg.text_fill(770.0, 52.0, 11.0, "start", "#1f77b4", "x commanded");
+    svg.text_fill(
+        850.0,
+        52.0,
+        11.0,
+        "start",
+        "#d62dbf",
+        "o delivered (front Fyf, total Fx)",
+    );
     svg.text(
-        775.0,
-        70.0,
+        770.0,
+        68.0,
         11.0,
         "start",
         &format!("solid: true mu {mu_true:.2}   dashed: assumed mu {mu_assumed:.2}"),

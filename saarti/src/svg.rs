@@ -8,6 +8,7 @@ pub struct Svg {
     width: f64,
     height: f64,
     body: String,
+    clips: usize,
 }
 
 /// A rectangular plot area with a linear map from data to pixel coordinates (y up).
@@ -67,6 +68,7 @@ impl Svg {
             width,
             height,
             body: String::new(),
+            clips: 0,
         }
     }
 
@@ -135,6 +137,21 @@ impl Svg {
             cx + size_px,
             cy - size_px
         );
+    }
+
+    /// Clip what follows (until [`Svg::end_clip`]) to the panel's plotting area.
+    pub fn clip_to(&mut self, panel: &Panel) {
+        self.clips += 1;
+        let id = format!("clip{}", self.clips);
+        let _ = writeln!(
+            self.body,
+            "<clipPath id=\"{id}\"><rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\"/></clipPath><g clip-path=\"url(#{id})\">",
+            panel.x0, panel.y0, panel.w, panel.h
+        );
+    }
+
+    pub fn end_clip(&mut self) {
+        self.body.push_str("</g>\n");
     }
 
     pub fn text(&mut self, x_px: f64, y_px: f64, size: f64, anchor: &str, text: &str) {
