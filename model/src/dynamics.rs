@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, check};
 use crate::params::VehicleParams;
-use crate::tyre::{fiala, fiala_with_derivatives};
+use crate::tyre::{fiala_tan, fiala_tan_with_derivatives};
 
 /// Vehicle state `[s, d, dpsi, psidot, vx, vy]` in m, m, rad, rad/s, m/s, m/s.
 pub type State = Vector6<f64>;
@@ -100,17 +100,15 @@ impl ControllerModel {
         }
     }
 
-    /// Rear lateral force Fyr, N: `fiala(alpha_r; C_ar, sqrt((mu Fzr)^2 - Fxr^2))` with `Fxr = Fx Fzr / (m g)`.
+    /// Rear lateral force Fyr, N: `fiala(alpha_r; C_ar, sqrt((mu Fzr)^2 - Fxr^2))` with `Fxr = Fx Fzr / (m g)`
+    /// and `alpha_r = atan((vy - lr psidot) / max(vx, v_min))`, evaluated on `tan(alpha_r)` directly
+    /// ([`fiala_tan`]): the same curve without two transcendental calls on the hot path of every roll-out.
     /// When `|Fxr|` exceeds `mu Fzr` the rear tyre has no lateral capacity left and the force is zero.
     #[inline]
     pub fn rear_lateral_force(&self, x: &State, u: &Input, mu: f64) -> f64 {
         let p = &self.vehicle;
-        let alpha_r = ((x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min)).atan();
-        fiala(
-            alpha_r,
-            p.cornering_stiffness_rear,
-            self.rear_capacity(u[idx::FX], mu),
-        )
+        let tan_alpha_r = (x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min);
+        fiala_tan(tan_alpha_r, p.cornering_stiffness_rear, self.rear_capacity(u[idx::FX], mu))
     }
 
     /// Lateral capacity left on the rear axle, N, after the longitudinal force `fx` (N) is split by static load.
@@ -157,11 +155,9 @@ impl ControllerModel {
         let along = vx * cos - vy * sin;
         let sdot = along / den;
 
-        // Rear tyre: alpha_r = atan(q), q = (vy - lr r) / max(vx, v_min).
+        // Rear tyre on q = tan(alpha_r) = (vy - lr r) / max(vx, v_min).
         let vx_c = vx.max(p.v_min);
         let q = (vy - p.lr * r) / vx_c;
-        let alpha_r = q.atan();
-        let dalpha_dq = 1.0 / (1.0 + q * q);
         let dq_dvx = if vx > p.v_min { -q / vx_c } else { 0.0 };
         let fxr = fx * self.rear_share;
         let peak = mu * self.fz_rear;
@@ -172,9 +168,7 @@ impl ControllerModel {
         } else {
             (0.0, 0.0)
         };
-        let (fyr, dfyr_dalpha, dfyr_dfmax) =
-            fiala_with_derivatives(alpha_r, p.cornering_stiffness_rear, fmax_r);
-        let dfyr_dq = dfyr_dalpha * dalpha_dq;
+        let (fyr, dfyr_dq, dfyr_dfmax) = fiala_tan_with_derivatives(q, p.cornering_stiffness_rear, fmax_r);
         let dfyr_dvy = dfyr_dq / vx_c;
         let dfyr_dr = -dfyr_dq * p.lr / vx_c;
         let dfyr_dvx = dfyr_dq * dq_dvx;

@@ -42,6 +42,41 @@ pub fn fiala_with_derivatives(alpha: f64, c: f64, fmax: f64) -> (f64, f64, f64) 
     }
 }
 
+/// The Fiala force as a function of `t = tan(alpha)` instead of `alpha`, N: the same curve (the branch test
+/// `|alpha| < alpha_sl` is `|t| < 3 Fmax / C`, `tan` being monotonic), without the `atan`/`tan` round trip.
+/// The controller model evaluates its rear tyre this way, where `tan(alpha_r)` is the ratio
+/// `(vy - lr psidot) / max(vx, v_min)` it already has.
+#[inline]
+pub fn fiala_tan(t: f64, c: f64, fmax: f64) -> f64 {
+    if fmax <= 0.0 {
+        return 0.0;
+    }
+    if t.abs() < 3.0 * fmax / c {
+        -c * t + c * c / (3.0 * fmax) * t.abs() * t - c * c * c / (27.0 * fmax * fmax) * t * t * t
+    } else {
+        -fmax * t.signum()
+    }
+}
+
+/// [`fiala_tan`] and its partial derivatives `(Fy, dFy/dt, dFy/dFmax)`.
+#[inline]
+pub fn fiala_tan_with_derivatives(t: f64, c: f64, fmax: f64) -> (f64, f64, f64) {
+    if fmax <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    if t.abs() < 3.0 * fmax / c {
+        let z = c * t.abs() / (3.0 * fmax);
+        let one_minus_z = 1.0 - z;
+        let fy = -c * t + c * c / (3.0 * fmax) * t.abs() * t - c * c * c / (27.0 * fmax * fmax) * t * t * t;
+        let dfy_dt = -c * one_minus_z * one_minus_z;
+        let dfy_dfmax = -c * c * t.abs() * t / (3.0 * fmax * fmax)
+            + 2.0 * c * c * c * t * t * t / (27.0 * fmax * fmax * fmax);
+        (fy, dfy_dt, dfy_dfmax)
+    } else {
+        (-fmax * t.signum(), 0.0, -t.signum())
+    }
+}
+
 /// Slip angle `alpha` (rad) that makes the Fiala tyre produce `fy` (N); saturates at the sliding limit
 /// `-sign(fy) alpha_sl` when `|fy| >= fmax`. Returns 0 when the capacity is zero or less.
 #[inline]
@@ -115,6 +150,22 @@ mod tests {
         assert!((fiala_inverse(2.0 * FMAX, C, FMAX) + alpha_sl).abs() < 1e-15);
         assert!((fiala_inverse(-2.0 * FMAX, C, FMAX) - alpha_sl).abs() < 1e-15);
         assert_eq!(fiala_inverse(100.0, C, 0.0), 0.0);
+    }
+
+    #[test]
+    fn the_tangent_form_is_the_same_curve() {
+        for i in 0..=2000 {
+            let alpha = -0.5 + f64::from(i) / 2000.0;
+            let (a, b) = (fiala(alpha, C, FMAX), fiala_tan(alpha.tan(), C, FMAX));
+            assert!((a - b).abs() <= 1e-9 * FMAX, "alpha {alpha}: {a} vs {b}");
+            let (_, da, dfa) = fiala_with_derivatives(alpha, C, FMAX);
+            let (_, dt, dft) = fiala_tan_with_derivatives(alpha.tan(), C, FMAX);
+            // dFy/dalpha = dFy/dt * sec^2(alpha)
+            let sec2 = 1.0 + alpha.tan().powi(2);
+            assert!((da - dt * sec2).abs() <= 1e-6 * C, "alpha {alpha}");
+            assert!((dfa - dft).abs() <= 1e-9);
+        }
+        assert_eq!(fiala_tan(0.3, C, 0.0), 0.0);
     }
 
     #[test]
