@@ -1,0 +1,101 @@
+//! The closed loop of Algorithm 1 on the paper's first experiment: the 15 m/s curve (R = 100 m) with the
+//! obstacle 15 m ahead on the centre line, wet and dry, adaptive and not.
+
+use saarti::run::{RunOutcome, run_inproc};
+use saarti::scenario::{Preset, Scenario};
+use saarti::strategy::Strategy;
+
+fn run(mu: f64, strategy: Strategy) -> RunOutcome {
+    let mut sc = Scenario::preset(Preset::Curve15);
+    sc.friction = plant::FrictionMap::uniform(mu);
+    run_inproc(&sc, strategy).unwrap()
+}
+
+/// Largest gap between the commanded and the delivered front-axle force over a run, N.
+fn largest_front_gap(outcome: &RunOutcome) -> f64 {
+    outcome.summary.max_front_force_gap_n
+}
+
+#[test]
+fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_and_shorter() {
+    let adaptive = run(0.95, Strategy::SaaRti);
+    let fixed = run(0.95, Strategy::NonAdaptive);
+    let (a, f) = (&adaptive.summary, &fixed.summary);
+    assert!(a.stopped && !a.accident, "{}", a.human());
+    assert!(
+        a.stop_distance_m < f.stop_distance_m,
+        "{} vs {}",
+        a.human(),
+        f.human()
+    );
+    // the adaptive run uses the dry road's grip: it brakes harder than mu_asm = 0.8 allows
+    let hardest = |o: &RunOutcome| o.records.iter().map(|r| -r.fx_cmd).fold(0.0, f64::max);
+    let mg = 1500.0 * 9.81;
+    assert!(
+        hardest(&adaptive) > 0.8 * mg + 1.0,
+        "adaptive braked at most {} N",
+        hardest(&adaptive)
+    );
+    assert!(
+        hardest(&fixed) <= 0.8 * mg + 1e-6,
+        "non-adaptive braked {} N",
+        hardest(&fixed)
+    );
+}
+
+#[test]
+fn on_the_wet_road_the_non_adaptive_run_commands_more_than_the_tyre_delivers() {
+    let adaptive = run(0.55, Strategy::SaaRti);
+    let fixed = run(0.55, Strategy::NonAdaptive);
+    // the non-adaptive controller assumes mu = 0.8: at some tick it asks the front tyre for more than the
+    // wet road's 0.55 Fzf and gets less
+    let capacity = 0.55 * 1500.0 * 9.81 * 1.42 / 2.46;
+    let overasked = fixed.records.iter().any(|r| {
+        let commanded = r.fyf_cmd.hypot(r.fx_cmd * 1.42 / 2.46);
+        let delivered = r.fyf_act.hypot(r.fxf_act);
+        commanded > capacity + 1.0 && delivered < commanded - 100.0
+    });
+    assert!(overasked, "{}", fixed.summary.human());
+    assert!(
+        largest_front_gap(&adaptive) < largest_front_gap(&fixed),
+        "largest command-vs-delivery gap: adaptive {} N, non-adaptive {} N",
+        largest_front_gap(&adaptive),
+        largest_front_gap(&fixed)
+    );
+}
+
+#[test]
+fn the_same_scenario_gives_the_same_records() {
+    let a = run(0.55, Strategy::SaaRti);
+    let b = run(0.55, Strategy::SaaRti);
+    let text = |o: &RunOutcome| o.records.iter().map(|r| format!("{r:?}")).collect::<Vec<_>>();
+    assert_eq!(text(&a), text(&b));
+}
+
+#[test]
+fn every_tick_is_recorded_with_its_solver_outcome() {
+    let outcome = run(0.95, Strategy::SaaRti);
+    for (t, r) in outcome.records.iter().enumerate() {
+        assert_eq!(r.tick as usize, t);
+        assert!((r.time - 0.1 * t as f64).abs() < 1e-9);
+        assert!(r.candidates as usize >= 1008);
+        assert!(r.feasible <= r.candidates);
+        assert!(r.solver_iterations > 0 || r.fallback);
+        // the applied input respects U(mu_t) whenever the solver succeeded
+        if !r.fallback {
+            let p = model::InputPolytope::new(
+                &model::VehicleParams::default(),
+                &model::ActuatorLimits::default(),
+                r.mu_t,
+                16,
+            );
+            assert!(
+                p.violation(&model::Input::new(r.fyf_cmd, r.fx_cmd)).worst() < 1.0,
+                "tick {t}"
+            );
+        }
+    }
+    // J_cl is the sum of the ticks' shares
+    let sum: f64 = outcome.records.iter().map(|r| r.stage_cost).sum();
+    assert!((sum - outcome.summary.j_cl).abs() < 1e-12);
+}
