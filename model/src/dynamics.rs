@@ -108,7 +108,11 @@ impl ControllerModel {
     pub fn rear_lateral_force(&self, x: &State, u: &Input, mu: f64) -> f64 {
         let p = &self.vehicle;
         let tan_alpha_r = (x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min);
-        fiala_tan(tan_alpha_r, p.cornering_stiffness_rear, self.rear_capacity(u[idx::FX], mu))
+        fiala_tan(
+            tan_alpha_r,
+            p.cornering_stiffness_rear,
+            self.rear_capacity(u[idx::FX], mu),
+        )
     }
 
     /// Lateral capacity left on the rear axle, N, after the longitudinal force `fx` (N) is split by static load.
