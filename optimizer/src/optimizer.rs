@@ -438,6 +438,13 @@ impl Optimizer {
         let cost = self.cost(&plan);
         let slack_penalty = self.slack_penalty(&slack);
         let objective = self.objective_value(&plan, &slack);
+        // When the QP starts where the warm start does, the warm start is one of its points, so a solution
+        // with a larger objective is not an optimum: Clarabel met its relative tolerances on a badly scaled
+        // iterate (seen with slacks of 1e4 m along an unstable low-speed linearisation). Refuse it.
+        let reference = self.prepared.reference_objective;
+        if x0 == self.point.states[0] && objective > reference + 1e-3 * (1.0 + reference.abs()) {
+            return self.fallback(QpStatus::NumericalError, iterations, timings, started);
+        }
         timings.total_us = self.prepared.elapsed_us + micros(started);
         StepResult {
             input: Input::from(plan.inputs[0]),

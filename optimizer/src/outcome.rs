@@ -20,8 +20,9 @@ pub enum QpStatus {
     /// make the QP feasible and bounded for any finite data, so this signals numerical trouble, not a
     /// problem without solution. Fallback to the warm start.
     Infeasible,
-    /// Clarabel stopped on a numerical error or for lack of progress, or returned a non-finite point.
-    /// Fallback to the warm start.
+    /// Clarabel stopped on a numerical error or for lack of progress, returned a non-finite point, or
+    /// returned a point whose objective exceeds the warm start's although the warm start is a point of the
+    /// same QP (so it is no optimum). Fallback to the warm start.
     NumericalError,
     /// The QP was not attempted: the state, the warm start (non-finite, or shorter than the horizon), the
     /// scene or the polytope held values the QP cannot use. Fallback to the warm start's `u^_0`, or to zero

@@ -195,6 +195,11 @@ impl InprocLoop {
         &self.plan
     }
 
+    /// The warm start of the last tick.
+    pub fn warm_start(&self) -> &WarmStartMsg {
+        &self.warm
+    }
+
     /// One tick of Algorithm 1: scene, candidates in batches, check, optimise, apply.
     pub fn tick(&mut self) -> Result<TickOutcome, RunError> {
         let tick = self.state.header.tick;

@@ -99,3 +99,32 @@ fn every_tick_is_recorded_with_its_solver_outcome() {
     let sum: f64 = outcome.records.iter().map(|r| r.stage_cost).sum();
     assert!((sum - outcome.summary.j_cl).abs() < 1e-12);
 }
+
+/// Monte Carlo draw 39 of tight-10 on the wet road (seed 2019): at tick 9 no candidate is feasible, and along
+/// the least-violating warm start (accelerating at 5 m/s, where the Euler model is unstable) Clarabel once
+/// reported "solved" for a point with 1.2e4 m of slack and a J_cl share of 1.4e11. The optimizer refuses a
+/// point worse than the warm start it contains and applies the warm start's input instead.
+#[test]
+fn a_qp_point_worse_than_the_warm_start_is_refused() {
+    let mut sc = Scenario::preset(Preset::Tight10);
+    sc.friction = plant::FrictionMap::uniform(0.55);
+    sc.obstacles = vec![saarti::scenario::ObstacleSpec {
+        ds: 10.869109445994516,
+        d: 1.026669545521285,
+        radius: 1.0,
+    }];
+    let outcome = run_inproc(&sc, Strategy::SaaRti).unwrap();
+    for r in &outcome.records {
+        assert!(
+            r.slack_d < 10.0 && r.slack_s < 10.0,
+            "tick {}: slack {} {}",
+            r.tick,
+            r.slack_s,
+            r.slack_d
+        );
+        if !r.fallback {
+            assert!(r.plan_cost < 1e3, "tick {}: plan cost {}", r.tick, r.plan_cost);
+        }
+    }
+    assert!(outcome.summary.j_cl < 100.0, "{}", outcome.summary.human());
+}
