@@ -86,6 +86,8 @@ pub struct RunRow {
     pub obstacle_ds: f64,
     pub obstacle_d: f64,
     pub j_cl: f64,
+    /// The slack part of J_cl.
+    pub j_cl_slack: f64,
     pub accident: bool,
     pub collision: bool,
     pub off_road: bool,
@@ -137,6 +139,7 @@ pub fn execute(base: &Scenario, spec: &RunSpec) -> RunRow {
         obstacle_ds: spec.obstacle.ds,
         obstacle_d: spec.obstacle.d,
         j_cl: f64::NAN,
+        j_cl_slack: f64::NAN,
         accident: false,
         collision: false,
         off_road: false,
@@ -152,6 +155,7 @@ pub fn execute(base: &Scenario, spec: &RunSpec) -> RunRow {
         Ok(outcome) => {
             let s = outcome.summary;
             row.j_cl = s.j_cl;
+            row.j_cl_slack = s.j_cl_slack;
             row.accident = s.accident;
             row.collision = s.collision;
             row.off_road = s.off_road;
@@ -261,6 +265,10 @@ pub struct Cell {
     /// Mean J_cl over the accident-free runs, with its 95 % t interval.
     pub j_cl_mean: f64,
     pub j_cl_ci95: [f64; 2],
+    /// Median J_cl over the accident-free runs (robust to the few runs whose J_cl is mostly slack penalty).
+    pub j_cl_median: f64,
+    /// Mean of the slack part of J_cl over the accident-free runs.
+    pub j_cl_slack_mean: f64,
     pub n_accident_free: usize,
     /// Share of runs with an accident (collision or off-road), with its 95 % Wilson interval.
     pub p_acc: f64,
@@ -296,9 +304,29 @@ fn estimate_pair(e: &Estimate) -> [f64; 2] {
     [e.ci95_low, e.ci95_high]
 }
 
+/// Median of the samples (NaN when there are none).
+pub fn median(samples: &[f64]) -> f64 {
+    if samples.is_empty() {
+        return f64::NAN;
+    }
+    let mut sorted = samples.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
 fn cell(rows: &[&RunRow], road: &str, mu: f64, strategy: &str, ic: &str) -> Cell {
     let valid: Vec<&&RunRow> = rows.iter().filter(|r| r.error.is_empty()).collect();
     let costs: Vec<f64> = valid.iter().filter(|r| !r.accident).map(|r| r.j_cl).collect();
+    let slack: Vec<f64> = valid
+        .iter()
+        .filter(|r| !r.accident)
+        .map(|r| r.j_cl_slack)
+        .collect();
     let accidents = valid.iter().filter(|r| r.accident).count();
     let j = mean_ci(&costs);
     let p = proportion_ci(accidents, valid.len());
@@ -310,6 +338,8 @@ fn cell(rows: &[&RunRow], road: &str, mu: f64, strategy: &str, ic: &str) -> Cell
         n: valid.len(),
         j_cl_mean: j.value,
         j_cl_ci95: estimate_pair(&j),
+        j_cl_median: median(&costs),
+        j_cl_slack_mean: mean_ci(&slack).value,
         n_accident_free: costs.len(),
         p_acc: p.value,
         p_acc_ci95: estimate_pair(&p),
@@ -394,16 +424,16 @@ impl Table {
     pub fn render(&self) -> String {
         let mut out = String::new();
         out.push_str(&format!(
-            "Monte Carlo: {} runs ({} obstacle draws per cell, seed {}); J_cl over accident-free runs, P_acc over all runs, [95% interval]\n\n",
+            "Monte Carlo: {} runs ({} obstacle draws per cell, seed {}); J_cl over accident-free runs (mean, median, and the mean of its slack part), P_acc over all runs\n\n",
             self.runs, self.runs_per_cell, self.seed
         ));
         let header = format!(
-            "{:<28} {:<13} {:>22} {:>18}\n",
-            "road conditions", "strategy", "J_cl", "P_acc"
+            "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5}\n",
+            "road conditions", "strategy", "mean J_cl [95%]", "median", "slack", "P_acc [95%]", "n"
         );
         let line = |c: &Cell| {
             format!(
-                "{:<28} {:<13} {:>22} {:>18}\n",
+                "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5}\n",
                 format!("{} road: mu_act = {:.2}", c.road, c.mu_act),
                 if c.strategy == "saa-rti" {
                     "adaptive"
@@ -416,12 +446,15 @@ impl Table {
                     num(c.j_cl_ci95[0]),
                     num(c.j_cl_ci95[1])
                 ),
+                num(c.j_cl_median),
+                num(c.j_cl_slack_mean),
                 format!(
                     "{} [{}, {}]",
                     pct(c.p_acc),
                     pct(c.p_acc_ci95[0]),
                     pct(c.p_acc_ci95[1])
-                )
+                ),
+                c.n
             )
         };
         out.push_str(&header);

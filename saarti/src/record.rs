@@ -57,6 +57,8 @@ pub struct TickRecord {
     pub slack_vx: f64,
     /// This tick's share of J_cl: q(x_t, u_t) + sigma' beta sigma.
     pub stage_cost: f64,
+    /// The slack part of it, sigma' beta sigma.
+    pub slack_cost: f64,
     /// Footprint margins during the tick, m: inside the road, clear of the obstacles.
     pub road_margin: f64,
     pub obstacle_clearance: f64,
@@ -107,7 +109,7 @@ pub fn tick_record(
     state: &PlantStateMsg,
     plan: &PlanMsg,
     outcome: &PlantStateMsg,
-    stage_cost: f64,
+    cost: crate::stages::TickCost,
 ) -> TickRecord {
     let x = state.state;
     let c = &plan.counts;
@@ -148,7 +150,8 @@ pub fn tick_record(
         slack_s: plan.slack[0],
         slack_d: plan.slack[1],
         slack_vx: plan.slack[2],
-        stage_cost,
+        stage_cost: cost.total,
+        slack_cost: cost.slack,
         road_margin: outcome.min_road_margin,
         obstacle_clearance: outcome.min_obstacle_clearance,
         collision: outcome.accident & 1 != 0,

@@ -230,8 +230,8 @@ impl InprocLoop {
         let t_planned = Instant::now();
         self.sampler.remember_plan(&self.plan);
 
-        let (stage_cost, next, end) = self.plant.apply(&self.plan);
-        let record = tick_record(&self.state, &self.plan, &next, stage_cost);
+        let (cost, next, end) = self.plant.apply(&self.plan);
+        let record = tick_record(&self.state, &self.plan, &next, cost);
         let us = |s: f64| s * 1e6;
         let timing = TickTiming {
             tick,

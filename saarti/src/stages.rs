@@ -32,6 +32,13 @@ pub enum RunEnd {
     TimeOut,
 }
 
+/// A tick's share of J_cl: `q(x_t, u_t) + sigma_t' beta sigma_t`, and the slack part of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickCost {
+    pub total: f64,
+    pub slack: f64,
+}
+
 /// The plant process's stage: integrates the vehicle under the plan's input and reports the ground truth.
 pub struct PlantStage {
     plant: Plant,
@@ -97,10 +104,11 @@ impl PlantStage {
 
     /// Apply the plan of the current tick for one step: returns the share of J_cl of this tick and the state
     /// message of the next tick (flagged `run_over` when the run ends there).
-    pub fn apply(&mut self, plan: &PlanMsg) -> (f64, PlantStateMsg, Option<RunEnd>) {
+    pub fn apply(&mut self, plan: &PlanMsg) -> (TickCost, PlantStateMsg, Option<RunEnd>) {
         let x_now = *self.plant.state();
         let u = Input::from(plan.input);
-        let stage_cost = self.weights.stage(&x_now, &u, self.s_ref) + self.weights.slack_penalty(&plan.slack);
+        let slack_cost = self.weights.slack_penalty(&plan.slack);
+        let stage_cost = self.weights.stage(&x_now, &u, self.s_ref) + slack_cost;
         let sample = self.plant.advance(&u, plan.mu, self.ts);
         self.tick += 1;
         let accident = u32::from(sample.collision) | (u32::from(sample.off_road) << 1);
@@ -127,7 +135,14 @@ impl PlantStage {
             accident,
             run_over: u32::from(end.is_some()),
         };
-        (stage_cost, next, end)
+        (
+            TickCost {
+                total: stage_cost,
+                slack: slack_cost,
+            },
+            next,
+            end,
+        )
     }
 
     pub fn state(&self) -> &State {

@@ -56,6 +56,8 @@ pub struct RunSummary {
     pub clock: String,
     /// Realised closed-loop cost J_cl = sum_t q(x_t, u_t) + sigma_t' beta sigma_t.
     pub j_cl: f64,
+    /// The slack part of J_cl, sum_t sigma_t' beta sigma_t.
+    pub j_cl_slack: f64,
     pub accident: bool,
     pub collision: bool,
     pub off_road: bool,
@@ -107,6 +109,7 @@ impl RunSummary {
             mode: mode.to_string(),
             clock: clock.to_string(),
             j_cl: records.iter().map(|r| r.stage_cost).sum(),
+            j_cl_slack: records.iter().map(|r| r.slack_cost).sum(),
             accident: collision || off_road,
             collision,
             off_road,
