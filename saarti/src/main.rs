@@ -37,6 +37,15 @@ enum Command {
     LocalMinima(LocalMinimaArgs),
     /// The QoS of every service and the shared memory each publisher preallocates, for a scenario.
     Shm(ShmArgs),
+    /// Print a scenario (a preset or a file) with every number, as TOML to start a scenario file from.
+    Scenario(ScenarioArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct ScenarioArgs {
+    /// A preset (straight-20, curve-15, tight-10) or a TOML file.
+    #[arg(default_value = "curve-15")]
+    scenario: String,
 }
 
 #[derive(clap::Args, Debug)]
@@ -214,6 +223,7 @@ fn main() -> ExitCode {
         Command::CompareSss(args) => compare_sss(args),
         Command::LocalMinima(args) => local_minima(args),
         Command::Shm(args) => shm(args),
+        Command::Scenario(args) => scenario(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -411,5 +421,12 @@ fn shm(args: ShmArgs) -> Result<(), Failure> {
         "\ntotal per pipeline: {total} B ({:.1} MiB)",
         total as f64 / (1024.0 * 1024.0)
     );
+    Ok(())
+}
+
+fn scenario(args: ScenarioArgs) -> Result<(), Failure> {
+    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    let text = toml::to_string(&scenario).map_err(|e| Failure::runtime(e.to_string()))?;
+    print!("{text}");
     Ok(())
 }

@@ -65,14 +65,9 @@ pub fn write_run(
             ""
         }
     );
-    let mu_assumed = if options.strategy.adapts() {
-        outcome
-            .records
-            .last()
-            .map_or(scenario.estimator.mu_asm, |r| r.mu_t)
-    } else {
-        scenario.estimator.mu_asm
-    };
+    // the friction the controller assumed at the end of the run: mu_asm when not adapting, the converged
+    // estimate when adapting
+    let mu_assumed = outcome.records.last().map_or(scenario.estimator.mu_asm, |r| r.mu_t);
     let picture = run_picture(
         &title,
         &model::Road::new(&scenario.road),
@@ -80,11 +75,7 @@ pub fn write_run(
         &scenario.obstacles(),
         &outcome.records,
         s.mu_act,
-        if options.strategy.adapts() {
-            scenario.estimator.mu_asm
-        } else {
-            mu_assumed
-        },
+        mu_assumed,
     );
     write_text(&dir.join("run.svg"), &picture)
 }
