@@ -438,11 +438,16 @@ impl Optimizer {
         let cost = self.cost(&plan);
         let slack_penalty = self.slack_penalty(&slack);
         let objective = self.objective_value(&plan, &slack);
-        // When the QP starts where the warm start does, the warm start is one of its points, so a solution
-        // with a larger objective is not an optimum: Clarabel met its relative tolerances on a badly scaled
-        // iterate (seen with slacks of 1e4 m along an unstable low-speed linearisation). Refuse it.
+        // When the QP starts where the warm start does and the warm start satisfies the model (every RTI step:
+        // candidates are roll-outs of the model), the warm start is one of its points, so a solution with a
+        // larger objective is not an optimum: Clarabel met its relative tolerances on a badly scaled iterate
+        // (seen with slacks of 1e4 m along an unstable low-speed linearisation). Refuse it. The converged
+        // SQP's iterates need not satisfy the model, so there the warm start is no point of the QP.
         let reference = self.prepared.reference_objective;
-        if x0 == self.point.states[0] && objective > reference + 1e-3 * (1.0 + reference.abs()) {
+        if !self.sqp_active
+            && x0 == self.point.states[0]
+            && objective > reference + 1e-3 * (1.0 + reference.abs())
+        {
             return self.fallback(QpStatus::NumericalError, iterations, timings, started);
         }
         timings.total_us = self.prepared.elapsed_us + micros(started);
