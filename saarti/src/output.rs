@@ -67,7 +67,10 @@ pub fn write_run(
     );
     // the friction the controller assumed at the end of the run: mu_asm when not adapting, the converged
     // estimate when adapting
-    let mu_assumed = outcome.records.last().map_or(scenario.estimator.mu_asm, |r| r.mu_t);
+    let mu_assumed = outcome
+        .records
+        .last()
+        .map_or(scenario.estimator.mu_asm, |r| r.mu_t);
     let picture = run_picture(
         &title,
         &model::Road::new(&scenario.road),
