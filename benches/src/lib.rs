@@ -28,7 +28,7 @@ pub mod hop {
     use std::io::{self, Read, Write};
 
     use model::msg::{
-        CandidateBatchHeader, CheckCountsMsg, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
+        CandidateBatchHeader, CheckCounts, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
         WarmStartMsg,
     };
     use model::{Candidate, Obstacle, Road, RoadConfig, Scene, Trajectory};
@@ -206,16 +206,16 @@ pub mod hop {
         }
     }
 
-    fn counts() -> CheckCountsMsg {
-        CheckCountsMsg {
+    fn counts() -> CheckCounts {
+        CheckCounts {
             total: 1009,
             feasible: 612,
             friction: 201,
             actuator: 37,
             off_road: 98,
             collision: 143,
-            reverse: 0,
-            _pad: 0,
+            negative_speed: 0,
+            malformed: 0,
         }
     }
 
@@ -500,11 +500,11 @@ pub mod hop {
             pub actuator: u32,
             pub off_road: u32,
             pub collision: u32,
-            pub reverse: u32,
+            pub negative_speed: u32,
         }
 
-        impl From<&CheckCountsMsg> for CountsW {
-            fn from(c: &CheckCountsMsg) -> Self {
+        impl From<&CheckCounts> for CountsW {
+            fn from(c: &CheckCounts) -> Self {
                 Self {
                     total: c.total,
                     feasible: c.feasible,
@@ -512,7 +512,7 @@ pub mod hop {
                     actuator: c.actuator,
                     off_road: c.off_road,
                     collision: c.collision,
-                    reverse: c.reverse,
+                    negative_speed: c.negative_speed,
                 }
             }
         }

@@ -31,7 +31,7 @@ RECORD_FIELDS = {
     "pruned_actuator": lambda p: p["counts"]["actuator"],
     "pruned_off_road": lambda p: p["counts"]["off_road"],
     "pruned_collision": lambda p: p["counts"]["collision"],
-    "pruned_reverse": lambda p: p["counts"]["reverse"],
+    "pruned_reverse": lambda p: p["counts"]["negative_speed"],
     "warm_start_index": lambda p: p["warm_start_index"],
     "warm_start_previous_plan": lambda p: p["warm_start_origin"] == 1,
     "warm_start_feasible": lambda p: p["warm_start_feasible"] == 1,

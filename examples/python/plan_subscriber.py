@@ -34,7 +34,7 @@ TOPIC = "optimizer/plan"  # model::ipc::Topic::Plan.path()
 # size_of / align_of on the Rust side (`cargo run -p model --example plan_publisher -- --layout`).
 RUST_LAYOUT = {
     "MsgHeader": (32, 8),
-    "CheckCountsMsg": (32, 4),
+    "CheckCounts": (32, 4),
     "Trajectory": (4152, 8),
     "PlanMsg": (4336, 8),
 }
@@ -67,8 +67,8 @@ class Trajectory(ctypes.Structure):
     ]
 
 
-class CheckCountsMsg(ctypes.Structure):
-    """model::msg::CheckCountsMsg"""
+class CheckCounts(ctypes.Structure):
+    """model::msg::CheckCounts"""
 
     _fields_ = [
         ("total", u32),
@@ -77,8 +77,8 @@ class CheckCountsMsg(ctypes.Structure):
         ("actuator", u32),
         ("off_road", u32),
         ("collision", u32),
-        ("reverse", u32),
-        ("_pad", u32),
+        ("negative_speed", u32),
+        ("malformed", u32),
     ]
 
 
@@ -100,7 +100,7 @@ class PlanMsg(ctypes.Structure):
         ("warm_start_index", u32),
         ("warm_start_origin", u32),  # 0 sampled, 1 previous plan
         ("warm_start_clearance", f64),
-        ("counts", CheckCountsMsg),
+        ("counts", CheckCounts),
         ("upstream_compute_ns", u64 * 3),  # publisher, sampler, checker
     ]
 
@@ -112,7 +112,7 @@ class PlanMsg(ctypes.Structure):
 
 MIRRORS = {
     "MsgHeader": MsgHeader,
-    "CheckCountsMsg": CheckCountsMsg,
+    "CheckCounts": CheckCounts,
     "Trajectory": Trajectory,
     "PlanMsg": PlanMsg,
 }
@@ -159,7 +159,7 @@ def plan_dict(p: PlanMsg, states: int, full: bool) -> dict:
         "slack": list(p.slack),
         "counts": {
             k: getattr(c, k)
-            for k in ("total", "feasible", "friction", "actuator", "off_road", "collision", "reverse")
+            for k in ("total", "feasible", "friction", "actuator", "off_road", "collision", "negative_speed", "malformed")
         },
         "horizon": t.len,
         "states": [list(t.states[k]) for k in range(n + 1 if full else min(n + 1, states))],

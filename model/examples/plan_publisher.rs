@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use model::Trajectory;
 use model::ipc::{Namespace, Outbox, Stage, WaitMode, shutdown_requested};
-use model::msg::{CheckCountsMsg, MsgHeader, PlanMsg};
+use model::msg::{CheckCounts, MsgHeader, PlanMsg};
 use serde_json::json;
 
 struct Args {
@@ -94,15 +94,15 @@ fn plan(k: u64) -> PlanMsg {
         warm_start_index: 1000 + k32,
         warm_start_origin: k32 % 2,
         warm_start_clearance: 0.25 + kf / 128.0,
-        counts: CheckCountsMsg {
+        counts: CheckCounts {
             total: 1009,
             feasible: 500 + k32,
             friction: 100 + k32,
             actuator: 50 + k32,
             off_road: 20 + k32,
             collision: 10 + k32,
-            reverse: k32,
-            _pad: 0,
+            negative_speed: k32,
+            malformed: 0,
         },
         upstream_compute_ns: [2000 + k, 3000 + k, 4000 + k],
     }
@@ -133,7 +133,7 @@ fn to_json(p: &PlanMsg) -> serde_json::Value {
         "warm_start_clearance": p.warm_start_clearance,
         "counts": {
             "total": c.total, "feasible": c.feasible, "friction": c.friction, "actuator": c.actuator,
-            "off_road": c.off_road, "collision": c.collision, "reverse": c.reverse,
+            "off_road": c.off_road, "collision": c.collision, "negative_speed": c.negative_speed,
         },
         "upstream_compute_ns": p.upstream_compute_ns,
         "horizon": t.len,
@@ -146,9 +146,9 @@ fn print_layout() {
     use core::mem::{align_of, size_of};
     println!("MsgHeader {} {}", size_of::<MsgHeader>(), align_of::<MsgHeader>());
     println!(
-        "CheckCountsMsg {} {}",
-        size_of::<CheckCountsMsg>(),
-        align_of::<CheckCountsMsg>()
+        "CheckCounts {} {}",
+        size_of::<CheckCounts>(),
+        align_of::<CheckCounts>()
     );
     println!(
         "Trajectory {} {}",

@@ -99,18 +99,46 @@ pub struct CandidateBatchHeader {
 /// layout version too).
 pub type CandidatePayload = Candidate;
 
-/// Counts of the checker, by reason (a candidate is counted under every reason it fails).
+/// How many candidates the checker checked and why it pruned them, by every reason: a candidate that both
+/// leaves the friction polygon and hits an obstacle adds one to `friction` and one to `collision`, so the
+/// reason counts can add up to more than `total - feasible`. The checker accumulates it, the warm start and
+/// the plan carry it.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-pub struct CheckCountsMsg {
+pub struct CheckCounts {
     pub total: u32,
     pub feasible: u32,
+    /// Some input outside the friction polygon U1(mu).
     pub friction: u32,
+    /// Some input outside the actuator box U2.
     pub actuator: u32,
+    /// Some footprint pose off the road.
     pub off_road: u32,
+    /// Some footprint pose touching an obstacle.
     pub collision: u32,
-    pub reverse: u32,
-    pub _pad: u32,
+    /// Some `vx < 0`.
+    pub negative_speed: u32,
+    /// Not assessable: length 0 or above the capacity, or a non-finite value.
+    pub malformed: u32,
+}
+
+impl CheckCounts {
+    /// Candidates pruned for at least one reason.
+    pub fn infeasible(&self) -> u32 {
+        self.total - self.feasible
+    }
+
+    /// Add another set of counts (of other candidates of the same tick).
+    pub fn merge(&mut self, other: &CheckCounts) {
+        self.total = self.total.saturating_add(other.total);
+        self.feasible = self.feasible.saturating_add(other.feasible);
+        self.friction = self.friction.saturating_add(other.friction);
+        self.actuator = self.actuator.saturating_add(other.actuator);
+        self.off_road = self.off_road.saturating_add(other.off_road);
+        self.collision = self.collision.saturating_add(other.collision);
+        self.negative_speed = self.negative_speed.saturating_add(other.negative_speed);
+        self.malformed = self.malformed.saturating_add(other.malformed);
+    }
 }
 
 /// `checker/warm_start`: the chosen candidate and why.
@@ -127,7 +155,7 @@ pub struct WarmStartMsg {
     pub _pad: u32,
     /// Smallest footprint-obstacle clearance along it, m.
     pub min_clearance: f64,
-    pub counts: CheckCountsMsg,
+    pub counts: CheckCounts,
     /// Compute time of the publisher and the sampler for this tick, ns (passed on to the plan).
     pub upstream_compute_ns: [u64; 2],
 }
@@ -164,7 +192,7 @@ pub struct PlanMsg {
     pub warm_start_origin: u32,
     /// Smallest footprint-obstacle clearance along the warm start, m.
     pub warm_start_clearance: f64,
-    pub counts: CheckCountsMsg,
+    pub counts: CheckCounts,
     /// Compute time of the tick's upstream stages, ns: publisher, sampler, checker (the optimizer's own is in
     /// the header).
     pub upstream_compute_ns: [u64; 3],

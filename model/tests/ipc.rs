@@ -14,7 +14,7 @@ use model::ipc::{
     WaitMode, Wake, list_services, locations, monotonic_ns, qos_table_markdown,
 };
 use model::msg::{
-    CandidateBatchHeader, CheckCountsMsg, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
+    CandidateBatchHeader, CheckCounts, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
     WarmStartMsg,
 };
 use model::{Candidate, CandidateOrigin, Obstacle, Road, RoadConfig, Scene, Trajectory};
@@ -78,16 +78,16 @@ fn trajectory(seed: f64) -> Trajectory {
     t
 }
 
-fn counts() -> CheckCountsMsg {
-    CheckCountsMsg {
+fn counts() -> CheckCounts {
+    CheckCounts {
         total: 1009,
         feasible: 700,
         friction: 100,
         actuator: 50,
         off_road: 80,
         collision: 90,
-        reverse: 3,
-        _pad: 0,
+        negative_speed: 3,
+        malformed: 0,
     }
 }
 

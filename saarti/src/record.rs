@@ -138,7 +138,7 @@ pub fn tick_record(
         pruned_actuator: c.actuator,
         pruned_off_road: c.off_road,
         pruned_collision: c.collision,
-        pruned_reverse: c.reverse,
+        pruned_reverse: c.negative_speed,
         warm_start_index: plan.warm_start_index,
         warm_start_previous_plan: plan.warm_start_origin == 1,
         warm_start_feasible: plan.warm_start_feasible == 1,

@@ -3,7 +3,7 @@
 //! `checker` and `optimizer` processes call the very same code on messages in shared memory. That is what
 //! makes the two modes give identical records.
 
-use model::msg::{CheckCountsMsg, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg, WarmStartMsg};
+use model::msg::{MsgHeader, PlanMsg, PlantStateMsg, SceneMsg, WarmStartMsg};
 use model::{CostWeights, Input, Obstacle, Road, State, idx};
 use plant::{FrictionMap, Plant, steady_cornering};
 use publisher::{FrictionAdaptation, ScenePublisher};
@@ -336,16 +336,7 @@ impl CheckerStage {
         out.cost = choice.cost;
         out.feasible = u32::from(choice.feasible());
         out.min_clearance = choice.min_clearance;
-        out.counts = CheckCountsMsg {
-            total: c.total,
-            feasible: c.feasible,
-            friction: c.friction,
-            actuator: c.actuator,
-            off_road: c.off_road,
-            collision: c.collision,
-            reverse: c.negative_speed,
-            _pad: c.malformed,
-        };
+        out.counts = *c;
         Some(())
     }
 }

@@ -28,56 +28,25 @@ pub mod reasons {
     pub const MALFORMED: u32 = 1 << 5;
 }
 
-/// How many candidates were checked and why they were pruned. Counts are by every reason: a candidate that
-/// both leaves the friction polygon and hits an obstacle adds one to `friction` and one to `collision`, so
-/// the reason counts can add up to more than `total - feasible`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CheckCounts {
-    pub total: u32,
-    pub feasible: u32,
-    pub friction: u32,
-    pub actuator: u32,
-    pub off_road: u32,
-    pub collision: u32,
-    pub negative_speed: u32,
-    pub malformed: u32,
-}
+pub use model::msg::CheckCounts;
 
-impl CheckCounts {
-    /// Candidates pruned for at least one reason.
-    pub fn infeasible(&self) -> u32 {
-        self.total - self.feasible
+/// Count one candidate that failed the reasons `failed` (bits of [`reasons`]; 0 when feasible).
+fn count(counts: &mut CheckCounts, failed: u32) {
+    counts.total = counts.total.saturating_add(1);
+    if failed == 0 {
+        counts.feasible = counts.feasible.saturating_add(1);
     }
-
-    fn count(&mut self, failed: u32) {
-        self.total = self.total.saturating_add(1);
-        if failed == 0 {
-            self.feasible = self.feasible.saturating_add(1);
+    for (bit, slot) in [
+        (reasons::FRICTION, &mut counts.friction),
+        (reasons::ACTUATOR, &mut counts.actuator),
+        (reasons::OFF_ROAD, &mut counts.off_road),
+        (reasons::COLLISION, &mut counts.collision),
+        (reasons::NEGATIVE_SPEED, &mut counts.negative_speed),
+        (reasons::MALFORMED, &mut counts.malformed),
+    ] {
+        if failed & bit != 0 {
+            *slot = slot.saturating_add(1);
         }
-        for (bit, slot) in [
-            (reasons::FRICTION, &mut self.friction),
-            (reasons::ACTUATOR, &mut self.actuator),
-            (reasons::OFF_ROAD, &mut self.off_road),
-            (reasons::COLLISION, &mut self.collision),
-            (reasons::NEGATIVE_SPEED, &mut self.negative_speed),
-            (reasons::MALFORMED, &mut self.malformed),
-        ] {
-            if failed & bit != 0 {
-                *slot = slot.saturating_add(1);
-            }
-        }
-    }
-
-    fn merge(&mut self, other: &CheckCounts) {
-        self.total = self.total.saturating_add(other.total);
-        self.feasible = self.feasible.saturating_add(other.feasible);
-        self.friction = self.friction.saturating_add(other.friction);
-        self.actuator = self.actuator.saturating_add(other.actuator);
-        self.off_road = self.off_road.saturating_add(other.off_road);
-        self.collision = self.collision.saturating_add(other.collision);
-        self.negative_speed = self.negative_speed.saturating_add(other.negative_speed);
-        self.malformed = self.malformed.saturating_add(other.malformed);
     }
 }
 
@@ -190,7 +159,7 @@ impl Selection {
 
     /// Add the verdict on one candidate.
     pub fn add(&mut self, choice: &Choice) {
-        self.counts.count(choice.reasons);
+        count(&mut self.counts, choice.reasons);
         if choice.feasible() {
             if self.has_feasible == 0 || choice.cheaper_than(&self.best_feasible) {
                 self.best_feasible = *choice;
