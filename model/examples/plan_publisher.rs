@@ -133,7 +133,7 @@ fn to_json(p: &PlanMsg) -> serde_json::Value {
         "warm_start_clearance": p.warm_start_clearance,
         "counts": {
             "total": c.total, "feasible": c.feasible, "friction": c.friction, "actuator": c.actuator,
-            "off_road": c.off_road, "collision": c.collision, "negative_speed": c.negative_speed,
+            "off_road": c.off_road, "collision": c.collision, "negative_speed": c.negative_speed, "malformed": c.malformed,
         },
         "upstream_compute_ns": p.upstream_compute_ns,
         "horizon": t.len,
