@@ -299,7 +299,7 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             };
             if settings.clock == Clock::Realtime && timeout.is_zero() {
                 deadline_misses += 1;
-                break late_plan(previous_plan.as_ref(), &state);
+                break late_plan(previous_plan.as_ref(), &state, scenario.estimator.mu_asm);
             }
             if !wait(&attached, timeout)? {
                 return Err(ProcessError::Stage("plant: stopped by a signal".into()));
@@ -343,8 +343,8 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
 }
 
 /// The input when the plan of a tick is late (realtime): the previous plan's next input, at the friction it
-/// assumed; with no previous plan, the command held so far.
-fn late_plan(previous: Option<&PlanMsg>, state: &PlantStateMsg) -> PlanMsg {
+/// assumed; with no previous plan, the command held so far, inverted at the assumed friction `mu_asm`.
+fn late_plan(previous: Option<&PlanMsg>, state: &PlantStateMsg, mu_asm: f64) -> PlanMsg {
     match previous {
         Some(p) => {
             let mut late = *p;
@@ -359,7 +359,7 @@ fn late_plan(previous: Option<&PlanMsg>, state: &PlantStateMsg) -> PlanMsg {
             let mut held = crate::run::empty_plan();
             held.header = MsgHeader::new(state.header.tick);
             held.input = state.last_command;
-            held.mu = 0.8;
+            held.mu = mu_asm;
             held.fallback = 1;
             held
         }
