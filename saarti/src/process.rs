@@ -134,25 +134,60 @@ pub struct PlantReport {
 }
 
 impl StageReport {
-    fn new(stage: &str) -> Self {
-        Self {
-            stage: stage.to_string(),
-            ..Self::default()
-        }
-    }
-
-    fn hop(&mut self, topic: Topic, hop_ns: u64) {
-        self.hops_us
-            .entry(topic.path().to_string())
-            .or_default()
-            .push(hop_ns as f64 * 1e-3);
-    }
-
     fn write(&self, path: &Path) -> Result<(), ProcessError> {
         let text = serde_json::to_string(self).map_err(|e| ProcessError::Stage(e.to_string()))?;
         std::fs::write(path, text)
             .map_err(|e| ProcessError::Stage(format!("cannot write {}: {e}", path.display())))
     }
+}
+
+/// What a stage measures while it runs, in buffers sized for the whole run in advance, so recording a tick's
+/// compute time or a message's hop never allocates in the loop.
+struct Recorder {
+    stage: &'static str,
+    compute_us: Vec<f64>,
+    /// Hop latencies by [`Topic`], µs.
+    hops_us: [Vec<f64>; Topic::ALL.len()],
+}
+
+impl Recorder {
+    /// Room for `ticks` ticks (and a whole tick's batches per tick).
+    fn new(stage: &'static str, ticks: usize) -> Self {
+        let per_topic = ticks * model::ipc::MAX_BATCHES_PER_TICK;
+        Self {
+            stage,
+            compute_us: Vec::with_capacity(ticks),
+            hops_us: std::array::from_fn(|_| Vec::with_capacity(per_topic)),
+        }
+    }
+
+    fn hop(&mut self, topic: Topic, hop_ns: u64) {
+        self.hops_us[topic as usize].push(hop_ns as f64 * 1e-3);
+    }
+
+    fn compute(&mut self, us: f64) {
+        self.compute_us.push(us);
+    }
+
+    fn finish(self, plant: Option<PlantReport>) -> StageReport {
+        let hops_us = Topic::ALL
+            .iter()
+            .zip(self.hops_us)
+            .filter(|(_, samples)| !samples.is_empty())
+            .map(|(topic, samples)| (topic.path().to_string(), samples))
+            .collect();
+        StageReport {
+            stage: self.stage.to_string(),
+            compute_us: self.compute_us,
+            hops_us,
+            plant,
+        }
+    }
+}
+
+/// Ticks a run of the scenario can last (the recorders' capacity).
+fn run_ticks(scenario: &Scenario) -> usize {
+    (scenario.termination.max_time / scenario.discretization.ts).ceil() as usize + 2
 }
 
 fn us_since(start: Instant) -> f64 {
@@ -212,7 +247,7 @@ impl<T: Message> Slot<T> {
     }
 
     /// Take everything queued, keeping the newest; record each hop.
-    fn drain(&mut self, inbox: &Inbox<T>, report: &mut StageReport) -> Result<(), ProcessError> {
+    fn drain(&mut self, inbox: &Inbox<T>, report: &mut Recorder) -> Result<(), ProcessError> {
         while let Some(message) = inbox.try_receive()? {
             report.hop(self.topic, message.hop_ns());
             if self
@@ -271,7 +306,7 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         return Err(ProcessError::Stage("plant: the runner did not say go".into()));
     }
 
-    let mut report = StageReport::new("plant");
+    let mut report = Recorder::new("plant", run_ticks(&settings.scenario));
     let ts = scenario.discretization.ts;
     let max_ticks = (scenario.termination.max_time / ts).ceil() as usize + 1;
     let mut records = Vec::with_capacity(max_ticks);
@@ -310,7 +345,7 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         let compute = Instant::now();
         let (cost, next, end) = plant.apply(&plan);
         records.push(tick_record(&state, &plan, &next, cost));
-        report.compute_us.push(us_since(compute));
+        report.compute(us_since(compute));
         let [publisher_ns, sampler_ns, checker_ns] = plan.upstream_compute_ns;
         timings.push(TickTiming {
             tick,
@@ -331,7 +366,7 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             break end;
         }
     };
-    report.plant = Some(PlantReport {
+    let plant_report = Some(PlantReport {
         records,
         timings,
         end,
@@ -339,7 +374,7 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         final_time: state.time,
         deadline_misses,
     });
-    report.write(&settings.report)
+    report.finish(plant_report).write(&settings.report)
 }
 
 /// The input when the plan of a tick is late (realtime): the previous plan's next input, at the friction it
@@ -379,7 +414,7 @@ pub fn publisher_main(settings: ProcessSettings) -> Result<(), ProcessError> {
     wait_for_connections("publisher", || {
         Ok(need_readers(&scenes, 3)?.or_else(|| need_writer(&states)))
     })?;
-    let mut report = StageReport::new("publisher");
+    let mut report = Recorder::new("publisher", run_ticks(&settings.scenario));
     let mut slot = Slot::<PlantStateMsg>::new(Topic::PlantState);
     let mut last_tick: Option<u64> = None;
     while wait(&attached, Duration::from_millis(100))? {
@@ -401,10 +436,10 @@ pub fn publisher_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         let elapsed = compute.elapsed();
         loan.header.compute_time_ns = elapsed.as_nanos() as u64;
         loan.send()?;
-        report.compute_us.push(elapsed.as_secs_f64() * 1e6);
+        report.compute(elapsed.as_secs_f64() * 1e6);
         slot.release();
     }
-    report.write(&settings.report)
+    report.finish(None).write(&settings.report)
 }
 
 /// Candidates per batch on the candidate service for this scenario.
@@ -433,7 +468,7 @@ pub fn sampler_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             .or_else(|| need_writer(&scenes))
             .or_else(|| need_writer(&plans)))
     })?;
-    let mut report = StageReport::new("sampler");
+    let mut report = Recorder::new("sampler", run_ticks(&settings.scenario));
     let (mut state, mut scene, mut plan) = (
         Slot::new(Topic::PlantState),
         Slot::<SceneMsg>::new(Topic::Scene),
@@ -500,12 +535,12 @@ pub fn sampler_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             };
             loan.send()?;
         }
-        report.compute_us.push(compute_ns as f64 * 1e-3);
+        report.compute(compute_ns as f64 * 1e-3);
         next_tick = t + 1;
         state.release();
         scene.release();
     }
-    report.write(&settings.report)
+    report.finish(None).write(&settings.report)
 }
 
 /// The `checker` process.
@@ -526,7 +561,7 @@ pub fn checker_main(settings: ProcessSettings) -> Result<(), ProcessError> {
                 (batches.publisher_count() < 1).then(|| format!("the writer of {}", batches.service()))
             }))
     })?;
-    let mut report = StageReport::new("checker");
+    let mut report = Recorder::new("checker", run_ticks(&settings.scenario));
     let mut scene = Slot::<SceneMsg>::new(Topic::Scene);
     let mut pending: Vec<ReceivedBatch> = Vec::with_capacity(model::ipc::MAX_BATCHES_PER_TICK);
     let mut current: Option<(u64, u32, Instant, u64)> = None; // tick, batches seen, start, upstream ns
@@ -587,14 +622,14 @@ pub fn checker_main(settings: ProcessSettings) -> Result<(), ProcessError> {
                 loan.header.compute_time_ns = compute_ns;
                 loan.upstream_compute_ns = [scene_msg.header.compute_time_ns, header.header.compute_time_ns];
                 loan.send()?;
-                report.compute_us.push(compute_ns as f64 * 1e-3);
+                report.compute(compute_ns as f64 * 1e-3);
                 current = None;
                 scene.release();
                 continue 'run;
             }
         }
     }
-    report.write(&settings.report)
+    report.finish(None).write(&settings.report)
 }
 
 /// The `optimizer` process.
@@ -618,7 +653,7 @@ pub fn optimizer_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             .or_else(|| need_writer(&scenes))
             .or_else(|| need_writer(&warm_starts)))
     })?;
-    let mut report = StageReport::new("optimizer");
+    let mut report = Recorder::new("optimizer", run_ticks(&settings.scenario));
     let (mut state, mut scene, mut warm) = (
         Slot::new(Topic::PlantState),
         Slot::<SceneMsg>::new(Topic::Scene),
@@ -654,12 +689,12 @@ pub fn optimizer_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             warm_msg.header.compute_time_ns,
         ];
         loan.send()?;
-        report.compute_us.push(elapsed.as_secs_f64() * 1e6);
+        report.compute(elapsed.as_secs_f64() * 1e6);
         state.release();
         scene.release();
         warm.release();
     }
-    report.write(&settings.report)
+    report.finish(None).write(&settings.report)
 }
 
 /// `main` of a stage binary: parse the flags, run, map errors to exit codes (2 for bad flags or scenario).

@@ -111,8 +111,8 @@ fn spawn_observer(namespace: &Namespace, count: Option<u64>) -> std::process::Ch
     cmd.spawn().unwrap()
 }
 
-/// Not a test on its own: when `SAARTI_TEST_OBSERVER` is set this is an extra reader of the plan and state
-/// services of that namespace, reading everything until it has seen the given number of plans.
+/// Not a test on its own: when `SAARTI_TEST_OBSERVER` is set this is an extra reader of the plan service of
+/// that namespace (which keeps two spare reader slots), reading until it has seen the given number of plans.
 #[test]
 fn observer_process() {
     let Ok(ns) = std::env::var("SAARTI_TEST_OBSERVER") else {
@@ -125,9 +125,8 @@ fn observer_process() {
     let ns = Namespace::new(&ns).unwrap();
     let (stage, _) = model::ipc::Stage::open(&ns, "observer", model::ipc::WaitMode::Event).unwrap();
     let plans = stage.inbox::<model::msg::PlanMsg>().unwrap();
-    let states = stage.inbox::<model::msg::PlantStateMsg>().unwrap();
     let waiter = stage.waiter().unwrap();
-    let attached = waiter.attach(&[&plans, &states]).unwrap();
+    let attached = waiter.attach(&[&plans]).unwrap();
     println!("observing");
     let mut seen = 0;
     let started = Instant::now();
@@ -135,7 +134,6 @@ fn observer_process() {
         if attached.wait(Duration::from_millis(50)).unwrap() == model::ipc::Wake::Shutdown {
             break;
         }
-        while states.try_receive().unwrap().is_some() {}
         while let Some(plan) = plans.try_receive().unwrap() {
             println!("plan {}", plan.header.tick);
             seen += 1;
