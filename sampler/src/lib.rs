@@ -82,13 +82,14 @@
 //! ## Performance
 //!
 //! `cargo bench -p benches --bench sample_check` (1009 candidates, N = 50, R = 100 m curve at 15 m/s, wet,
-//! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12: a tick (prepare + generate + check) takes
-//! 2.75 ms median on the rayon pool (generate 1.47 ms, check 0.97 ms) and 4.6 ms serially, against a
-//! budget of 1 ms. Where it goes, serially: 50 400 `ControllerModel::step` calls are 1.15 ms on their own
-//! (the `atan`, `tan`, `atan` and `sin_cos` of the rear tyre and the heading; the consistency requirement
-//! forbids anything but that exact function), the tracking law and bookkeeping about as much again, and
-//! the checker 1.7 ms (51 000 poses, about 33 ns each). Candidates are rolled out four at a time so the
-//! processor overlaps their dependency chains.
+//! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12 21:15 UTC: a tick (prepare + generate + check)
+//! takes 2.44 ms median on the rayon pool (generate 1.36 ms, check 1.31 ms) and 5.0 ms serially, against a
+//! budget of 1 ms (docs/PERFORMANCE.md). Where it goes, serially: the 50 400 `ControllerModel::step` calls
+//! took 1.15 ms on their own before the model evaluated its rear tyre on `tan(alpha)` (no `atan`/`tan` round
+//! trip; about 17 ns instead of 31 ns per step since; the consistency requirement forbids anything but that
+//! exact function), the tracking law and bookkeeping about as much again, and the checker about 2 ms
+//! (51 000 poses). Candidates are rolled out four at a time so the processor overlaps their dependency
+//! chains.
 
 pub mod checker;
 pub mod config;
