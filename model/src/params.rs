@@ -133,3 +133,68 @@ impl ActuatorLimits {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Discretization;
+    use crate::polytope::PolytopeConfig;
+
+    #[test]
+    fn the_defaults_are_valid() {
+        assert!(VehicleParams::default().validate().is_ok());
+        assert!(ActuatorLimits::default().validate().is_ok());
+        assert!(Discretization::default().validate().is_ok());
+        assert!(PolytopeConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn non_physical_or_non_finite_values_are_refused_with_the_field_named() {
+        let bad = |f: fn(&mut VehicleParams)| {
+            let mut p = VehicleParams::default();
+            f(&mut p);
+            p.validate().unwrap_err().field
+        };
+        assert_eq!(bad(|p| p.mass = 0.0), "mass");
+        assert_eq!(bad(|p| p.mass = -1500.0), "mass");
+        assert_eq!(bad(|p| p.yaw_inertia = f64::NAN), "yaw_inertia");
+        assert_eq!(bad(|p| p.lf = f64::INFINITY), "lf");
+        assert_eq!(bad(|p| p.width = -1.84), "width");
+        assert_eq!(
+            bad(|p| p.cornering_stiffness_rear = 0.0),
+            "cornering_stiffness_rear"
+        );
+        assert_eq!(bad(|p| p.max_steer = 3.0), "max_steer");
+        assert_eq!(bad(|p| p.length = 2.0), "length", "shorter than the wheelbase");
+        let mut limits = ActuatorLimits::default();
+        limits.max_brake_force = -1.0;
+        assert_eq!(limits.validate().unwrap_err().field, "max_brake_force");
+        let d = Discretization {
+            horizon: 0,
+            ..Discretization::default()
+        };
+        assert_eq!(d.validate().unwrap_err().field, "horizon");
+        let d = Discretization {
+            horizon: 65,
+            ..Discretization::default()
+        };
+        assert_eq!(d.validate().unwrap_err().field, "horizon");
+        let d = Discretization {
+            ts: f64::NAN,
+            ..Discretization::default()
+        };
+        assert_eq!(d.validate().unwrap_err().field, "ts");
+        let p = PolytopeConfig { n_facets: 2 };
+        assert_eq!(p.validate().unwrap_err().field, "n_facets");
+        // friction coefficients are accepted in (0, 2]
+        for mu in [0.0, -0.5, 2.01, f64::NAN] {
+            assert!(crate::error::check::friction("mu", mu).is_err(), "{mu}");
+        }
+        assert!(crate::error::check::friction("mu", 2.0).is_ok());
+        let err = crate::error::check::friction("mu_act", 3.0).unwrap_err();
+        assert!(
+            err.to_string().contains("mu_act") && err.to_string().contains("(0, 2]"),
+            "{err}"
+        );
+    }
+}
