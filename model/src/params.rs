@@ -166,8 +166,10 @@ mod tests {
         );
         assert_eq!(bad(|p| p.max_steer = 3.0), "max_steer");
         assert_eq!(bad(|p| p.length = 2.0), "length", "shorter than the wheelbase");
-        let mut limits = ActuatorLimits::default();
-        limits.max_brake_force = -1.0;
+        let limits = ActuatorLimits {
+            max_brake_force: -1.0,
+            ..ActuatorLimits::default()
+        };
         assert_eq!(limits.validate().unwrap_err().field, "max_brake_force");
         let d = Discretization {
             horizon: 0,
