@@ -24,7 +24,7 @@
 //! |---|---|---|---|
 //! | initial state | 6 | zero | `dx_0 = x_t - x_bar_0` |
 //! | dynamics `k = 0..N-1` | 6 N | zero | `dx_{k+1} - A_k dx_k - 1000 B_k v_k = f(x_bar_k, u_bar_k) - x_bar_{k+1}` |
-//! | input polytope `k = 0..N-1` | r N | nonnegative | `H v_k <= (h - H u_bar_k) / 1000` over the `r` essential rows |
+//! | input polytope `k = 0..N-1` | r N | nonnegative | `H v_k <= (h - H u_bar_k) / 1000` over the `r` essential rows, then the 2 rows of the `Fx` step limit `|v_k[Fx]| <= fx_step_limit mu m g / 1000` (when on, the default) |
 //! | soft bounds `k = 0..N` | 6 (N + 1) | nonnegative | `±(x_k - x_bar_k) - sigma_f <= ...` for `s`, `d`, `vx` |
 //! | slacks | 3 | nonnegative | `-sigma <= 0` |
 //!
@@ -73,7 +73,9 @@
 //!
 //! Same run, benchmark scene (N = 50, R = 100 m curve at 15 m/s, mu = 0.55, obstacle 15 m ahead, active
 //! lateral slack; 13 interior-point iterations): one RTI step `rti_step/step` 2.05 ms median
-//! (linearise 3.3 µs, build 11 µs, solve 2.24 ms), above the 1.2 ms budget. The KKT system has 1674 rows
+//! (linearise 3.3 µs, build 11 µs, solve 2.24 ms), above the 1.2 ms budget; after the `Fx` step limit added
+//! 2 rows per stage, 1.98 ms with 11 iterations (2026-12-12 21:15 UTC, docs/PERFORMANCE.md). Before that
+//! the KKT system had 1674 rows
 //! and 6295 nonzeros in L; a profile puts 31 % of the step in QDLDL's factorisation (~46 µs per iteration)
 //! and 24 % in its triangular solves (~17 µs each, two per iteration), the rest in Clarabel's
 //! residuals and cone updates, all proportional to the KKT size; this crate's own code is under 2 %. Half
