@@ -125,7 +125,7 @@ pub struct CheckCounts {
 impl CheckCounts {
     /// Candidates pruned for at least one reason.
     pub fn infeasible(&self) -> u32 {
-        self.total - self.feasible
+        self.total.saturating_sub(self.feasible)
     }
 
     /// Add another set of counts (of other candidates of the same tick).

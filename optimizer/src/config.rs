@@ -272,8 +272,23 @@ impl Default for SolverSettings {
 
 impl SolverSettings {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.max_iter == 0 {
-            return Err(ConfigError::new("max_iter", "must be at least 1"));
+        if self.max_iter == 0 || self.max_iter > 1000 {
+            return Err(ConfigError::new(
+                "max_iter",
+                format!("must be in 1..=1000, got {}", self.max_iter),
+            ));
+        }
+        if self.equilibrate_max_iter > 1000 {
+            return Err(ConfigError::new(
+                "equilibrate_max_iter",
+                format!("must be at most 1000, got {}", self.equilibrate_max_iter),
+            ));
+        }
+        if self.iterative_refinement_max_iter > 1000 {
+            return Err(ConfigError::new(
+                "iterative_refinement_max_iter",
+                format!("must be at most 1000, got {}", self.iterative_refinement_max_iter),
+            ));
         }
         if self.time_limit.is_nan() || self.time_limit <= 0.0 {
             return Err(ConfigError::new(

@@ -49,6 +49,9 @@ impl EstimatorConfig {
     }
 }
 
+/// Past positions kept beyond the delay, for ticks a realtime stage skipped.
+const HISTORY_SPARE: usize = 8;
+
 /// Builds the [`Scene`] of each tick from the measured state.
 #[derive(Debug, Clone)]
 pub struct ScenePublisher<F> {
@@ -60,8 +63,8 @@ pub struct ScenePublisher<F> {
     true_friction: F,
     /// Arc length where the situation was detected, m.
     s_ref: f64,
-    /// Arc lengths of the vehicle at past ticks, m, newest last; kept as long as the delay needs.
-    positions: std::collections::VecDeque<f64>,
+    /// `(tick, arc length in m)` of the vehicle at past ticks, newest last; kept as long as the delay needs.
+    positions: std::collections::VecDeque<(u64, f64)>,
     delay_ticks: usize,
 }
 
@@ -84,32 +87,37 @@ impl<F: Fn(f64) -> f64> ScenePublisher<F> {
             estimator,
             true_friction,
             s_ref,
-            positions: std::collections::VecDeque::with_capacity(delay_ticks + 1),
+            positions: std::collections::VecDeque::with_capacity(delay_ticks + HISTORY_SPARE),
             delay_ticks,
         }
     }
 
-    /// The friction estimate mu_t for the state measured at this tick (call once per tick, in order).
-    pub fn estimate_friction(&mut self, x: &State) -> f64 {
-        self.positions.push_back(x[idx::S]);
-        if self.positions.len() > self.delay_ticks + 1 {
+    /// The friction estimate mu_t for the state measured at `tick` (ticks in increasing order; a stage that
+    /// falls behind in realtime may skip some). Before the estimator has converged (`tick < delay`) it is
+    /// `mu_asm`; then the true friction where the vehicle was at `tick - delay`, or at the newest tick before
+    /// that which was seen.
+    pub fn estimate_friction(&mut self, tick: u64, x: &State) -> f64 {
+        if self.positions.len() == self.delay_ticks + HISTORY_SPARE {
             self.positions.pop_front();
         }
+        self.positions.push_back((tick, x[idx::S]));
         match self.adaptation {
             FrictionAdaptation::Fixed => self.estimator.mu_asm,
             FrictionAdaptation::Adaptive => {
-                if self.positions.len() <= self.delay_ticks {
-                    self.estimator.mu_asm
-                } else {
-                    (self.true_friction)(self.positions[0])
+                let Some(then) = tick.checked_sub(self.delay_ticks as u64) else {
+                    return self.estimator.mu_asm;
+                };
+                match self.positions.iter().rev().find(|(t, _)| *t <= then) {
+                    Some((_, s)) => (self.true_friction)(*s),
+                    None => self.estimator.mu_asm,
                 }
             }
         }
     }
 
-    /// The scene for the state measured at this tick.
-    pub fn scene(&mut self, x: &State) -> Scene {
-        let mu = self.estimate_friction(x);
+    /// The scene for the state measured at `tick`.
+    pub fn scene(&mut self, tick: u64, x: &State) -> Scene {
+        let mu = self.estimate_friction(tick, x);
         Scene::new(self.road, &self.obstacles, mu, self.s_ref)
     }
 }
@@ -144,26 +152,28 @@ mod tests {
     fn adaptive_uses_the_assumption_for_the_delay_then_the_delayed_truth() {
         let mut p = publisher(FrictionAdaptation::Adaptive);
         // t = 0: not converged yet
-        assert_eq!(p.scene(&at(0.0)).mu, 0.8);
+        assert_eq!(p.scene(0, &at(0.0)).mu, 0.8);
         // t = 0.1: the true friction at the position of t = 0
-        assert_eq!(p.scene(&at(1.0)).mu, 0.55);
+        assert_eq!(p.scene(1, &at(1.0)).mu, 0.55);
         // t = 0.2: position at t = 0.1 (1.0 m) is still wet, although the vehicle is on dry road now
-        assert_eq!(p.scene(&at(2.0)).mu, 0.55);
-        assert_eq!(p.scene(&at(3.0)).mu, 0.95);
+        assert_eq!(p.scene(2, &at(2.0)).mu, 0.55);
+        assert_eq!(p.scene(3, &at(3.0)).mu, 0.95);
+        // a skipped tick (realtime): tick 6 looks back to tick 5, which was not seen, so to tick 3's position
+        assert_eq!(p.scene(6, &at(0.5)).mu, 0.95);
     }
 
     #[test]
     fn fixed_never_adapts() {
         let mut p = publisher(FrictionAdaptation::Fixed);
-        for s in [0.0, 1.0, 2.0, 3.0] {
-            assert_eq!(p.scene(&at(s)).mu, 0.8);
+        for (tick, s) in [(0, 0.0), (1, 1.0), (2, 2.0), (3, 3.0)] {
+            assert_eq!(p.scene(tick, &at(s)).mu, 0.8);
         }
     }
 
     #[test]
     fn scene_carries_road_obstacles_and_reference() {
         let mut p = publisher(FrictionAdaptation::Adaptive);
-        let scene = p.scene(&at(0.0));
+        let scene = p.scene(0, &at(0.0));
         assert_eq!(scene.obstacles().len(), 1);
         assert_eq!(scene.s_ref, 0.0);
         assert_eq!(scene.road.d_max, 3.5);

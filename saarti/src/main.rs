@@ -260,6 +260,14 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         .map_err(|e| Failure::usage(format!("scenario: {e}")))?;
     let namespace = model::ipc::Namespace::new(&args.namespace)
         .map_err(|e| Failure::usage(format!("--namespace: {e}")))?;
+    // the plan service keeps two reader slots beyond the plant and the sampler
+    let free_slots = model::ipc::Topic::Plan.qos().max_subscribers - 2;
+    if args.observers > free_slots {
+        return Err(Failure::usage(format!(
+            "--observers: the plan service has room for {free_slots} observers, asked for {}",
+            args.observers
+        )));
+    }
     let options = RunOptions {
         strategy: args.strategy.into(),
         mode: match args.mode {
@@ -279,7 +287,11 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
 
 fn run(args: RunArgs) -> Result<(), Failure> {
     let (scenario, options) = run_settings(&args)?;
-    let outcome = saarti::run::run(&scenario, &options).map_err(|e| Failure::runtime(e.to_string()))?;
+    let outcome = saarti::run::run(&scenario, &options).map_err(|e| match e {
+        // a scenario whose numbers pass validation but describe no steady cornering is still bad input
+        saarti::run::RunError::Stage(_) => Failure::usage(format!("scenario: {e}")),
+        other => Failure::runtime(other.to_string()),
+    })?;
     if let Some(dir) = &args.out {
         saarti::output::write_run(dir, &scenario, &options, &outcome)
             .map_err(|e| Failure::runtime(e.to_string()))?;
@@ -342,13 +354,20 @@ fn merge(args: MergeArgs) -> Result<(), Failure> {
     use saarti::montecarlo::{read_rows, tabulate, write_study};
     let dirs: Vec<&std::path::Path> = args.dirs.iter().map(|d| d.as_path()).collect();
     let rows = read_rows(&dirs).map_err(Failure::usage)?;
+    // the merged table is the full study's only when the shards hold every draw of it exactly once
+    if let Some(r) = rows.iter().find(|r| r.draw >= args.runs_per_cell) {
+        return Err(Failure::usage(format!(
+            "draw {} of {} / {} / {} is beyond --runs-per-cell {}",
+            r.draw, r.initial_condition, r.road, r.strategy, args.runs_per_cell
+        )));
+    }
     let expected = 3 * 2 * 2 * args.runs_per_cell;
     if rows.len() != expected {
-        tracing::warn!(
-            rows = rows.len(),
-            expected,
-            "the shards do not hold the whole study"
-        );
+        return Err(Failure::usage(format!(
+            "the shards hold {} runs, the study with --runs-per-cell {} has {expected}: a shard is missing",
+            rows.len(),
+            args.runs_per_cell
+        )));
     }
     let table = tabulate(&rows, args.runs_per_cell, args.seed);
     if let Some(dir) = &args.out {

@@ -55,10 +55,13 @@ impl Children {
         for (_, child) in &mut self.children {
             if matches!(child.try_wait(), Ok(None)) {
                 // SIGTERM first: the stages shut down cleanly and release their shared memory
-                let _ = Command::new("kill")
-                    .arg("-TERM")
-                    .arg(child.id().to_string())
-                    .status();
+                if let Ok(pid) = libc::pid_t::try_from(child.id()) {
+                    // SAFETY: kill(2) on a child of this process that has not been reaped yet (try_wait
+                    // returned None), so its pid cannot have been reused.
+                    unsafe {
+                        libc::kill(pid, libc::SIGTERM);
+                    }
+                }
             }
         }
         let deadline = Instant::now() + Duration::from_secs(2);
@@ -108,8 +111,13 @@ pub fn run_ipc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, 
         )));
     }
 
-    let dir =
-        TempDir(std::env::temp_dir().join(format!("saarti-{}-{}", namespace.as_str(), std::process::id())));
+    // one folder per run; the namespace may hold `/`, which must not nest folders
+    let folder = format!(
+        "saarti-{}-{}",
+        namespace.as_str().replace('/', "_"),
+        std::process::id()
+    );
+    let dir = TempDir(std::env::temp_dir().join(folder));
     std::fs::create_dir_all(&dir.0)
         .map_err(|e| pipeline_err(format!("cannot create {}: {e}", dir.0.display())))?;
     let scenario_path = dir.0.join("scenario.toml");

@@ -36,6 +36,9 @@ use crate::strategy::Strategy;
 /// `header.flags` of the last scene of a run: the checker and everyone downstream stop.
 pub const FLAG_RUN_OVER: u32 = 1;
 
+/// How long the lockstep plant waits for the plan of one tick before it gives up with an error.
+pub const LOCKSTEP_STALL: Duration = Duration::from_secs(30);
+
 /// How long a stage waits for its connections at start-up.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -322,9 +325,20 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         states.send_copy(&state)?;
         let tick_start = started + Duration::from_secs_f64(ts * tick as f64);
         let deadline = tick_start + Duration::from_secs_f64(ts);
-        // Wait for the plan of this tick (lockstep: as long as it takes; realtime: until the tick is over).
+        // Wait for the plan of this tick (lockstep: until it comes, or fail after LOCKSTEP_STALL; realtime:
+        // until the tick is over).
+        let waiting_since = Instant::now();
         let plan: PlanMsg = loop {
             slot.drain(&plans, &mut report)?;
+            if let Some(received) = slot.get() {
+                // the newest plan so far, even one that came too late for its own tick
+                if previous_plan
+                    .as_ref()
+                    .is_none_or(|p| received.header.tick > p.header.tick)
+                {
+                    previous_plan = Some(*received);
+                }
+            }
             if slot.tick() == Some(tick) {
                 break *slot.get().expect("slot holds the plan it reported");
             }
@@ -335,6 +349,15 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             if settings.clock == Clock::Realtime && timeout.is_zero() {
                 deadline_misses += 1;
                 break late_plan(previous_plan.as_ref(), &state, scenario.estimator.mu_asm);
+            }
+            if settings.clock == Clock::Lockstep && waiting_since.elapsed() > LOCKSTEP_STALL {
+                return Err(ProcessError::Stage(format!(
+                    "plant: no plan for tick {tick} within {} s (newest plan: {})",
+                    LOCKSTEP_STALL.as_secs(),
+                    previous_plan
+                        .as_ref()
+                        .map_or("none".to_string(), |p| format!("tick {}", p.header.tick))
+                )));
             }
             if !wait(&attached, timeout)? {
                 return Err(ProcessError::Stage("plant: stopped by a signal".into()));
@@ -355,7 +378,6 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
             optimizer_us: plan.header.compute_time_ns as f64 * 1e-3,
             cycle_us,
         });
-        previous_plan = Some(plan);
         state = next;
         if settings.clock == Clock::Realtime {
             std::thread::sleep(deadline.saturating_duration_since(Instant::now()));
@@ -377,15 +399,17 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
     report.finish(plant_report).write(&settings.report)
 }
 
-/// The input when the plan of a tick is late (realtime): the previous plan's next input, at the friction it
-/// assumed; with no previous plan, the command held so far, inverted at the assumed friction `mu_asm`.
-fn late_plan(previous: Option<&PlanMsg>, state: &PlantStateMsg, mu_asm: f64) -> PlanMsg {
-    match previous {
+/// The input when the plan of a tick is late (realtime): the newest plan's input for this tick (its step
+/// `tick - plan tick`, the last one past its horizon), at the friction it assumed; with no plan yet, the
+/// command held so far, inverted at the assumed friction `mu_asm`.
+fn late_plan(newest: Option<&PlanMsg>, state: &PlantStateMsg, mu_asm: f64) -> PlanMsg {
+    match newest {
         Some(p) => {
             let mut late = *p;
             late.header = MsgHeader::new(state.header.tick);
-            let k = 1.min(p.trajectory.len.saturating_sub(1) as usize);
-            late.input = p.trajectory.inputs[k];
+            let steps = (p.trajectory.len as usize).clamp(1, model::MAX_HORIZON);
+            let ahead = state.header.tick.saturating_sub(p.header.tick) as usize;
+            late.input = p.trajectory.inputs[ahead.min(steps - 1)];
             late.slack = [0.0; 3];
             late.fallback = 1;
             late

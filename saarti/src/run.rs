@@ -208,9 +208,11 @@ impl InprocLoop {
         let t_publisher = Instant::now();
 
         let total = self.sampler.prepare(&self.state, &self.scene)?;
+        let t_prepared = Instant::now();
         let plan = BatchPlan::new(total, BatchPlan::DEFAULT_BATCHES);
         self.checker.begin(tick, &self.scene);
-        let (mut sampler_s, mut checker_s) = (t_publisher.duration_since(t_publisher).as_secs_f64(), 0.0);
+        let mut sampler_s = (t_prepared - t_publisher).as_secs_f64();
+        let mut checker_s = t_prepared.elapsed().as_secs_f64();
         for b in 0..plan.count() {
             let range = plan.range(b);
             let t0 = Instant::now();
@@ -221,10 +223,12 @@ impl InprocLoop {
             sampler_s += (t1 - t0).as_secs_f64();
             checker_s += (t2 - t1).as_secs_f64();
         }
+        let t_finish = Instant::now();
         if self.checker.finish(&mut self.warm).is_none() {
             return Err(RunError::NoCandidate(tick));
         }
         let t_checked = Instant::now();
+        checker_s += (t_checked - t_finish).as_secs_f64();
         self.optimizer
             .process(&self.state, &self.scene, &self.warm, &mut self.plan);
         let t_planned = Instant::now();

@@ -262,7 +262,8 @@ impl Scenario {
         self.checker.validate().map_err(|e| e.within("checker"))?;
         self.optimizer.validate().map_err(|e| e.within("optimizer"))?;
         self.solver.validate().map_err(|e| e.within("solver"))?;
-        check::positive("termination.max_time", self.termination.max_time)?;
+        // a run holds its records in memory: a bound keeps a mistyped value from asking for gigabytes
+        check::in_range("termination.max_time", self.termination.max_time, 1e-3, 600.0)?;
         check::non_negative("termination.stop_speed", self.termination.stop_speed)?;
         let mc = &self.montecarlo;
         for (name, range) in [("obstacle_ds", mc.obstacle_ds), ("obstacle_d", mc.obstacle_d)] {

@@ -179,7 +179,7 @@ impl PublisherStage {
 
     pub fn process(&mut self, state: &PlantStateMsg, out: &mut SceneMsg) {
         out.header = MsgHeader::new(state.header.tick);
-        out.scene = self.publisher.scene(&State::from(state.state));
+        out.scene = self.publisher.scene(state.header.tick, &State::from(state.state));
     }
 }
 

@@ -95,9 +95,23 @@ fn every_tick_is_recorded_with_its_solver_outcome() {
             );
         }
     }
-    // J_cl is the sum of the ticks' shares
-    let sum: f64 = outcome.records.iter().map(|r| r.stage_cost).sum();
-    assert!((sum - outcome.summary.j_cl).abs() < 1e-12);
+    // J_cl is the sum of q(x_t, u_t) + sigma_t' beta sigma_t, recomputed here from each record's measured
+    // state, applied command and slacks with the scenario's weights (x_ref at s_0 = 0)
+    let weights = model::CostWeights::default();
+    let recomputed: f64 = outcome
+        .records
+        .iter()
+        .map(|r| {
+            let x = model::State::new(r.s, r.d, r.dpsi, r.psidot, r.vx, r.vy);
+            let u = model::Input::new(r.fyf_cmd, r.fx_cmd);
+            weights.stage(&x, &u, 0.0) + weights.slack_penalty(&[r.slack_s, r.slack_d, r.slack_vx])
+        })
+        .sum();
+    assert!(
+        (recomputed - outcome.summary.j_cl).abs() <= 1e-9 * (1.0 + recomputed),
+        "{recomputed} vs {}",
+        outcome.summary.j_cl
+    );
 }
 
 /// Monte Carlo draw 39 of tight-10 on the wet road (seed 2019): at tick 9 no candidate is feasible, and along

@@ -154,22 +154,32 @@ fn wait_for_services(ns: &Namespace) {
 
 #[test]
 fn late_and_killed_readers_do_not_disturb_the_run() {
+    use std::io::BufRead;
     let sc = scenario(Preset::Tight10, 0.55);
     let reference = run(&sc, &options(Mode::Inproc, Namespace::default())).unwrap();
     let ns = unique_namespace("obs");
-    let (outcome, _) = std::thread::scope(|s| {
-        let runner = s.spawn(|| run(&sc, &options(Mode::Ipc, ns.clone())).unwrap());
+    let mut opts = options(Mode::Ipc, ns.clone());
+    // the run waits for one observer of the plan before tick 0: the one that will be killed mid-run
+    opts.observers = 1;
+    let outcome = std::thread::scope(|s| {
+        let runner = s.spawn(|| run(&sc, &opts).unwrap());
         wait_for_services(&ns);
-        // one reader joins after the services exist and stays; another joins and is killed mid-run
-        let mut late = spawn_observer(&ns, None);
         let mut doomed = spawn_observer(&ns, None);
-        std::thread::sleep(Duration::from_millis(30));
+        let mut lines = std::io::BufReader::new(doomed.stdout.take().unwrap()).lines();
+        // it is reading plans: the run is under way
+        let seen = lines
+            .by_ref()
+            .map_while(Result::ok)
+            .find(|l| l.starts_with("plan 2"));
+        assert!(seen.is_some(), "the observer saw no plans");
+        // a reader that joins late, then the first one dies mid-run
+        let mut late = spawn_observer(&ns, None);
         let _ = doomed.kill();
         let _ = doomed.wait();
         let outcome = runner.join().unwrap();
         let _ = late.kill();
         let _ = late.wait();
-        (outcome, ())
+        outcome
     });
     assert_eq!(fingerprint(&reference), fingerprint(&outcome));
 }
@@ -289,4 +299,28 @@ fn realtime_reports_deadline_misses_and_hops() {
     assert!(timing.hops_us.contains_key("optimizer/plan"));
     // at Ts = 0.1 s a run of n ticks takes about n * 0.1 s of wall time
     assert!(outcome.summary.ticks > 3);
+}
+
+#[test]
+fn realtime_falls_back_to_the_newest_plan_when_a_plan_is_late() {
+    // a 5 ms tick is shorter than a tick's computation on this machine, so plans come late
+    let mut sc = scenario(Preset::Tight10, 0.95);
+    sc.discretization.ts = 0.005;
+    sc.termination.max_time = 0.5;
+    let mut opts = options(Mode::Ipc, unique_namespace("late"));
+    opts.clock = Clock::Realtime;
+    let started = Instant::now();
+    let outcome = run(&sc, &opts).unwrap();
+    let wall = started.elapsed().as_secs_f64();
+    let misses = outcome.summary.timing.deadline_misses.unwrap();
+    let ticks = outcome.records.len() as u64;
+    assert!(misses > 0, "no deadline miss in {ticks} ticks of 5 ms");
+    // every missed tick applied a fallback input and says so
+    let fallbacks = outcome.records.iter().filter(|r| r.fallback).count() as u64;
+    assert!(fallbacks >= misses, "{fallbacks} fallbacks for {misses} misses");
+    // the plant kept the wall clock: the ticks took at least their 5 ms each
+    assert!(wall >= 0.9 * ticks as f64 * 0.005, "{ticks} ticks in {wall} s");
+    for r in &outcome.records {
+        assert!(r.fyf_cmd.is_finite() && r.fx_cmd.is_finite(), "tick {}", r.tick);
+    }
 }

@@ -83,13 +83,16 @@ impl SamplerConfig {
         // One slot stays free for the previous plan.
         let grid = self.grid_size();
         if grid > MAX_CANDIDATES - 1 {
-            let field = if self.accelerations > 1 {
-                "accelerations"
-            } else if self.durations.len() > 1 {
-                "durations"
-            } else {
-                "lateral_targets"
-            };
+            // name the largest factor of the grid: the one most likely mistyped
+            let factors = [
+                (self.lateral_targets, "lateral_targets"),
+                (self.durations.len(), "durations"),
+                (self.accelerations, "accelerations"),
+            ];
+            let field = factors
+                .iter()
+                .max_by_key(|(n, _)| *n)
+                .map_or("lateral_targets", |(_, f)| *f);
             return Err(ConfigError::new(
                 field,
                 format!(

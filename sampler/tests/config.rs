@@ -42,8 +42,15 @@ fn a_grid_beyond_the_capacity_is_refused() {
     c.durations = vec![1.0, 2.0, 3.0, 4.0, 5.0];
     c.accelerations = 20; // 4100 > MAX_CANDIDATES - 1
     let err = c.validate().unwrap_err();
-    assert_eq!(err.field, "accelerations");
+    // the largest factor of the grid is named
+    assert_eq!(err.field, "lateral_targets");
     assert!(err.reason.contains(&MAX_CANDIDATES.to_string()), "{}", err.reason);
+    let mut wide = SamplerConfig::default();
+    wide.lateral_targets = 100_000;
+    assert_eq!(wide.validate().unwrap_err().field, "lateral_targets");
+    let mut long = SamplerConfig::default();
+    long.accelerations = 100_000;
+    assert_eq!(long.validate().unwrap_err().field, "accelerations");
     // exactly at the capacity, with the slot of the previous plan, is fine
     c.lateral_targets = 4095;
     c.durations = vec![2.0];

@@ -99,7 +99,7 @@ impl Topic {
                 max_subscribers: 2,
                 ..small
             },
-            // plant, checker + 2 observers (the Python example, test subscribers)
+            // plant, sampler + 2 observers (the Python example, test subscribers)
             Topic::Plan => Qos {
                 max_subscribers: 4,
                 ..small
