@@ -100,15 +100,24 @@ pub fn lateral_reach(road: &model::Road, vehicle: &VehicleParams, x: &[f64; 6]) 
 /// - `s_k` in `s_bar_k ± s_bound(k)`, `vx_k` in `[max(0, vx_bar_k - vx_bound(k)), vx_bar_k + vx_bound(k)]`;
 /// - `d_k` in `d_bar_k ± d_bound(k)`, cut to the band where the footprint stays on the road,
 ///   `[d_min + reach_right, d_max - reach_left]` with the corners' reach at the pose of `centre` at that step
-///   ([`lateral_reach`]), and, at the steps where the footprint of `centre` overlaps an obstacle's window, to
-///   the side in `sides`: `d_k >= d_obs + clearance` (left) or `d_k <= d_obs - clearance` (right), with
+///   ([`lateral_reach`]), and, at the steps where the footprint could overlap an obstacle's window, to the
+///   side in `sides`: `d_k >= d_obs + clearance` (left) or `d_k <= d_obs - clearance` (right), with
 ///   `clearance = radius + w/2 + obstacle_clearance_margin`.
 ///
-/// Where the warm start's footprint is clear of an obstacle in its window by `c` (exact footprint test) the
-/// side bound is relaxed to `d_k <= max(d_obs - clearance, d^_k + c)` (right; mirrored for left): DESIGN's
-/// band assumes a footprint aligned with the road, and a warm start passing at an angle has its centre of
-/// mass nearer than `clearance` while its footprint is clear. Without this, such feasible warm starts
-/// violated the band by 0.2-0.8 m and the QP paid slack for them.
+/// "Could overlap": the footprint of `centre` is within the obstacle's window widened by the step's `s`
+/// bound `s_bound(k)`. DESIGN's window is that of `X^` alone; but the QP may move `s_k` by up to
+/// `s_bound(k)`, and a plan that brakes harder than its warm start is beside the obstacle at steps where the
+/// warm start has already passed it. With `X^`'s window only, those steps had no side bound and the QP's
+/// plans on the dry curve swung back through the obstacle by 0.1-0.5 m (exact footprint test), so the
+/// previous plan was never a feasible candidate and the ticks after were left with none.
+///
+/// Where the warm start is clear of an obstacle (exact footprint test) but its centre of mass is on the
+/// obstacle's side of the band, the side bound is relaxed to the warm start's own `d^_k`:
+/// `d_k <= max(d_obs - clearance, d^_k)` (right; mirrored for left). This happens at the widened window's
+/// steps, where the warm start is still before or already past the obstacle, and where it passes at an
+/// angle, its centre of mass nearer than `clearance` while the footprint is clear (DESIGN's band assumes a
+/// footprint aligned with the road). The QP may then not move nearer the obstacle than the warm start, and
+/// Delta = 0 stays feasible without slack.
 ///
 /// DESIGN section 7 keeps the centre of mass half a width inside the road edges; that is the reach at zero
 /// heading. At a heading of 0.25 rad the front corner reaches 0.5 m further out, and a QP that ignored it
@@ -141,34 +150,32 @@ pub fn stage_bounds(
         let (road_lo, road_hi) = (scene.road.d_min + reach_right, scene.road.d_max - reach_left);
         let mut d = [(x[idx::D] - wd).max(road_lo), (x[idx::D] + wd).min(road_hi)];
         for (obstacle, side) in obstacles.iter().zip(sides.as_slice()) {
-            if !in_window(vehicle, x, obstacle, config.obstacle_window_margin) {
+            if !in_window(vehicle, x, obstacle, config.obstacle_window_margin + ws) {
                 continue;
             }
             let clearance = obstacle.radius + half_width + config.obstacle_clearance_margin;
-            // Where the warm start's footprint is clear of the obstacle (exact test), moving the centre of
-            // mass sideways towards it by less than that clearance keeps it clear; this admits a warm start
-            // that passes at an angle, whose centre of mass is nearer than `clearance` while the footprint
-            // is not, so Delta = 0 stays feasible without slack.
             let pose = model::Pose {
                 s: x[idx::S],
                 d: x[idx::D],
                 dpsi: x[idx::DPSI],
             };
-            let actual =
-                scene.road.obstacle_clearance(vehicle, &pose, obstacle) - config.obstacle_clearance_margin;
+            let warm_start_clear =
+                scene.road.obstacle_clearance(vehicle, &pose, obstacle) > config.obstacle_clearance_margin;
+            // A warm start that is clear keeps its own `d^_k` admissible (Delta = 0 without slack); one that
+            // touches the obstacle gets the band, and the slack measures how far it is off.
             match side {
                 PassingSide::Left => {
                     let band = obstacle.d + clearance;
-                    d[0] = d[0].max(if actual > 0.0 {
-                        band.min(x[idx::D] - actual)
+                    d[0] = d[0].max(if warm_start_clear {
+                        band.min(x[idx::D])
                     } else {
                         band
                     });
                 }
                 PassingSide::Right => {
                     let band = obstacle.d - clearance;
-                    d[1] = d[1].min(if actual > 0.0 {
-                        band.max(x[idx::D] + actual)
+                    d[1] = d[1].min(if warm_start_clear {
+                        band.max(x[idx::D])
                     } else {
                         band
                     });
@@ -261,7 +268,7 @@ mod tests {
     }
 
     #[test]
-    fn an_obstacle_cuts_d_on_the_side_the_trajectory_takes_inside_its_window_only() {
+    fn an_obstacle_cuts_d_on_the_side_the_trajectory_takes_where_the_qp_could_reach_it() {
         let config = OptimizerConfig {
             horizon: 20,
             ..OptimizerConfig::default()
@@ -279,34 +286,63 @@ mod tests {
         let mut out = [StageBounds::default(); 21];
         stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
         let clearance = 1.0 + 0.92;
+        let mut beyond_warm_start_window = 0;
         for (k, b) in out.iter().enumerate() {
             let centre = t.states[k][0] - 0.19;
-            let overlaps = (centre - 10.0).abs() <= 2.0 + 1.0;
-            if overlaps {
-                // the band, or where the footprint is clearer than the band assumes (its corner only grazes
-                // the obstacle's s-range) the warm start's own clearance
-                let pose = model::Pose {
-                    s: t.states[k][0],
-                    d: -2.2,
-                    dpsi: 0.0,
-                };
-                let actual = scene.road.obstacle_clearance(&vehicle, &pose, &obstacle);
-                let expected = f64::max(-clearance, -2.2 + actual);
-                assert!(
-                    (b.d[1] - expected).abs() < 1e-9,
-                    "step {k}: {:?} vs {expected}",
-                    b.d
-                );
+            // the footprint's s-range (half length 2) meets the obstacle's within the step's s bound
+            let reachable = (centre - 10.0).abs() <= 2.0 + 1.0 + config.s_bound.at(k);
+            if reachable {
+                // the path is right of the band everywhere, so the band itself is the bound
+                assert!((b.d[1] + clearance).abs() < 1e-12, "step {k}: {:?}", b.d);
+                beyond_warm_start_window += usize::from((centre - 10.0).abs() > 3.0);
             } else {
                 let free = -2.2 + config.d_bound.at(k);
                 assert!((b.d[1] - free).abs() < 1e-12, "step {k}: {:?}", b.d);
             }
         }
-        assert!(out.iter().any(|b| (b.d[1] + clearance).abs() < 1e-12));
+        // steps where X^ itself is clear of the obstacle's s-range but a plan braking harder is not
+        assert!(beyond_warm_start_window >= 4, "{beyond_warm_start_window}");
         assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
         // the same path 0.5 m closer to the obstacle needs 0.22 m of lateral slack beside it
         let close = straight_at(-1.7, 10.0, 20);
         let sigma = required_slack(&out, &close, 20);
         assert!((sigma[1] - 0.22).abs() < 1e-9, "{sigma:?}");
+    }
+
+    /// A warm start that is clear of the obstacle with its centre of mass on the obstacle's side of the band
+    /// (still on the centre line before it swerves, or past it and back) keeps its own `d^_k` admissible:
+    /// Delta = 0 needs no slack, and the QP may not move nearer the obstacle than the warm start there.
+    #[test]
+    fn a_clear_warm_start_inside_the_band_bounds_d_at_its_own_offset() {
+        let config = OptimizerConfig {
+            horizon: 20,
+            ..OptimizerConfig::default()
+        };
+        let vehicle = VehicleParams::default();
+        let obstacle = Obstacle {
+            s: 20.0,
+            d: 0.0,
+            radius: 1.0,
+        };
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        // on the centre line until 14 m (6 m before the obstacle), then right of it
+        let mut t = straight_at(-2.2, 10.0, 20);
+        for x in t.states.iter_mut().take(21) {
+            if x[0] <= 14.0 {
+                x[1] = 0.0;
+            }
+        }
+        let sides = PassingSides::of(&t, 20, &scene, &vehicle);
+        assert_eq!(sides.as_slice(), &[PassingSide::Right]);
+        let mut out = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
+        let early = (0..=20)
+            .filter(|&k| t.states[k][0] <= 14.0 && t.states[k][0] - 0.19 >= 20.0 - 3.0 - config.s_bound.at(k))
+            .collect::<Vec<_>>();
+        assert!(!early.is_empty());
+        for k in early {
+            assert!(out[k].d[1].abs() < 1e-12, "step {k}: {:?}", out[k].d);
+        }
+        assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
     }
 }

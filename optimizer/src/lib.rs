@@ -33,8 +33,9 @@
 //! the model can make nonzero (a test checks the model never leaves them), `H` both normal components per
 //! row; structural zeros stay explicit, so the pattern depends only on `N` and `r`. The soft bounds are
 //! those of DESIGN section 7 ([`bounds::stage_bounds`]): `s` and `vx` windows around the warm start, the `d`
-//! window cut to the centre-of-mass road band and, where the footprint overlaps an obstacle's `s`-range,
-//! to the side the warm start passes on, each relaxed by one slack shared over the horizon.
+//! window cut to the footprint's road band and, where the footprint could overlap an obstacle's `s`-range
+//! within the step's `s` window, to the side the warm start passes on, each relaxed by one slack shared over
+//! the horizon.
 //!
 //! The objective is `1/2 z'Pz + q'z` with a diagonal `P`: for [`Objective::MinimizeCost`],
 //! `J = sum_{k<N} e_k'Q e_k + u_k'R u_k + e_N'Qf e_N` (`e = x - [s_ref, 0, ...]`, DESIGN section 4) expanded
