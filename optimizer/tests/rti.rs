@@ -278,3 +278,46 @@ fn unusable_input_is_refused_with_the_warm_start_applied() {
         QpStatus::Solved
     );
 }
+
+/// The plan brakes harder than its warm start (the cost wants the car stopped soon), so it is beside the
+/// obstacle at steps where the warm start has already passed it; the side bound covers those steps too, so
+/// the plan's own footprint stays clear of the obstacle (exact footprint test). With the bound at the warm
+/// start's steps only, the first case's plan overlapped it by 0.031 m. (The band is in `d` only, so a plan that
+/// turns the footprint at the same `d` can still graze an obstacle by a few cm; these cases do not.)
+#[test]
+fn a_plan_that_brakes_harder_than_its_warm_start_stays_clear_of_the_obstacle() {
+    let mut exercised = 0;
+    for case in FEASIBLE_CASES.iter().filter(|c| c.obstacle.is_some()) {
+        let s = setup(case);
+        let mut opt = optimizer(&s, OptimizerConfig::default(), SolverSettings::default());
+        let r = opt.step(&s.x0, &s.warm, &s.scene, &s.polytope);
+        assert_eq!(r.status, QpStatus::Solved, "{}", case.name);
+        let n = r.plan.steps();
+        let shorter = s.warm.state(n)[idx::S] - r.plan.state(n)[idx::S];
+        exercised += usize::from(shorter > 1.0);
+        let obstacle = s.scene.obstacles()[0];
+        let worst = (0..=n)
+            .map(|k| {
+                let x = r.plan.state(k);
+                let pose = model::Pose {
+                    s: x[idx::S],
+                    d: x[idx::D],
+                    dpsi: x[idx::DPSI],
+                };
+                s.scene
+                    .road
+                    .obstacle_clearance(&s.model.vehicle, &pose, &obstacle)
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            worst >= -1e-3 - r.slack[1],
+            "{}: the plan stops {shorter:.2} m shorter and overlaps the obstacle by {:.3} m",
+            case.name,
+            -worst
+        );
+    }
+    assert!(
+        exercised >= 2,
+        "only {exercised} cases brake harder than the warm start"
+    );
+}

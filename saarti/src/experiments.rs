@@ -180,8 +180,8 @@ pub struct LocalMinima {
 /// of the centre line. Braking alone stops the front of the car after about 13.9 m, past the obstacle's near
 /// edge at 13 m, so the car must pass it; passing left needs the centre of mass at d >= 2.42 m of the 2.58 m
 /// the road allows, passing right at d <= -1.42 m, so the two sides differ. Two earlier choices are reported
-/// in docs/RESULTS.md: 20 m ahead at d = 0.75 m left no decision (the car stops before the obstacle, both SQPs
-/// reached the same cost), and 12 m ahead at d = 0.5 m SAA-RTI itself collided.
+/// in docs/RESULTS.md: 20 m ahead at d = 0.75 m left little decision (the car stops before the obstacle), and
+/// 12 m ahead at d = 0.5 m SAA-RTI itself collided.
 pub fn local_minima_scenario() -> Scenario {
     let mut sc = Scenario::preset(Preset::Curve15);
     sc.friction = plant::FrictionMap::uniform(crate::scenario::MU_DRY);
