@@ -16,6 +16,17 @@ fn largest_front_gap(outcome: &RunOutcome) -> f64 {
     outcome.summary.max_front_force_gap_n
 }
 
+/// The same over the ticks from `from_s` (s) on, computed from the records as the summary does.
+fn largest_front_gap_from(outcome: &RunOutcome, from_s: f64) -> f64 {
+    let front_share = 1.42 / 2.46;
+    outcome
+        .records
+        .iter()
+        .filter(|r| r.time >= from_s - 1e-9)
+        .map(|r| (r.fyf_cmd - r.fyf_act).hypot(r.fx_cmd * front_share - r.fxf_act))
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_and_shorter() {
     let adaptive = run(0.95, Strategy::SaaRti);
@@ -56,11 +67,27 @@ fn on_the_wet_road_the_non_adaptive_run_commands_more_than_the_tyre_delivers() {
         commanded > capacity + 1.0 && delivered < commanded - 100.0
     });
     assert!(overasked, "{}", fixed.summary.human());
+    // Both strategies plan with mu_asm = 0.8 for the estimator's first 100 ms, so their first ticks are the
+    // same and the largest gap over the whole run can be that shared one; from the first tick where the
+    // adaptive run knows mu_act on, its largest gap is smaller.
+    assert_eq!(
+        largest_front_gap(&fixed),
+        largest_front_gap_from(&fixed, 0.0),
+        "the summary's gap is the records' gap"
+    );
     assert!(
-        largest_front_gap(&adaptive) < largest_front_gap(&fixed),
+        largest_front_gap(&adaptive) <= largest_front_gap(&fixed),
         "largest command-vs-delivery gap: adaptive {} N, non-adaptive {} N",
         largest_front_gap(&adaptive),
         largest_front_gap(&fixed)
+    );
+    let (a, f) = (
+        largest_front_gap_from(&adaptive, 0.1),
+        largest_front_gap_from(&fixed, 0.1),
+    );
+    assert!(
+        a < f,
+        "largest gap from 0.1 s on: adaptive {a} N, non-adaptive {f} N"
     );
 }
 

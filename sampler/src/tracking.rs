@@ -29,8 +29,10 @@
 //! - the yaw rate has closed a share `yaw_rate_share` of its error to `psidot_des`,
 //!
 //! and applies `F_k` (receding horizon). The desired yaw rate comes from an outer loop on the path:
-//! `a_des = d''_ref(t_k+1) + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)` and
-//! `psidot_des = kappa vx (1 + kappa d) + a_des / vx`, with `w = path_frequency`. Below `fade_speed` the
+//! `a_des = d''_ref(t_k+1) - vx' sin(dpsi) + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)` and
+//! `psidot_des = kappa vx (1 + kappa d) + a_des / vx`, with `w = path_frequency` and `vx'` the speed
+//! profile's acceleration over the step (the part of `d''` that braking or driving gives at a heading needs
+//! no yaw). Below `fade_speed` the
 //! path terms fade out (`w` and `1/vx` scale with `vx / fade_speed`): at a standstill the vehicle cannot
 //! follow a path, and the law then only brings yaw rate and rear-axle slip to rest.
 //!
@@ -151,7 +153,13 @@ impl TrackingLaw {
         let w = cfg.path_frequency * fade;
         let (s, c) = small_angle_sin_cos(dpsi);
         let d_dot = speed * s + vy * c;
-        let lateral_accel = reference.d_ddot_ahead
+        // The lateral acceleration the path needs, less the part the speed change itself gives at this
+        // heading (`d'' = vx' sin(dpsi) + vx cos(dpsi) dpsi' + ...`): braking while heading off the line
+        // bends the path towards it without any yaw. Left to the yaw rate, that part made every candidate of
+        // one tick of the dry-curve run (7 m/s, 0.22 rad, braking at the polygon's vertex) start with 9-16 kN
+        // of front force (1-3 kN with it), and none was feasible.
+        let longitudinal_accel = (vx_next - vx) / ts;
+        let lateral_accel = reference.d_ddot_ahead - longitudinal_accel * s
             + 2.0 * cfg.path_damping * w * (reference.d_dot - d_dot)
             + w * w * (reference.d - d);
         // 1 / max(speed, fade_speed), from the reciprocal already taken when it is the same number
@@ -320,5 +328,37 @@ mod tests {
         }
         assert!(x[idx::PSIDOT].abs() < 1e-4 && x[idx::VY].abs() < 1e-4, "{x:?}");
         assert!(largest < 1_000.0, "largest front force {largest} N");
+    }
+
+    /// Braking while heading off the line bends the path towards it without any yaw (`d'' = vx' sin(dpsi)`
+    /// on a straight road): a reference that asks exactly that lateral acceleration needs no more front force
+    /// than holding a straight path at constant speed. Without the term the law asked the yaw rate for it: at
+    /// 7.2 m/s, 0.2 rad and 0.95 g, 1.1 kN more in this one step.
+    #[test]
+    fn the_lateral_acceleration_braking_gives_at_a_heading_needs_no_yaw() {
+        let m = model();
+        let law = TrackingLaw::new(&m, &TrackingConfig::default());
+        let mu = 0.95;
+        let (vx, dpsi, decel) = (7.2, -0.2_f64, 0.95 * 9.81);
+        let x = State::new(10.0, -1.0, dpsi, 0.0, vx, 0.0);
+        let d_dot = vx * dpsi.sin();
+        let vx_next = vx - decel * m.ts;
+        let braking = LateralReference {
+            d: -1.0,
+            d_dot,
+            d_ddot_ahead: -decel * dpsi.sin(),
+        };
+        let fx = m.vehicle.mass * (vx_next - vx) / m.ts;
+        let with_braking = law.front_force(&x, vx_next, &braking, 0.0, m.rear_capacity(fx, mu));
+        let coasting = LateralReference {
+            d: -1.0,
+            d_dot,
+            d_ddot_ahead: 0.0,
+        };
+        let without = law.front_force(&x, vx, &coasting, 0.0, m.rear_capacity(0.0, mu));
+        assert!(
+            (with_braking - without).abs() < 300.0,
+            "braking {with_braking} N against coasting {without} N"
+        );
     }
 }
