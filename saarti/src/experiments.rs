@@ -181,7 +181,7 @@ pub struct LocalMinima {
 /// edge at 13 m, so the car must pass it; passing left needs the centre of mass at d >= 2.42 m of the 2.58 m
 /// the road allows, passing right at d <= -1.42 m, so the two sides differ. Two earlier choices are reported
 /// in docs/RESULTS.md: 20 m ahead at d = 0.75 m left little decision (the car stops before the obstacle), and
-/// 12 m ahead at d = 0.5 m SAA-RTI itself collided.
+/// 12 m ahead at d = 0.5 m SAA-RTI itself collided in the first version of the code.
 pub fn local_minima_scenario() -> Scenario {
     let mut sc = Scenario::preset(Preset::Curve15);
     sc.friction = plant::FrictionMap::uniform(crate::scenario::MU_DRY);

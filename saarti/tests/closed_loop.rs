@@ -28,11 +28,12 @@ fn largest_front_gap_from(outcome: &RunOutcome, from_s: f64) -> f64 {
 }
 
 #[test]
-fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_and_shorter() {
+fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_shorter_and_with_a_lower_j_cl() {
     let adaptive = run(0.95, Strategy::SaaRti);
     let fixed = run(0.95, Strategy::NonAdaptive);
     let (a, f) = (&adaptive.summary, &fixed.summary);
     assert!(a.stopped && !a.accident, "{}", a.human());
+    assert!(a.j_cl < f.j_cl, "J_cl {} vs {}", a.human(), f.human());
     assert!(
         a.stop_distance_m < f.stop_distance_m,
         "{} vs {}",
