@@ -75,7 +75,8 @@
 //! Same run, benchmark scene (N = 50, R = 100 m curve at 15 m/s, mu = 0.55, obstacle 15 m ahead, active
 //! lateral slack; 13 interior-point iterations): one RTI step `rti_step/step` 2.05 ms median
 //! (linearise 3.3 µs, build 11 µs, solve 2.24 ms), above the 1.2 ms budget; after the `Fx` step limit added
-//! 2 rows per stage, 1.98 ms with 11 iterations (2026-12-12 21:15 UTC, docs/PERFORMANCE.md). Before that
+//! 2 rows per stage, 1.98 ms with 11 iterations (2026-12-12 21:15 UTC, docs/PERFORMANCE.md), and 2.06 ms
+//! with 12 with the obstacle bound over the reachable window (23:15 UTC). Before that
 //! the KKT system had 1674 rows
 //! and 6295 nonzeros in L; a profile puts 31 % of the step in QDLDL's factorisation (~46 µs per iteration)
 //! and 24 % in its triangular solves (~17 µs each, two per iteration), the rest in Clarabel's
