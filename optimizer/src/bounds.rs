@@ -116,8 +116,12 @@ pub fn lateral_reach(road: &model::Road, vehicle: &VehicleParams, x: &[f64; 6]) 
 /// `d_k <= max(d_obs - clearance, d^_k)` (right; mirrored for left). This happens at the widened window's
 /// steps, where the warm start is still before or already past the obstacle, and where it passes at an
 /// angle, its centre of mass nearer than `clearance` while the footprint is clear (DESIGN's band assumes a
-/// footprint aligned with the road). The QP may then not move nearer the obstacle than the warm start, and
-/// Delta = 0 stays feasible without slack.
+/// footprint aligned with the road). The QP may then not move nearer the obstacle in `d` than the warm start.
+/// At the relaxed steps outside the obstacle's own window, `d^_k` is not a position beside the obstacle, so the
+/// step also keeps its side of the window in `s`: `s_k` at most (before the obstacle) or at least (past it)
+/// where the footprint, at the warm start's heading, would reach the window. Delta = 0 stays feasible without
+/// slack. Left open: inside the window, a plan that turns the footprint or slides along `s` at the relaxed `d`
+/// can still graze the obstacle (the bounds are in `s` and `d` only).
 ///
 /// DESIGN section 7 keeps the centre of mass half a width inside the road edges; that is the reach at zero
 /// heading. At a heading of 0.25 rad the front corner reaches 0.5 m further out, and a QP that ignored it
@@ -149,6 +153,7 @@ pub fn stage_bounds(
         let (reach_left, reach_right) = lateral_reach(&scene.road, vehicle, x);
         let (road_lo, road_hi) = (scene.road.d_min + reach_right, scene.road.d_max - reach_left);
         let mut d = [(x[idx::D] - wd).max(road_lo), (x[idx::D] + wd).min(road_hi)];
+        let mut s_window = [x[idx::S] - ws, x[idx::S] + ws];
         for (obstacle, side) in obstacles.iter().zip(sides.as_slice()) {
             if !in_window(vehicle, x, obstacle, config.obstacle_window_margin + ws) {
                 continue;
@@ -163,30 +168,53 @@ pub fn stage_bounds(
                 scene.road.obstacle_clearance(vehicle, &pose, obstacle) > config.obstacle_clearance_margin;
             // A warm start that is clear keeps its own `d^_k` admissible (Delta = 0 without slack); one that
             // touches the obstacle gets the band, and the slack measures how far it is off.
+            let relaxed = warm_start_clear
+                && match side {
+                    PassingSide::Left => x[idx::D] < obstacle.d + clearance,
+                    PassingSide::Right => x[idx::D] > obstacle.d - clearance,
+                };
             match side {
                 PassingSide::Left => {
                     let band = obstacle.d + clearance;
-                    d[0] = d[0].max(if warm_start_clear {
-                        band.min(x[idx::D])
-                    } else {
-                        band
-                    });
+                    d[0] = d[0].max(if relaxed { x[idx::D] } else { band });
                 }
                 PassingSide::Right => {
                     let band = obstacle.d - clearance;
-                    d[1] = d[1].min(if warm_start_clear {
-                        band.max(x[idx::D])
-                    } else {
-                        band
-                    });
+                    d[1] = d[1].min(if relaxed { x[idx::D] } else { band });
+                }
+            }
+            // Where the band is relaxed to d^_k because the warm start is still before the obstacle (or
+            // already past it) at this step, d^_k is not beside the obstacle: keep the step on its side of the
+            // obstacle's window in s too, or a plan that moves along s at that d runs into it.
+            if relaxed && !in_window(vehicle, x, obstacle, config.obstacle_window_margin) {
+                let (edge, before) = window_edge(vehicle, x, obstacle, config.obstacle_window_margin);
+                if before {
+                    s_window[1] = s_window[1].min(edge);
+                } else {
+                    s_window[0] = s_window[0].max(edge);
                 }
             }
         }
         *bound = StageBounds {
-            s: [x[idx::S] - ws, x[idx::S] + ws],
+            s: s_window,
             d,
             vx: [(x[idx::VX] - wv).max(0.0), x[idx::VX] + wv],
         };
+    }
+}
+
+/// For a state whose footprint is outside the obstacle's window (widened by `margin`, m): the arc length of
+/// the centre of mass at which the footprint, at the state's heading, would reach the window, m, and whether
+/// the state is before the obstacle (then that is an upper bound on `s`, else a lower one).
+fn window_edge(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin: f64) -> (f64, bool) {
+    let (sin, cos) = x[idx::DPSI].sin_cos();
+    let half_extent = 0.5 * vehicle.length * cos.abs() + 0.5 * vehicle.width * sin.abs();
+    let reach = half_extent + obstacle.radius + margin;
+    let centre_offset = footprint_centre_s(vehicle, x) - x[idx::S];
+    if footprint_centre_s(vehicle, x) < obstacle.s {
+        (obstacle.s - reach - centre_offset, true)
+    } else {
+        (obstacle.s + reach - centre_offset, false)
     }
 }
 
@@ -342,6 +370,112 @@ mod tests {
         assert!(!early.is_empty());
         for k in early {
             assert!(out[k].d[1].abs() < 1e-12, "step {k}: {:?}", out[k].d);
+        }
+        assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
+    }
+
+    /// A warm start that swerves right past the obstacle and then returns towards the centre line: before
+    /// and after the obstacle its `d` is on the obstacle's side of the band, and there the step is kept on
+    /// its side of the obstacle's window in `s` (a plan braking harder at that `d` would run into the
+    /// obstacle from behind the warm start's position, or sit on it after). Delta = 0 still needs no slack.
+    #[test]
+    fn where_the_band_is_relaxed_outside_the_window_the_step_keeps_its_side_in_s() {
+        let config = OptimizerConfig {
+            horizon: 40,
+            ..OptimizerConfig::default()
+        };
+        let vehicle = VehicleParams::default();
+        let obstacle = Obstacle {
+            s: 20.0,
+            d: 0.0,
+            radius: 1.0,
+        };
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let mut t = straight_at(-2.2, 10.0, 40);
+        for x in t.states.iter_mut().take(41) {
+            if x[0] < 14.0 {
+                x[1] = 0.0;
+            } else if x[0] > 24.0 {
+                x[1] = -0.6;
+            }
+        }
+        let sides = PassingSides::of(&t, 40, &scene, &vehicle);
+        assert_eq!(sides.as_slice(), &[PassingSide::Right]);
+        let mut out = [StageBounds::default(); 41];
+        stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
+        let reach = 2.0 + 1.0;
+        let (mut before, mut after) = (0, 0);
+        for (k, b) in out.iter().enumerate() {
+            let x = t.states[k];
+            let centre = x[0] - 0.19;
+            let reachable = (centre - 20.0).abs() <= reach + config.s_bound.at(k);
+            if !reachable || (centre - 20.0).abs() <= reach || x[1] < -1.92 {
+                continue;
+            }
+            // relaxed to the warm start's own d, and cut in s at the window's edge
+            assert!((b.d[1] - x[1]).abs() < 1e-12, "step {k}: {:?}", b.d);
+            if centre < 20.0 {
+                assert!(
+                    (b.s[1] - (20.0 - reach + 0.19)).abs() < 1e-9,
+                    "step {k}: {:?}",
+                    b.s
+                );
+                before += 1;
+            } else {
+                assert!(
+                    (b.s[0] - (20.0 + reach + 0.19)).abs() < 1e-9,
+                    "step {k}: {:?}",
+                    b.s
+                );
+                after += 1;
+            }
+        }
+        assert!(before >= 1 && after >= 3, "{before} {after}");
+        assert_eq!(required_slack(&out, &t, 40), [0.0; 3]);
+        // a plan 3 m shorter than the warm start everywhere (braking harder) at the same d needs slack in s
+        let mut shorter = t;
+        for x in shorter.states.iter_mut().take(41) {
+            x[0] -= 3.0;
+        }
+        assert!(required_slack(&out, &shorter, 40)[0] > 0.5);
+    }
+
+    /// Inside the obstacle's window a warm start that passes at an angle, with its centre of mass nearer the
+    /// obstacle than the band while its footprint is clear, keeps its own `d` admissible (no slack) and is not
+    /// cut in `s`.
+    #[test]
+    fn a_warm_start_passing_at_an_angle_inside_the_window_keeps_its_d() {
+        let config = OptimizerConfig {
+            horizon: 20,
+            ..OptimizerConfig::default()
+        };
+        let vehicle = VehicleParams::default();
+        let obstacle = Obstacle {
+            s: 10.0,
+            d: 0.0,
+            radius: 1.0,
+        };
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        // the front beside the obstacle, heading 0.3 rad to the right: the front-left corner turns away from it
+        let mut t = straight_at(-1.85, 0.0, 20);
+        for x in t.states.iter_mut().take(21) {
+            x[0] = 9.0;
+            x[2] = -0.3;
+        }
+        let pose = model::Pose {
+            s: 9.0,
+            d: -1.85,
+            dpsi: -0.3,
+        };
+        let clearance = scene.road.obstacle_clearance(&vehicle, &pose, &obstacle);
+        assert!(clearance > 0.0, "{clearance}");
+        let sides = PassingSides::of(&t, 20, &scene, &vehicle);
+        let mut out = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &t, &scene, &sides, &mut out);
+        for (k, b) in out.iter().enumerate() {
+            assert!((b.d[1] + 1.85).abs() < 1e-12, "step {k}: {:?}", b.d);
+            let ws = config.s_bound.at(k);
+            assert!((b.s[0] - (9.0 - ws)).abs() < 1e-12 && (b.s[1] - (9.0 + ws)).abs() < 1e-12);
         }
         assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
     }

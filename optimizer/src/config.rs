@@ -108,10 +108,9 @@ pub struct OptimizerConfig {
     /// centre of mass keeps `radius + width / 2`, which clears the obstacle with a footprint aligned with the
     /// road; heading adds corner reach that this bound does not see (the checker does).
     pub obstacle_clearance_margin: f64,
-    /// Longitudinal margin added to the window where an obstacle's bound applies, m. Default 0: the bound
-    /// applies at the steps where the footprint of the linearisation trajectory overlaps the obstacle's
-    /// `s`-range. A positive margin also covers QP solutions that reach the obstacle earlier or later than
-    /// the warm start, at the price of slack when the warm start is still beside its lane there.
+    /// Longitudinal margin added to the window where an obstacle's bound applies, m, on top of the step's `s`
+    /// bound `s_bound(k)` (the window covers every step where the QP can bring the footprint into the obstacle's
+    /// `s`-range). Default 0.
     pub obstacle_window_margin: f64,
     /// Largest change of `Fx` from the linearisation point at any step of one QP, as a share of the friction
     /// budget `mu m g` (0 turns the limit off). Default 0.25. Why: with the static-load split, braking near

@@ -99,8 +99,8 @@ fn the_sqp_keeps_the_side_of_the_initial_guess() {
             sqp.initial_cost
         );
         // beside the obstacle the centre of mass stays on the guess's side and the footprint keeps clear
-        // of it, up to the slack (the bound is the band `clearance` from the centre, or the footprint's own
-        // clearance where it passes at an angle)
+        // of it, up to the slack (the bound is the band `clearance` from the centre, or the guess's own d
+        // where it passes at an angle clear of the obstacle)
         let slack = sqp.slack[1] + 1e-3;
         for k in 0..=50 {
             let x = sqp.trajectory.state(k);

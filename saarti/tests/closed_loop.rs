@@ -18,7 +18,8 @@ fn largest_front_gap(outcome: &RunOutcome) -> f64 {
 
 /// The same over the ticks from `from_s` (s) on, computed from the records as the summary does.
 fn largest_front_gap_from(outcome: &RunOutcome, from_s: f64) -> f64 {
-    let front_share = 1.42 / 2.46;
+    let vehicle = model::VehicleParams::default();
+    let front_share = vehicle.fz_front() / vehicle.weight();
     outcome
         .records
         .iter()
@@ -28,18 +29,21 @@ fn largest_front_gap_from(outcome: &RunOutcome, from_s: f64) -> f64 {
 }
 
 #[test]
-fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_shorter_and_with_a_lower_j_cl() {
+fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_and_with_a_lower_j_cl() {
     let adaptive = run(0.95, Strategy::SaaRti);
     let fixed = run(0.95, Strategy::NonAdaptive);
     let (a, f) = (&adaptive.summary, &fixed.summary);
     assert!(a.stopped && !a.accident, "{}", a.human());
     assert!(a.j_cl < f.j_cl, "J_cl {} vs {}", a.human(), f.human());
-    assert!(
-        a.stop_distance_m < f.stop_distance_m,
-        "{} vs {}",
-        a.human(),
-        f.human()
-    );
+    // a stop distance compares only with another stop (the non-adaptive run may end in an accident)
+    if f.stopped {
+        assert!(
+            a.stop_distance_m < f.stop_distance_m,
+            "{} vs {}",
+            a.human(),
+            f.human()
+        );
+    }
     // the adaptive run uses the dry road's grip: it brakes harder than mu_asm = 0.8 allows
     let hardest = |o: &RunOutcome| o.records.iter().map(|r| -r.fx_cmd).fold(0.0, f64::max);
     let mg = 1500.0 * 9.81;

@@ -27,7 +27,8 @@
 //!     candidate is exactly `m a`. Brakes cannot drive the car backwards: a braking force that would make
 //!     `vx` negative (deadbeat to zero, or rounding) is reduced so that `vx` drops to 1e-9 of its value.
 //!   - `Fyf_k`: an outer loop turns the lateral error into a desired yaw rate
-//!     (`a_des = d''_ref + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)`, with `d''_ref` one step ahead,
+//!     (`a_des = d''_ref - vx' sin(dpsi) + 2 zeta w (d'_ref - d') + w^2 (d_ref - d)`, with `d''_ref` one
+//!     step ahead and `vx' sin(dpsi)` the part braking or driving at a heading gives without yaw,
 //!     `psidot_des = kappa vx + a_des / vx`,
 //!     `w` = 2 rad/s, `zeta` = 0.9, fading out below 3 m/s); an inner two-step plan, re-solved every step,
 //!     picks the front force that brings the yaw rate 30 % of the way to it while putting the rear axle's
@@ -84,8 +85,8 @@
 //! `cargo bench -p benches --bench sample_check` (1009 candidates, N = 50, R = 100 m curve at 15 m/s, wet,
 //! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12 21:15 UTC: a tick (prepare + generate + check)
 //! takes 2.44 ms median on the rayon pool (generate 1.36 ms, check 1.31 ms) and 5.0 ms serially, against a
-//! budget of 1 ms (docs/PERFORMANCE.md); with the current code at 23:15 UTC, on a VM that was slower at waking
-//! processes then, 2.81 ms on the pool and 4.16 ms serially. Where it goes, serially: the 50 400 `ControllerModel::step` calls
+//! budget of 1 ms (docs/PERFORMANCE.md); with the tracking law's braking term at 23:15 UTC, on a VM that was
+//! slower at waking processes then, 2.81 ms on the pool and 4.16 ms serially. Where it goes, serially: the 50 400 `ControllerModel::step` calls
 //! took 1.15 ms on their own before the model evaluated its rear tyre on `tan(alpha)` (no `atan`/`tan` round
 //! trip; about 17 ns instead of 31 ns per step since; the consistency requirement forbids anything but that
 //! exact function), the tracking law and bookkeeping about as much again, and the checker about 2 ms
