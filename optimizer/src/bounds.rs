@@ -113,15 +113,15 @@ pub fn lateral_reach(road: &model::Road, vehicle: &VehicleParams, x: &[f64; 6]) 
 ///
 /// Where the warm start is clear of an obstacle (exact footprint test) but its centre of mass is on the
 /// obstacle's side of the band, the side bound is relaxed to the warm start's own `d^_k`:
-/// `d_k <= max(d_obs - clearance, d^_k)` (right; mirrored for left). This happens at the widened window's
-/// steps, where the warm start is still before or already past the obstacle, and where it passes at an
-/// angle, its centre of mass nearer than `clearance` while the footprint is clear (DESIGN's band assumes a
-/// footprint aligned with the road). The QP may then not move nearer the obstacle in `d` than the warm start.
-/// At the relaxed steps outside the obstacle's own window, `d^_k` is not a position beside the obstacle, so the
-/// step also keeps its side of the window in `s`: `s_k` at most (before the obstacle) or at least (past it)
-/// where the footprint, at the warm start's heading, would reach the window. Delta = 0 stays feasible without
-/// slack. Left open: inside the window, a plan that turns the footprint or slides along `s` at the relaxed `d`
-/// can still graze the obstacle (the bounds are in `s` and `d` only).
+/// `d_k <= max(d_obs - clearance, d^_k)` (right; mirrored for left). This happens at the widened window's steps, where the warm
+/// start is still before or already past the obstacle, and where it passes at an angle, its centre of mass
+/// nearer than `clearance` while the footprint is clear (DESIGN's band assumes a footprint aligned with the
+/// road). The QP may then not move nearer the obstacle in `d` than the warm start. At the relaxed steps
+/// outside the obstacle's own window, `d^_k` is not a position beside the obstacle, so the step also keeps
+/// its side of the window in `s`: `s_k` at most (before the obstacle) or at least (past it) where the
+/// footprint, at the warm start's heading, would reach the window. Delta = 0 stays feasible without slack.
+/// Left open: inside the window, a plan that turns the footprint or slides along `s` at the relaxed `d` can
+/// still graze the obstacle (the bounds are in `s` and `d` only).
 ///
 /// DESIGN section 7 keeps the centre of mass half a width inside the road edges; that is the reach at zero
 /// heading. At a heading of 0.25 rad the front corner reaches 0.5 m further out, and a QP that ignored it
@@ -184,8 +184,8 @@ pub fn stage_bounds(
                 }
             }
             // Where the band is relaxed to d^_k because the warm start is still before the obstacle (or
-            // already past it) at this step, d^_k is not beside the obstacle: keep the step on its side of the
-            // obstacle's window in s too, or a plan that moves along s at that d runs into it.
+            // already past it) at this step, d^_k is not beside the obstacle: keep the step on its side of
+            // the obstacle's window in s too, or a plan that moves along s at that d runs into it.
             if relaxed && !in_window(vehicle, x, obstacle, config.obstacle_window_margin) {
                 let (edge, before) = window_edge(vehicle, x, obstacle, config.obstacle_window_margin);
                 if before {
@@ -441,8 +441,8 @@ mod tests {
     }
 
     /// Inside the obstacle's window a warm start that passes at an angle, with its centre of mass nearer the
-    /// obstacle than the band while its footprint is clear, keeps its own `d` admissible (no slack) and is not
-    /// cut in `s`.
+    /// obstacle than the band while its footprint is clear, keeps its own `d` admissible (no slack) and is
+    /// not cut in `s`.
     #[test]
     fn a_warm_start_passing_at_an_angle_inside_the_window_keeps_its_d() {
         let config = OptimizerConfig {
@@ -456,7 +456,7 @@ mod tests {
             radius: 1.0,
         };
         let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
-        // the front beside the obstacle, heading 0.3 rad to the right: the front-left corner turns away from it
+        // the front beside the obstacle, heading 0.3 rad right: the front-left corner turns away from it
         let mut t = straight_at(-1.85, 0.0, 20);
         for x in t.states.iter_mut().take(21) {
             x[0] = 9.0;

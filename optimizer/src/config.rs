@@ -109,8 +109,8 @@ pub struct OptimizerConfig {
     /// road; heading adds corner reach that this bound does not see (the checker does).
     pub obstacle_clearance_margin: f64,
     /// Longitudinal margin added to the window where an obstacle's bound applies, m, on top of the step's `s`
-    /// bound `s_bound(k)` (the window covers every step where the QP can bring the footprint into the obstacle's
-    /// `s`-range). Default 0.
+    /// bound `s_bound(k)` (the window covers every step where the QP can bring the footprint into the
+    /// obstacle's `s`-range). Default 0.
     pub obstacle_window_margin: f64,
     /// Largest change of `Fx` from the linearisation point at any step of one QP, as a share of the friction
     /// budget `mu m g` (0 turns the limit off). Default 0.25. Why: with the static-load split, braking near

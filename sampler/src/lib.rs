@@ -86,12 +86,12 @@
 //! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12 21:15 UTC: a tick (prepare + generate + check)
 //! takes 2.44 ms median on the rayon pool (generate 1.36 ms, check 1.31 ms) and 5.0 ms serially, against a
 //! budget of 1 ms (docs/PERFORMANCE.md); with the tracking law's braking term at 23:15 UTC, on a VM that was
-//! slower at waking processes then, 2.81 ms on the pool and 4.16 ms serially. Where it goes, serially: the 50 400 `ControllerModel::step` calls
-//! took 1.15 ms on their own before the model evaluated its rear tyre on `tan(alpha)` (no `atan`/`tan` round
-//! trip; about 17 ns instead of 31 ns per step since; the consistency requirement forbids anything but that
-//! exact function), the tracking law and bookkeeping about as much again, and the checker about 2 ms
-//! (51 000 poses). Candidates are rolled out four at a time so the processor overlaps their dependency
-//! chains.
+//! slower at waking processes then, 2.81 ms on the pool and 4.16 ms serially. Where it goes, serially: the
+//! 50 400 `ControllerModel::step` calls took 1.15 ms on their own before the model evaluated its rear tyre on
+//! `tan(alpha)` (no `atan`/`tan` round trip; about 17 ns instead of 31 ns per step since; the consistency
+//! requirement forbids anything but that exact function), the tracking law and bookkeeping about as much
+//! again, and the checker about 2 ms (51 000 poses). Candidates are rolled out four at a time so the
+//! processor overlaps their dependency chains.
 
 pub mod checker;
 pub mod config;
