@@ -121,7 +121,8 @@ pub fn lateral_reach(road: &model::Road, vehicle: &VehicleParams, x: &[f64; 6]) 
 /// its side of the window in `s`: `s_k` at most (before the obstacle) or at least (past it) where the
 /// footprint, at the warm start's heading, would reach the window. Delta = 0 stays feasible without slack.
 /// Left open: inside the window, a plan that turns the footprint or slides along `s` at the relaxed `d` can
-/// still graze the obstacle (the bounds are in `s` and `d` only).
+/// still overlap the obstacle (the bounds are in `s` and `d` only): up to 0.34 m in the dry Fig. 3 runs
+/// (docs/CHOICES.md).
 ///
 /// DESIGN section 7 keeps the centre of mass half a width inside the road edges; that is the reach at zero
 /// heading. At a heading of 0.25 rad the front corner reaches 0.5 m further out, and a QP that ignored it

@@ -283,7 +283,7 @@ fn unusable_input_is_refused_with_the_warm_start_applied() {
 /// obstacle at steps where the warm start has already passed it; the side bound covers those steps too, so
 /// the plan's own footprint stays clear of the obstacle (exact footprint test). With the bound at the warm
 /// start's steps only, the first case's plan overlapped it by 0.031 m. (The band is in `d` only, so a plan
-/// that turns the footprint at the same `d` can still graze an obstacle by a few cm; these cases do not.)
+/// that turns the footprint at the same `d` can still overlap an obstacle; these cases do not.)
 #[test]
 fn a_plan_that_brakes_harder_than_its_warm_start_stays_clear_of_the_obstacle() {
     let mut exercised = 0;

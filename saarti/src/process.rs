@@ -366,8 +366,9 @@ pub fn plant_main(settings: ProcessSettings) -> Result<(), ProcessError> {
         let cycle_us = (monotonic_ns().saturating_sub(published_ns)) as f64 * 1e-3;
         slot.release();
         let compute = Instant::now();
+        let margins = plant.plan_margins(&plan);
         let (cost, next, end) = plant.apply(&plan);
-        records.push(tick_record(&state, &plan, &next, cost));
+        records.push(tick_record(&state, &plan, &next, cost, margins));
         report.compute(us_since(compute));
         let [publisher_ns, sampler_ns, checker_ns] = plan.upstream_compute_ns;
         timings.push(TickTiming {

@@ -62,6 +62,11 @@ pub struct TickRecord {
     /// Footprint margins during the tick, m: inside the road, clear of the obstacles.
     pub road_margin: f64,
     pub obstacle_clearance: f64,
+    /// The same along the tick's plan (the optimizer's predicted trajectory, or the warm start it fell back
+    /// to), by the plant's geometry, m: negative where the plan itself leaves the road or overlaps an
+    /// obstacle. The plan's footprint is what the QP's bounds approximate; this shows how well they did.
+    pub plan_road_margin: f64,
+    pub plan_obstacle_clearance: f64,
     pub collision: bool,
     pub off_road: bool,
 }
@@ -110,6 +115,7 @@ pub fn tick_record(
     plan: &PlanMsg,
     outcome: &PlantStateMsg,
     cost: crate::stages::TickCost,
+    plan_margins: (f64, f64),
 ) -> TickRecord {
     let x = state.state;
     let c = &plan.counts;
@@ -154,6 +160,8 @@ pub fn tick_record(
         slack_cost: cost.slack,
         road_margin: outcome.min_road_margin,
         obstacle_clearance: outcome.min_obstacle_clearance,
+        plan_road_margin: plan_margins.0,
+        plan_obstacle_clearance: plan_margins.1,
         collision: outcome.accident & 1 != 0,
         off_road: outcome.accident & 2 != 0,
     }

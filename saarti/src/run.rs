@@ -234,8 +234,9 @@ impl InprocLoop {
         let t_planned = Instant::now();
         self.sampler.remember_plan(&self.plan);
 
+        let margins = self.plant.plan_margins(&self.plan);
         let (cost, next, end) = self.plant.apply(&self.plan);
-        let record = tick_record(&self.state, &self.plan, &next, cost);
+        let record = tick_record(&self.state, &self.plan, &next, cost, margins);
         let us = |s: f64| s * 1e6;
         let timing = TickTiming {
             tick,

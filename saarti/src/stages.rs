@@ -148,6 +148,20 @@ impl PlantStage {
     pub fn state(&self) -> &State {
         self.plant.state()
     }
+
+    /// The smallest road margin and obstacle clearance of the footprint along `plan`'s trajectory, m, by the
+    /// plant's geometry (negative: the plan itself leaves the road or overlaps an obstacle). A length beyond
+    /// `MAX_HORIZON` (a malformed message) is cut to it; states that are not finite are skipped.
+    pub fn plan_margins(&self, plan: &PlanMsg) -> (f64, f64) {
+        let steps = (plan.trajectory.len as usize).min(model::MAX_HORIZON);
+        plan.trajectory.states[..=steps]
+            .iter()
+            .filter(|x| x.iter().all(|v| v.is_finite()))
+            .map(|x| self.plant.safety_margins(&State::from(*x)))
+            .fold((f64::INFINITY, f64::INFINITY), |(m, c), (dm, dc)| {
+                (m.min(dm), c.min(dc))
+            })
+    }
 }
 
 /// The publisher process's stage: the scene of each tick with the friction estimate.

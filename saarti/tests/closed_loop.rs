@@ -174,3 +174,42 @@ fn a_qp_point_worse_than_the_warm_start_is_refused() {
     }
     assert!(outcome.summary.j_cl < 100.0, "{}", outcome.summary.human());
 }
+
+/// The plan margins of a record are the plant's own footprint margins along the plan's trajectory: a plan
+/// through the obstacle reads negative by its penetration, one beside it positive, and a malformed length
+/// is cut to the horizon instead of reading past the message.
+#[test]
+fn plan_margins_measure_the_plan_with_the_plants_geometry() {
+    let sc = Scenario::preset(Preset::Curve15);
+    let plant = saarti::stages::PlantStage::new(&sc).unwrap();
+    let obstacle = sc.obstacles()[0];
+    let vehicle = sc.vehicle;
+    let road = model::Road::new(&sc.road);
+    let mut plan = saarti::run::empty_plan();
+    plan.trajectory.len = 50;
+    for (k, x) in plan.trajectory.states.iter_mut().enumerate().take(51) {
+        *x = [0.4 * k as f64, 0.3, 0.0, 0.0, 4.0, 0.0];
+    }
+    let through = plant.plan_margins(&plan);
+    let deepest = plan.trajectory.states[..=50]
+        .iter()
+        .map(|x| {
+            let pose = model::Pose {
+                s: x[0],
+                d: x[1],
+                dpsi: x[2],
+            };
+            road.obstacle_clearance(&vehicle, &pose, &obstacle)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(through.1 < -1.0, "{through:?}");
+    assert!((through.1 - deepest).abs() < 1e-12, "{through:?} vs {deepest}");
+    assert!(through.0 > 0.0, "{through:?}");
+    for x in plan.trajectory.states.iter_mut().take(51) {
+        x[1] = -2.3;
+    }
+    let beside = plant.plan_margins(&plan);
+    assert!(beside.1 > 0.0 && beside.0 > 0.0, "{beside:?}");
+    plan.trajectory.len = u32::MAX;
+    assert_eq!(plant.plan_margins(&plan).1, beside.1);
+}
