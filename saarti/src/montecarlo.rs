@@ -97,6 +97,9 @@ pub struct RunRow {
     pub min_clearance_m: f64,
     pub fallbacks: u64,
     pub infeasible_ticks: u64,
+    /// See [`crate::summary::RunSummary::min_plan_clearance_m`] and `plan_overlap_ticks`.
+    pub min_plan_clearance_m: f64,
+    pub plan_overlap_ticks: u64,
     /// Empty unless the run could not be carried out (then it counts as neither accident nor cost).
     pub error: String,
 }
@@ -149,6 +152,8 @@ pub fn execute(base: &Scenario, spec: &RunSpec) -> RunRow {
         min_clearance_m: f64::NAN,
         fallbacks: 0,
         infeasible_ticks: 0,
+        min_plan_clearance_m: f64::NAN,
+        plan_overlap_ticks: 0,
         error: String::new(),
     };
     match run_inproc(&sc, spec.strategy) {
@@ -165,6 +170,8 @@ pub fn execute(base: &Scenario, spec: &RunSpec) -> RunRow {
             row.min_clearance_m = s.min_clearance_m;
             row.fallbacks = s.fallbacks;
             row.infeasible_ticks = s.infeasible_ticks;
+            row.min_plan_clearance_m = s.min_plan_clearance_m;
+            row.plan_overlap_ticks = s.plan_overlap_ticks;
         }
         Err(e) => row.error = e.to_string(),
     }

@@ -77,8 +77,18 @@ pub struct RunSummary {
     pub fallbacks: u64,
     /// Ticks at which no candidate was feasible.
     pub infeasible_ticks: u64,
+    /// Smallest footprint-obstacle clearance along any tick's plan (the records' `plan_obstacle_clearance`),
+    /// m: negative when some plan overlaps an obstacle.
+    pub min_plan_clearance_m: f64,
+    /// Ticks whose plan overlaps an obstacle although the QP used no lateral slack (`slack_d <= 1e-6` m): the
+    /// QP's obstacle bounds let it through (docs/CHOICES.md).
+    pub plan_overlap_ticks: u64,
     pub timing: TimingSummary,
 }
+
+/// Lateral slack below which a tick's QP counts as having used none, m (the solver's slacks at an inactive
+/// bound are of order 1e-9).
+const PLAN_SLACK_FREE: f64 = 1e-6;
 
 impl RunSummary {
     /// Summarise a run from its records (the deterministic part) and its timings.
@@ -125,6 +135,14 @@ impl RunSummary {
             max_front_force_gap_n: gap,
             fallbacks: records.iter().filter(|r| r.fallback).count() as u64,
             infeasible_ticks: records.iter().filter(|r| !r.warm_start_feasible).count() as u64,
+            min_plan_clearance_m: records
+                .iter()
+                .map(|r| r.plan_obstacle_clearance)
+                .fold(f64::INFINITY, f64::min),
+            plan_overlap_ticks: records
+                .iter()
+                .filter(|r| r.plan_obstacle_clearance < 0.0 && r.slack_d <= PLAN_SLACK_FREE)
+                .count() as u64,
             timing,
         }
     }

@@ -144,6 +144,22 @@ fn every_tick_is_recorded_with_its_solver_outcome() {
         "{recomputed} vs {}",
         outcome.summary.j_cl
     );
+    // the plan statistics of the summary are those of the records
+    let r = &outcome.records;
+    let min_plan = r
+        .iter()
+        .map(|t| t.plan_obstacle_clearance)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(outcome.summary.min_plan_clearance_m, min_plan);
+    let overlapping = r
+        .iter()
+        .filter(|t| t.plan_obstacle_clearance < 0.0 && t.slack_d <= 1e-6)
+        .count() as u64;
+    assert_eq!(outcome.summary.plan_overlap_ticks, overlapping);
+    assert!(
+        r.iter()
+            .all(|t| t.plan_obstacle_clearance.is_finite() && t.plan_road_margin.is_finite())
+    );
 }
 
 /// Monte Carlo draw 39 of tight-10 on the wet road (seed 2019): at tick 9 no candidate is feasible, and along
