@@ -70,14 +70,19 @@ fn footprint_centre_s(vehicle: &VehicleParams, x: &[f64; 6]) -> f64 {
     x[idx::S] + vehicle.footprint_center_offset() * x[idx::DPSI].cos()
 }
 
-/// Whether the footprint at state `x` overlaps the obstacle's `s`-range widened by `margin` (m). The
-/// footprint's `s`-extent is that of the rectangle rotated by `dpsi`; curvature's stretching of `s` at an
-/// offset `d` (a factor `1 - kappa d`, 2 % at 2 m on a 100 m radius) is neglected.
+/// Half the obstacle's window in `s` around its centre for the footprint at state `x`, widened by `margin`,
+/// m: the footprint's `s`-extent (the rectangle rotated by `dpsi`) plus the radius. Curvature's stretching of
+/// `s` at an offset `d` (a factor `1 - kappa d`, 2 % at 2 m on a 100 m radius) is neglected.
+#[inline]
+fn window_half_width(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin: f64) -> f64 {
+    let (sin, cos) = x[idx::DPSI].sin_cos();
+    0.5 * vehicle.length * cos.abs() + 0.5 * vehicle.width * sin.abs() + obstacle.radius + margin
+}
+
+/// Whether the footprint at state `x` overlaps the obstacle's `s`-range widened by `margin` (m).
 #[inline]
 fn in_window(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin: f64) -> bool {
-    let (sin, cos) = x[idx::DPSI].sin_cos();
-    let half_extent = 0.5 * vehicle.length * cos.abs() + 0.5 * vehicle.width * sin.abs();
-    (footprint_centre_s(vehicle, x) - obstacle.s).abs() <= half_extent + obstacle.radius + margin
+    (footprint_centre_s(vehicle, x) - obstacle.s).abs() <= window_half_width(vehicle, x, obstacle, margin)
 }
 
 /// How far the footprint's corners reach past the centre of mass to the left and to the right, m, at the pose
@@ -208,11 +213,10 @@ pub fn stage_bounds(
 /// the centre of mass at which the footprint, at the state's heading, would reach the window, m, and whether
 /// the state is before the obstacle (then that is an upper bound on `s`, else a lower one).
 fn window_edge(vehicle: &VehicleParams, x: &[f64; 6], obstacle: &Obstacle, margin: f64) -> (f64, bool) {
-    let (sin, cos) = x[idx::DPSI].sin_cos();
-    let half_extent = 0.5 * vehicle.length * cos.abs() + 0.5 * vehicle.width * sin.abs();
-    let reach = half_extent + obstacle.radius + margin;
-    let centre_offset = footprint_centre_s(vehicle, x) - x[idx::S];
-    if footprint_centre_s(vehicle, x) < obstacle.s {
+    let reach = window_half_width(vehicle, x, obstacle, margin);
+    let centre = footprint_centre_s(vehicle, x);
+    let centre_offset = centre - x[idx::S];
+    if centre < obstacle.s {
         (obstacle.s - reach - centre_offset, true)
     } else {
         (obstacle.s + reach - centre_offset, false)
@@ -246,6 +250,18 @@ mod tests {
             t.states[k] = [vx * 0.1 * k as f64, d, 0.0, 0.0, vx, 0.0];
         }
         t
+    }
+
+    /// A horizon of `horizon` steps, the default vehicle and one obstacle of radius 1 m at `(s, d)` on the
+    /// default straight road.
+    fn one_obstacle(horizon: usize, s: f64, d: f64) -> (OptimizerConfig, VehicleParams, Obstacle, Scene) {
+        let config = OptimizerConfig {
+            horizon,
+            ..OptimizerConfig::default()
+        };
+        let obstacle = Obstacle { s, d, radius: 1.0 };
+        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        (config, VehicleParams::default(), obstacle, scene)
     }
 
     #[test]
@@ -298,17 +314,7 @@ mod tests {
 
     #[test]
     fn an_obstacle_cuts_d_on_the_side_the_trajectory_takes_where_the_qp_could_reach_it() {
-        let config = OptimizerConfig {
-            horizon: 20,
-            ..OptimizerConfig::default()
-        };
-        let vehicle = VehicleParams::default();
-        let obstacle = Obstacle {
-            s: 10.0,
-            d: 0.0,
-            radius: 1.0,
-        };
-        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let (config, vehicle, _, scene) = one_obstacle(20, 10.0, 0.0);
         let t = straight_at(-2.2, 10.0, 20);
         let sides = PassingSides::of(&t, 20, &scene, &vehicle);
         assert_eq!(sides.as_slice(), &[PassingSide::Right]);
@@ -343,17 +349,7 @@ mod tests {
     /// Delta = 0 needs no slack, and the QP may not move nearer the obstacle than the warm start there.
     #[test]
     fn a_clear_warm_start_inside_the_band_bounds_d_at_its_own_offset() {
-        let config = OptimizerConfig {
-            horizon: 20,
-            ..OptimizerConfig::default()
-        };
-        let vehicle = VehicleParams::default();
-        let obstacle = Obstacle {
-            s: 20.0,
-            d: 0.0,
-            radius: 1.0,
-        };
-        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let (config, vehicle, _, scene) = one_obstacle(20, 20.0, 0.0);
         // on the centre line until 14 m (6 m before the obstacle), then right of it
         let mut t = straight_at(-2.2, 10.0, 20);
         for x in t.states.iter_mut().take(21) {
@@ -381,17 +377,7 @@ mod tests {
     /// obstacle from behind the warm start's position, or sit on it after). Delta = 0 still needs no slack.
     #[test]
     fn where_the_band_is_relaxed_outside_the_window_the_step_keeps_its_side_in_s() {
-        let config = OptimizerConfig {
-            horizon: 40,
-            ..OptimizerConfig::default()
-        };
-        let vehicle = VehicleParams::default();
-        let obstacle = Obstacle {
-            s: 20.0,
-            d: 0.0,
-            radius: 1.0,
-        };
-        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let (config, vehicle, _, scene) = one_obstacle(40, 20.0, 0.0);
         let mut t = straight_at(-2.2, 10.0, 40);
         for x in t.states.iter_mut().take(41) {
             if x[0] < 14.0 {
@@ -446,17 +432,7 @@ mod tests {
     /// not cut in `s`.
     #[test]
     fn a_warm_start_passing_at_an_angle_inside_the_window_keeps_its_d() {
-        let config = OptimizerConfig {
-            horizon: 20,
-            ..OptimizerConfig::default()
-        };
-        let vehicle = VehicleParams::default();
-        let obstacle = Obstacle {
-            s: 10.0,
-            d: 0.0,
-            radius: 1.0,
-        };
-        let scene = Scene::new(Road::new(&RoadConfig::default()), &[obstacle], 0.8, 0.0);
+        let (config, vehicle, obstacle, scene) = one_obstacle(20, 10.0, 0.0);
         // the front beside the obstacle, heading 0.3 rad right: the front-left corner turns away from it
         let mut t = straight_at(-1.85, 0.0, 20);
         for x in t.states.iter_mut().take(21) {
