@@ -1,5 +1,5 @@
 //! Hops (issue 6, DESIGN section 11): a cross-process ping-pong for every payload type of the pipeline,
-//! through model::ipc (iceoryx2 shared memory) waiting event-driven and busy-polling, against the baseline
+//! through the transport crate (iceoryx2 shared memory) waiting event-driven and busy-polling, against the baseline
 //! of the same content serialised with serde (postcard) and sent over a Unix domain socket between the
 //! same two processes.
 //!
@@ -54,11 +54,12 @@ use benches::hop::{
 };
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode};
-use model::ipc::{
-    Attached, BatchConfig, Inbox, Message, Namespace, Received, Stage, Topic, WaitMode, Wake, list_services,
+use msg::PlantStateMsg;
+use msg::{Payload as Message, Topic};
+use transport::{
+    Attached, BatchConfig, Endpoint as Stage, Inbox, Namespace, Received, WaitMode, Wake, list_services,
     monotonic_ns,
 };
-use model::msg::PlantStateMsg;
 
 /// The small message and the largest batch run first and back to back, so that their ratio (a budget)
 /// compares two measurements under the same load of the machine; the table lists `Payload::ALL` order.
@@ -160,7 +161,7 @@ struct Row {
 /// The shared memory of a candidate publisher, bytes.
 #[derive(Debug, Clone, Copy)]
 struct ShmUse {
-    /// Its data segment as model::ipc sizes it (`Topic::publisher_memory`).
+    /// Its data segment as the transport crate sizes it (`transport::publisher_memory`).
     predicted: u64,
     /// Growth of the iceoryx2 files' sizes in `/dev/shm` when it was created.
     file_growth: u64,
@@ -307,7 +308,7 @@ impl Case<'_, '_, '_> {
         let len = n as usize;
         let (ping, _) = Stage::open(ping_ns, "bench", mode).expect("ping stage");
         let (pong, _) = Stage::open(pong_ns, "bench", mode).expect("pong stage");
-        // One loan at a time: the least memory model::ipc lets a candidate publisher preallocate.
+        // One loan at a time: the least memory the transport lets a candidate publisher preallocate.
         let config = BatchConfig {
             max_slice_len: len,
             max_loaned: 1,
@@ -345,7 +346,7 @@ impl Case<'_, '_, '_> {
         });
         let after_run = shm_bytes();
         self.shm = Some(ShmUse {
-            predicted: Topic::Candidates.publisher_memory(config).bytes as u64,
+            predicted: transport::publisher_memory(Topic::Candidates, config).bytes as u64,
             file_growth: created.0.saturating_sub(before.0),
             resident_at_creation: created.1.saturating_sub(before.1),
             resident_after_run: after_run.1.saturating_sub(before.1),

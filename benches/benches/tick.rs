@@ -1,5 +1,6 @@
 //! The whole in-process tick of Algorithm 1 (scene, sample in 4 batches, check, select, one RTI step, plant
-//! step) at N = 50 with ~1009 candidates, and the selection step on its own.
+//! step, and the recorder's share) at N = 50 with ~1009 candidates, through the same nodes and in-memory
+//! link as `saarti run`, and the selection step on its own.
 //!
 //! - `tick/first`: tick 0 of the default scenario (R = 100 m curve at 15 m/s, wet road, obstacle 15 m ahead):
 //!   the friction estimate has not converged, the QP starts from a fresh solver state;
@@ -15,13 +16,14 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use saarti::run::InprocLoop;
-use saarti::scenario::Scenario;
-use saarti::strategy::Strategy;
+use runtime::inproc::InprocPipeline;
+use runtime::scenario::Scenario;
+use runtime::{RunOptions, Strategy};
 
-fn at_tick(ticks: usize) -> InprocLoop {
+fn at_tick(ticks: usize) -> InprocPipeline {
     let scenario = Scenario::default();
-    let mut lp = InprocLoop::new(&scenario, Strategy::SaaRti).expect("the default scenario is valid");
+    let mut lp = InprocPipeline::new(&scenario, &RunOptions::inproc(Strategy::SaaRti))
+        .expect("the default scenario is valid");
     for _ in 0..ticks {
         lp.tick().expect("the default scenario runs");
     }
@@ -34,14 +36,14 @@ fn bench_tick(c: &mut Criterion) {
     group.bench_function("first", |b| {
         b.iter_batched(
             || at_tick(0),
-            |mut lp| black_box(lp.tick().map(|o| o.record)),
+            |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
             BatchSize::PerIteration,
         )
     });
     group.bench_function("mid_run", |b| {
         b.iter_batched(
             || at_tick(5),
-            |mut lp| black_box(lp.tick().map(|o| o.record)),
+            |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
             BatchSize::PerIteration,
         )
     });

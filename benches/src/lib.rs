@@ -27,11 +27,14 @@ pub mod hop {
 
     use std::io::{self, Read, Write};
 
-    use model::msg::{
-        CandidateBatchHeader, CheckCounts, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
+    use model::{
+        ActuatorLimits, Candidate, CheckCounts, InputPolytope, Obstacle, Road, RoadConfig, Scene, Trajectory,
+        VehicleParams,
+    };
+    use msg::{
+        CandidateBatchHeader, CommandSource, LAYOUT_VERSION, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg,
         WarmStartMsg,
     };
-    use model::{Candidate, Obstacle, Road, RoadConfig, Scene, Trajectory};
     use serde::de::DeserializeOwned;
     use serde::{Deserialize, Serialize};
 
@@ -95,7 +98,7 @@ pub mod hop {
     /// How one case moves its messages.
     #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
     pub enum Transport {
-        /// model::ipc, waiting with `WaitMode::Event` (`spin: false`) or `WaitMode::Spin`.
+        /// the transport crate, waiting with `WaitMode::Event` (`spin: false`) or `WaitMode::Spin`.
         Iceoryx2 { spin: bool },
         /// postcard-serialised serde mirrors over the control `UnixStream`, length-prefixed.
         Socket,
@@ -264,8 +267,10 @@ pub mod hop {
             min_road_margin: 1.2,
             min_obstacle_clearance: 3.4,
             mu_act: 0.8,
+            command_mu: 0.8,
+            command_plan_tick: tick.saturating_sub(1),
+            command_source: CommandSource::Plan as u32,
             accident: 0,
-            run_over: 0,
         }
     }
 
@@ -280,6 +285,7 @@ pub mod hop {
         SceneMsg {
             header: header(tick),
             scene: Scene::new(road, &obstacles, 0.8, 0.0),
+            input_set: InputPolytope::new(&VehicleParams::default(), &ActuatorLimits::default(), 0.8, 16),
         }
     }
 
@@ -292,7 +298,6 @@ pub mod hop {
             _pad: 0,
             min_clearance: 2.1,
             counts: counts(),
-            upstream_compute_ns: [40_000, 480_000],
         }
     }
 
@@ -305,15 +310,9 @@ pub mod hop {
             status: 0,
             iterations: 12,
             fallback: 0,
-            warm_start_feasible: 1,
+            qp_solver: 1,
             slack: [0.0, 0.01, 0.0],
             cost: 1100.25,
-            warm_start_cost: 1234.5,
-            warm_start_index: 417,
-            warm_start_origin: 0,
-            warm_start_clearance: 2.1,
-            counts: counts(),
-            upstream_compute_ns: [40_000, 480_000, 520_000],
         }
     }
 
@@ -399,8 +398,10 @@ pub mod hop {
             pub min_road_margin: f64,
             pub min_obstacle_clearance: f64,
             pub mu_act: f64,
+            pub command_mu: f64,
+            pub command_plan_tick: u64,
+            pub command_source: u32,
             pub accident: u32,
-            pub run_over: u32,
         }
 
         impl From<&PlantStateMsg> for PlantStateW {
@@ -415,8 +416,10 @@ pub mod hop {
                     min_road_margin: m.min_road_margin,
                     min_obstacle_clearance: m.min_obstacle_clearance,
                     mu_act: m.mu_act,
+                    command_mu: m.command_mu,
+                    command_plan_tick: m.command_plan_tick,
+                    command_source: m.command_source,
                     accident: m.accident,
-                    run_over: m.run_over,
                 }
             }
         }
@@ -432,6 +435,8 @@ pub mod hop {
             pub segments: Vec<[f64; 5]>,
             /// `[s, d, radius]` of the obstacles in use.
             pub obstacles: Vec<[f64; 3]>,
+            /// U(mu_t): `[n_Fyf, n_Fx, h]` of the rows in use.
+            pub input_set: Vec<[f64; 3]>,
         }
 
         impl From<&SceneMsg> for SceneW {
@@ -449,6 +454,12 @@ pub mod hop {
                         .map(|s| [s.s_start, s.curvature, s.x_start, s.y_start, s.heading_start])
                         .collect(),
                     obstacles: m.scene.obstacles().iter().map(|o| [o.s, o.d, o.radius]).collect(),
+                    input_set: (0..m.input_set.rows().min(m.input_set.offsets.len()))
+                        .map(|i| {
+                            let (n, h) = m.input_set.row(i);
+                            [n[0], n[1], h]
+                        })
+                        .collect(),
                 }
             }
         }
@@ -525,7 +536,6 @@ pub mod hop {
             pub feasible: u32,
             pub min_clearance: f64,
             pub counts: CountsW,
-            pub upstream_compute_ns: [u64; 2],
         }
 
         impl From<&WarmStartMsg> for WarmStartW {
@@ -537,7 +547,6 @@ pub mod hop {
                     feasible: m.feasible,
                     min_clearance: m.min_clearance,
                     counts: (&m.counts).into(),
-                    upstream_compute_ns: m.upstream_compute_ns,
                 }
             }
         }
@@ -551,15 +560,9 @@ pub mod hop {
             pub status: u32,
             pub iterations: u32,
             pub fallback: u32,
-            pub warm_start_feasible: u32,
+            pub qp_solver: u32,
             pub slack: [f64; 3],
             pub cost: f64,
-            pub warm_start_cost: f64,
-            pub warm_start_index: u32,
-            pub warm_start_origin: u32,
-            pub warm_start_clearance: f64,
-            pub counts: CountsW,
-            pub upstream_compute_ns: [u64; 3],
         }
 
         impl From<&PlanMsg> for PlanW {
@@ -572,15 +575,9 @@ pub mod hop {
                     status: m.status,
                     iterations: m.iterations,
                     fallback: m.fallback,
-                    warm_start_feasible: m.warm_start_feasible,
+                    qp_solver: m.qp_solver,
                     slack: m.slack,
                     cost: m.cost,
-                    warm_start_cost: m.warm_start_cost,
-                    warm_start_index: m.warm_start_index,
-                    warm_start_origin: m.warm_start_origin,
-                    warm_start_clearance: m.warm_start_clearance,
-                    counts: (&m.counts).into(),
-                    upstream_compute_ns: m.upstream_compute_ns,
                 }
             }
         }

@@ -2,11 +2,11 @@
 """Check the plans `plan_subscriber.py --json` received against what was published.
 
     compare_plans.py RECEIVED.jsonl --sent SENT.jsonl
-        SENT is `plan_publisher --json` (model/examples/plan_publisher.rs); every field it printed must be
+        SENT is `plan_publisher --json` (transport/examples/plan_publisher.rs); every field it printed must be
         bit-identical in RECEIVED (run the subscriber with --full).
     compare_plans.py RECEIVED.jsonl --record RECORDS.{csv,jsonl}
         RECORDS are a run's per-tick records (saarti's TickRecord, one per tick, CSV with a header row or
-        JSON lines); the plan fields a record copies (saarti/src/record.rs, tick_record) must be equal.
+        JSON lines); the plan fields a record holds (runtime/src/node/recorder.rs) must be equal.
 
 Either way every expected tick must have been received exactly once. Exit status 0 when all agree, 1 with
 the first differences otherwise. Standard library only.
@@ -19,24 +19,16 @@ import math
 import struct
 import sys
 
-# TickRecord field -> how to get it from a received plan (saarti/src/record.rs, tick_record).
+# TickRecord field -> how to get it from a received plan (the recorder copies them,
+# runtime/src/node/recorder.rs). The checker's counts and the warm start are on checker/warm_start now, not
+# on the plan.
 RECORD_FIELDS = {
     "mu_t": lambda p: p["mu"],
     # The command the plant applied over the tick, which is the plan's input.
     "fyf_cmd": lambda p: p["input"][0],
     "fx_cmd": lambda p: p["input"][1],
-    "candidates": lambda p: p["counts"]["total"],
-    "feasible": lambda p: p["counts"]["feasible"],
-    "pruned_friction": lambda p: p["counts"]["friction"],
-    "pruned_actuator": lambda p: p["counts"]["actuator"],
-    "pruned_off_road": lambda p: p["counts"]["off_road"],
-    "pruned_collision": lambda p: p["counts"]["collision"],
-    "pruned_reverse": lambda p: p["counts"]["negative_speed"],
-    "warm_start_index": lambda p: p["warm_start_index"],
-    "warm_start_previous_plan": lambda p: p["warm_start_origin"] == 1,
-    "warm_start_feasible": lambda p: p["warm_start_feasible"] == 1,
-    "warm_start_cost": lambda p: p["warm_start_cost"],
     "solver_status": lambda p: p["status"],
+    "qp_solver": lambda p: p["qp_solver"],
     "solver_iterations": lambda p: p["iterations"],
     "fallback": lambda p: p["fallback"] == 1,
     "plan_cost": lambda p: p["cost"],

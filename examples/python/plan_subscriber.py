@@ -2,7 +2,7 @@
 """Subscribe to saarti's `<namespace>/optimizer/plan` with the official iceoryx2 Python package.
 
 The payload is read in place from shared memory through a ctypes mirror of the Rust `#[repr(C)]`
-`model::msg::PlanMsg` (model/src/msg.rs, model/src/trajectory.rs). iceoryx2 only connects the two sides
+`msg::PlanMsg` (msg/src/plan.rs, model/src/trajectory.rs). iceoryx2 only connects the two sides
 when the type name, size and alignment agree, so a stale mirror is refused when the service is opened;
 `MsgHeader.layout_version` is checked on every plan as well.
 
@@ -24,19 +24,18 @@ import time
 # ---------------------------------------------------------------------------------------------------------
 # ctypes mirror of the Rust payload. Field order, types and sizes follow the Rust structs exactly; ctypes
 # pads like a C compiler, which is what #[repr(C)] does, and the explicit `_pad` fields of the Rust side are
-# spelled out here too. Change these together with model::msg::LAYOUT_VERSION.
+# spelled out here too. Change these together with msg::LAYOUT_VERSION (msg/src/header.rs).
 # ---------------------------------------------------------------------------------------------------------
 
 MAX_HORIZON = 64  # model::dynamics::MAX_HORIZON
-LAYOUT_VERSION = 1  # model::msg::LAYOUT_VERSION
-TYPE_NAME = "saarti::PlanMsg::v1"  # #[type_name] of PlanMsg
-TOPIC = "optimizer/plan"  # model::ipc::Topic::Plan.path()
-# size_of / align_of on the Rust side (`cargo run -p model --example plan_publisher -- --layout`).
+LAYOUT_VERSION = 2  # msg::LAYOUT_VERSION
+TYPE_NAME = "saarti::PlanMsg::v2"  # #[type_name] of PlanMsg
+TOPIC = "optimizer/plan"  # msg::Topic::Plan.path()
+# size_of / align_of on the Rust side (`cargo run -p transport --example plan_publisher -- --layout`).
 RUST_LAYOUT = {
     "MsgHeader": (32, 8),
-    "CheckCounts": (32, 4),
     "Trajectory": (4152, 8),
-    "PlanMsg": (4336, 8),
+    "PlanMsg": (4256, 8),
 }
 
 u32 = ctypes.c_uint32
@@ -45,7 +44,7 @@ f64 = ctypes.c_double
 
 
 class MsgHeader(ctypes.Structure):
-    """model::msg::MsgHeader"""
+    """msg::MsgHeader"""
 
     _fields_ = [
         ("tick", u64),
@@ -67,41 +66,20 @@ class Trajectory(ctypes.Structure):
     ]
 
 
-class CheckCounts(ctypes.Structure):
-    """model::msg::CheckCounts"""
-
-    _fields_ = [
-        ("total", u32),
-        ("feasible", u32),
-        ("friction", u32),
-        ("actuator", u32),
-        ("off_road", u32),
-        ("collision", u32),
-        ("negative_speed", u32),
-        ("malformed", u32),
-    ]
-
-
 class PlanMsg(ctypes.Structure):
-    """model::msg::PlanMsg, the payload of `<namespace>/optimizer/plan`."""
+    """msg::PlanMsg, the payload of `<namespace>/optimizer/plan`."""
 
     _fields_ = [
         ("header", MsgHeader),
         ("input", f64 * 2),  # (Fyf, Fx) to apply now, N
         ("mu", f64),
         ("trajectory", Trajectory),
-        ("status", u32),
+        ("status", u32),  # msg::QpStatusCode
         ("iterations", u32),
         ("fallback", u32),
-        ("warm_start_feasible", u32),
+        ("qp_solver", u32),  # msg::QpSolverCode: 0 clarabel, 1 riccati
         ("slack", f64 * 3),  # (sigma_s, sigma_d, sigma_vx)
         ("cost", f64),
-        ("warm_start_cost", f64),
-        ("warm_start_index", u32),
-        ("warm_start_origin", u32),  # 0 sampled, 1 previous plan
-        ("warm_start_clearance", f64),
-        ("counts", CheckCounts),
-        ("upstream_compute_ns", u64 * 3),  # publisher, sampler, checker
     ]
 
     @staticmethod
@@ -112,7 +90,6 @@ class PlanMsg(ctypes.Structure):
 
 MIRRORS = {
     "MsgHeader": MsgHeader,
-    "CheckCounts": CheckCounts,
     "Trajectory": Trajectory,
     "PlanMsg": PlanMsg,
 }
@@ -142,7 +119,6 @@ def check_mirror() -> None:
 def plan_dict(p: PlanMsg, states: int, full: bool) -> dict:
     t = p.trajectory
     n = min(t.len, MAX_HORIZON)
-    c = p.counts
     out = {
         "tick": p.header.tick,
         "publish_time_ns": p.header.publish_time_ns,
@@ -151,16 +127,9 @@ def plan_dict(p: PlanMsg, states: int, full: bool) -> dict:
         "status": p.status,
         "iterations": p.iterations,
         "fallback": p.fallback,
+        "qp_solver": p.qp_solver,
         "cost": p.cost,
-        "warm_start_cost": p.warm_start_cost,
-        "warm_start_index": p.warm_start_index,
-        "warm_start_origin": p.warm_start_origin,
-        "warm_start_feasible": p.warm_start_feasible,
         "slack": list(p.slack),
-        "counts": {
-            k: getattr(c, k)
-            for k in ("total", "feasible", "friction", "actuator", "off_road", "collision", "negative_speed", "malformed")
-        },
         "horizon": t.len,
         "states": [list(t.states[k]) for k in range(n + 1 if full else min(n + 1, states))],
     }
@@ -170,8 +139,6 @@ def plan_dict(p: PlanMsg, states: int, full: bool) -> dict:
                 "compute_time_ns": p.header.compute_time_ns,
                 "layout_version": p.header.layout_version,
                 "flags": p.header.flags,
-                "warm_start_clearance": p.warm_start_clearance,
-                "upstream_compute_ns": list(p.upstream_compute_ns),
                 "inputs": [list(t.inputs[k]) for k in range(n)],
             }
         )
@@ -183,7 +150,7 @@ def human_line(d: dict, hop_us: float) -> str:
     return (
         f"tick {d['tick']:5d}  Fyf {d['input'][0]:10.1f} N  Fx {d['input'][1]:10.1f} N  mu {d['mu']:.3f}  "
         f"status {d['status']} ({d['iterations']} it){'  FALLBACK' if d['fallback'] else ''}  "
-        f"J {d['cost']:.4g} (warm start {d['warm_start_cost']:.4g})  "
+        f"J {d['cost']:.4g}  "
         f"slack [{', '.join(f'{s:.3g}' for s in d['slack'])}]  "
         f"x0 s={x0[0]:.2f} d={x0[1]:.3f} vx={x0[4]:.2f}  hop {hop_us:.0f} us"
     )
@@ -244,7 +211,7 @@ def open_ports(iox2, node, name: str, deadline):
             if reason == "IncompatibleTypes":
                 raise Failure(
                     f"layout mismatch on {name}: it carries {existing_payload(iox2, service_name)}, this "
-                    f"mirror is {ours}; update plan_subscriber.py to model/src/msg.rs"
+                    f"mirror is {ours}; update plan_subscriber.py to msg/src/plan.rs"
                 ) from None
             if reason not in TRANSIENT:
                 raise Failure(f"cannot open {name}: {reason}") from None

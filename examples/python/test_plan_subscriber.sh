@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # End-to-end test of plan_subscriber.py with the official iceoryx2 package (requirements.txt) against the
-# Rust publisher model/examples/plan_publisher.rs, on a namespace of its own:
+# Rust publisher transport/examples/plan_publisher.rs, on a namespace of its own:
 #   1. the ctypes mirror has the Rust sizes and alignments;
 #   2. a mirror with another type name is refused by iceoryx2's type check (exit 1, "layout mismatch");
 #   3. the subscriber receives all COUNT plans, every field bit-identical to what was sent.
@@ -18,7 +18,7 @@ fi
 PY="$VENV/bin/python"
 "$PY" -m pip install --quiet --disable-pip-version-check -r "$HERE/requirements.txt"
 
-cargo build --release --quiet -p model --example plan_publisher
+cargo build --release --quiet -p transport --example plan_publisher
 PUB=target/release/examples/plan_publisher
 
 tmp="$(mktemp -d)"
@@ -45,7 +45,7 @@ ns="pytest$$"
 pub=$!
 
 # 2. A stale mirror (another type name, same size) is refused while the publisher waits for its reader.
-sed 's/saarti::PlanMsg::v1/saarti::PlanMsg::v0/' "$HERE/plan_subscriber.py" >"$tmp/stale.py"
+sed 's/saarti::PlanMsg::v2/saarti::PlanMsg::v0/' "$HERE/plan_subscriber.py" >"$tmp/stale.py"
 if "$PY" "$tmp/stale.py" --namespace "$ns" --count 1 --timeout 30 >/dev/null 2>"$tmp/stale.err"; then
     fail "a mirror with another type name was accepted"
 fi

@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::{Input, idx};
 use crate::error::ConfigError;
 use crate::params::{ActuatorLimits, VehicleParams};
+#[cfg(feature = "zero-copy")]
+use crate::zero_copy::ZeroCopySend;
 
 /// Largest number of facets of the inscribed friction polygon.
 pub const MAX_FRICTION_FACETS: usize = 64;
@@ -22,6 +24,7 @@ pub const MAX_POLYTOPE_ROWS: usize = MAX_FRICTION_FACETS + BOX_ROWS;
 /// are the facets of U1(mu), the next [`BOX_ROWS`] rows the actuator box U2; rows past `rows()` are zero.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 pub struct InputPolytope {
     /// Friction coefficient the polytope was computed for.
     pub mu: f64,

@@ -5,7 +5,8 @@
 //! Frenet convention (DESIGN section 1): `s` along the line, `d` to the left, `kappa > 0` a left turn. The
 //! Cartesian frame starts at `s = 0` at the origin heading along +x.
 
-use iceoryx2::prelude::ZeroCopySend;
+#[cfg(feature = "zero-copy")]
+use crate::zero_copy::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, check};
@@ -16,7 +17,8 @@ pub const MAX_ROAD_SEGMENTS: usize = 16;
 
 /// One constant-curvature piece of the reference line, with its Cartesian start pose.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 pub struct RoadSegment {
     /// Arc length where the piece starts, m.
     pub s_start: f64,
@@ -31,7 +33,8 @@ pub struct RoadSegment {
 
 /// The road as the stages see it; `Copy` and `#[repr(C)]` so it can sit inside a shared-memory payload.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 pub struct Road {
     /// Right edge of the drivable band, m (negative: right of the line).
     pub d_min: f64,
@@ -142,7 +145,8 @@ pub struct Pose {
 
 /// A static circular obstacle placed in the road frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
     /// Arc length of the centre, m.

@@ -1,7 +1,8 @@
 //! What the stages know of the world at a tick: the road, the obstacles, the friction estimate and the
 //! reference arc length of the cost. Laid out for shared memory (it is the payload of the `scene` service).
 
-use iceoryx2::prelude::ZeroCopySend;
+#[cfg(feature = "zero-copy")]
+use crate::zero_copy::ZeroCopySend;
 
 use crate::road::{Obstacle, Road};
 
@@ -9,7 +10,8 @@ use crate::road::{Obstacle, Road};
 pub const MAX_OBSTACLES: usize = 8;
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 pub struct Scene {
     /// Friction coefficient the controller assumes this tick (mu_t when adaptive, mu_asm when not).
     pub mu: f64,

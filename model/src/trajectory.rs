@@ -1,14 +1,16 @@
 //! Fixed-capacity trajectories and candidates, laid out for shared memory: the sampler writes candidates
 //! straight into a loaned iceoryx2 slice, the checker reads them in place, the optimizer's plan carries one.
 
-use iceoryx2::prelude::ZeroCopySend;
+#[cfg(feature = "zero-copy")]
+use crate::zero_copy::ZeroCopySend;
 
 use crate::dynamics::{Input, MAX_HORIZON, State};
 
 /// `x_0..x_N` and `u_0..u_{N-1}` of the controller model, `N = len <= MAX_HORIZON`; entries past `len`
 /// are unused (zero after [`Trajectory::zeroed`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]
 pub struct Trajectory {
     /// Number of steps N.
     pub len: u32,
@@ -74,8 +76,12 @@ pub enum CandidateOrigin {
 
 /// One candidate trajectory with the grid point it was sampled from.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("saarti::Candidate::v1")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("saarti::Candidate::v1")
+)]
 pub struct Candidate {
     /// Position of the candidate in this tick's set (grid index; the previous plan comes last).
     pub index: u32,

@@ -16,4 +16,4 @@ pub mod vehicle;
 pub use actuator::{ActuatorSetpoint, setpoint};
 pub use friction::{FrictionMap, FrictionPiece};
 pub use trim::{Trim, TrimError, steady_cornering};
-pub use vehicle::{DEFAULT_SUBSTEP, Plant, PlantSample, TyreForces, plant_derivative};
+pub use vehicle::{DEFAULT_SUBSTEP, Plant, PlantSample, TyreForces, plant_derivative, safety_margins};

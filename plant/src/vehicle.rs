@@ -174,19 +174,25 @@ impl Plant {
 
     /// Road margin and smallest obstacle clearance of the footprint at `x`, m.
     pub fn safety_margins(&self, x: &State) -> (f64, f64) {
-        let pose = Pose {
-            s: x[idx::S],
-            d: x[idx::D],
-            dpsi: x[idx::DPSI],
-        };
-        let margin = self.road.road_margin(&self.vehicle, &pose);
-        let clearance = self
-            .obstacles
-            .iter()
-            .map(|o| self.road.obstacle_clearance(&self.vehicle, &pose, o))
-            .fold(f64::INFINITY, f64::min);
-        (margin, clearance)
+        safety_margins(&self.vehicle, &self.road, &self.obstacles, x)
     }
+}
+
+/// Road margin and smallest obstacle clearance of the vehicle's footprint at `x` on `road`, m, by the plant's
+/// geometry (what the accident flags use): negative where the footprint leaves the road or overlaps an
+/// obstacle. Also measures a plan's footprint (the records' plan margins).
+pub fn safety_margins(vehicle: &VehicleParams, road: &Road, obstacles: &[Obstacle], x: &State) -> (f64, f64) {
+    let pose = Pose {
+        s: x[idx::S],
+        d: x[idx::D],
+        dpsi: x[idx::DPSI],
+    };
+    let margin = road.road_margin(vehicle, &pose);
+    let clearance = obstacles
+        .iter()
+        .map(|o| road.obstacle_clearance(vehicle, &pose, o))
+        .fold(f64::INFINITY, f64::min);
+    (margin, clearance)
 }
 
 /// The plant's continuous dynamics at `x` under the setpoint, with the tyre forces it used.

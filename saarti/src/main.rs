@@ -6,11 +6,15 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 
-use saarti::run::{Clock, Mode, RunOptions};
-use saarti::scenario::Scenario;
-use saarti::strategy::Strategy;
+use runtime::options::{Clock, Mode, RunOptions, Strategy, Waiting};
+use runtime::scenario::Scenario;
+use transport::Namespace;
+
+#[path = "stage_cli.rs"]
+#[allow(dead_code)] // the stage binaries use its `main`; this binary shares its logging set-up
+mod stage_cli;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -125,33 +129,19 @@ struct MergeArgs {
     json: bool,
 }
 
-#[derive(ValueEnum, Debug, Clone, Copy)]
-enum StrategyArg {
-    SaaRti,
-    NonAdaptive,
-    SssMpc,
+/// An enum flag parsed by the enum's own `FromStr` (the names serde and the summaries use), with the names
+/// listed in `--help`.
+fn enum_parser<T>(names: &'static [&'static str]) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(names).try_map(|s: String| s.parse::<T>())
 }
 
-impl From<StrategyArg> for Strategy {
-    fn from(s: StrategyArg) -> Self {
-        match s {
-            StrategyArg::SaaRti => Strategy::SaaRti,
-            StrategyArg::NonAdaptive => Strategy::NonAdaptive,
-            StrategyArg::SssMpc => Strategy::SssMpc,
-        }
-    }
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy)]
-enum ModeArg {
-    Inproc,
-    Ipc,
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy)]
-enum ClockArg {
-    Lockstep,
-    Realtime,
+fn namespace_parser(text: &str) -> Result<Namespace, String> {
+    Namespace::new(text).map_err(|e| e.to_string())
 }
 
 #[derive(clap::Args, Debug)]
@@ -162,21 +152,21 @@ struct RunArgs {
     /// True road friction, uniform along the road (wet 0.55, dry 0.95); overrides the scenario's map.
     #[arg(long)]
     mu_act: Option<f64>,
-    #[arg(long, value_enum, default_value = "saa-rti")]
-    strategy: StrategyArg,
+    #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
+    strategy: Strategy,
     /// Distance of the obstacle ahead of the start, m (replaces the scenario's obstacles by one).
     #[arg(long)]
     obstacle_ds: Option<f64>,
     /// Lateral offset of that obstacle, m (positive left).
     #[arg(long)]
     obstacle_d: Option<f64>,
-    #[arg(long, value_enum, default_value = "inproc")]
-    mode: ModeArg,
-    #[arg(long, value_enum, default_value = "lockstep")]
-    clock: ClockArg,
+    #[arg(long, default_value = "inproc", value_parser = enum_parser::<Mode>(Mode::NAMES))]
+    mode: Mode,
+    #[arg(long, default_value = "lockstep", value_parser = enum_parser::<Clock>(Clock::NAMES))]
+    clock: Clock,
     /// iceoryx2 namespace of the pipeline's services (ipc mode).
-    #[arg(long, default_value = "saarti")]
-    namespace: String,
+    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
+    namespace: Namespace,
     /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
     #[arg(long)]
     spin: bool,
@@ -191,30 +181,44 @@ struct RunArgs {
     json: bool,
 }
 
-/// An error that ends the program, with its exit code.
-struct Failure {
-    code: u8,
-    message: String,
+/// An error that ends the program; [`Failure::code`] is its exit code.
+#[derive(Debug, thiserror::Error)]
+enum Failure {
+    /// Bad flags or bad input files: exit code 2.
+    #[error("{0}")]
+    Usage(String),
+    #[error("scenario: {0}")]
+    Scenario(#[from] runtime::scenario::ScenarioError),
+    #[error("scenario: {0}")]
+    Config(#[from] model::ConfigError),
+    #[error(transparent)]
+    Run(#[from] runtime::RunError),
+    #[error(transparent)]
+    Study(#[from] studies::StudyError),
+    #[error(transparent)]
+    Output(#[from] studies::output::OutputError),
+    #[error("cannot encode the result as JSON: {0}")]
+    Json(#[from] serde_json::Error),
 }
 
 impl Failure {
     fn usage(message: impl Into<String>) -> Self {
-        Self {
-            code: 2,
-            message: message.into(),
-        }
+        Failure::Usage(message.into())
     }
 
-    fn runtime(message: impl Into<String>) -> Self {
-        Self {
-            code: 1,
-            message: message.into(),
+    fn code(&self) -> u8 {
+        match self {
+            Failure::Usage(_) | Failure::Scenario(_) | Failure::Config(_) => 2,
+            Failure::Study(e) if e.is_bad_input() => 2,
+            // a scenario whose numbers pass validation but describe no steady cornering is still bad input
+            Failure::Run(e) if e.is_bad_scenario() => 2,
+            _ => 1,
         }
     }
 }
 
 fn main() -> ExitCode {
-    saarti::init_logging();
+    stage_cli::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
@@ -228,17 +232,18 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("saarti: {}", f.message);
-            ExitCode::from(f.code)
+            eprintln!("saarti: {f}");
+            ExitCode::from(f.code())
         }
     }
 }
 
 /// Turn raw flags into a validated scenario and options.
 fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
-    let mut scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    use model::error::check;
+    let mut scenario = Scenario::load(&args.scenario)?;
     if let Some(mu) = args.mu_act {
-        model::error::check::friction("--mu-act", mu).map_err(|e| Failure::usage(e.to_string()))?;
+        check::friction("--mu-act", mu)?;
         scenario.friction = plant::FrictionMap::uniform(mu);
     }
     if args.obstacle_ds.is_some() || args.obstacle_d.is_some() {
@@ -250,18 +255,14 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
             .obstacle_d
             .or(scenario.obstacles.first().map(|o| o.d))
             .unwrap_or(0.0);
-        model::error::check::non_negative("--obstacle-ds", ds).map_err(|e| Failure::usage(e.to_string()))?;
-        model::error::check::finite("--obstacle-d", d).map_err(|e| Failure::usage(e.to_string()))?;
+        check::non_negative("--obstacle-ds", ds)?;
+        check::finite("--obstacle-d", d)?;
         let radius = scenario.obstacles.first().map_or(1.0, |o| o.radius);
-        scenario.obstacles = vec![saarti::scenario::ObstacleSpec { ds, d, radius }];
+        scenario.obstacles = vec![runtime::scenario::ObstacleSpec { ds, d, radius }];
     }
-    scenario
-        .validate()
-        .map_err(|e| Failure::usage(format!("scenario: {e}")))?;
-    let namespace = model::ipc::Namespace::new(&args.namespace)
-        .map_err(|e| Failure::usage(format!("--namespace: {e}")))?;
-    // the plan service keeps two reader slots beyond the plant and the sampler
-    let free_slots = model::ipc::Topic::Plan.qos().max_subscribers - 2;
+    scenario.validate()?;
+    // the plan service keeps spare reader slots beyond the plant, the sampler and the recorder
+    let free_slots = msg::Topic::Plan.qos().max_subscribers - 3;
     if args.observers > free_slots {
         return Err(Failure::usage(format!(
             "--observers: the plan service has room for {free_slots} observers, asked for {}",
@@ -269,17 +270,11 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         )));
     }
     let options = RunOptions {
-        strategy: args.strategy.into(),
-        mode: match args.mode {
-            ModeArg::Inproc => Mode::Inproc,
-            ModeArg::Ipc => Mode::Ipc,
-        },
-        clock: match args.clock {
-            ClockArg::Lockstep => Clock::Lockstep,
-            ClockArg::Realtime => Clock::Realtime,
-        },
-        namespace,
-        spin: args.spin,
+        strategy: args.strategy,
+        mode: args.mode,
+        clock: args.clock,
+        namespace: args.namespace.clone(),
+        waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
         observers: args.observers,
     };
     Ok((scenario, options))
@@ -287,73 +282,57 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
 
 fn run(args: RunArgs) -> Result<(), Failure> {
     let (scenario, options) = run_settings(&args)?;
-    let outcome = saarti::run::run(&scenario, &options).map_err(|e| match e {
-        // a scenario whose numbers pass validation but describe no steady cornering is still bad input
-        saarti::run::RunError::Stage(_) => Failure::usage(format!("scenario: {e}")),
-        other => Failure::runtime(other.to_string()),
-    })?;
+    let outcome = runtime::run(&scenario, &options)?;
     if let Some(dir) = &args.out {
-        saarti::output::write_run(dir, &scenario, &options, &outcome)
-            .map_err(|e| Failure::runtime(e.to_string()))?;
+        studies::output::write_run(dir, &scenario, &options, &outcome)?;
         tracing::info!(dir = %dir.display(), "wrote records, timings, summary and picture");
     }
     let summary = &outcome.summary;
     println!("{}", summary.human());
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string(summary).map_err(|e| Failure::runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string(summary)?);
     }
     Ok(())
 }
 
 fn base_scenario(base: Option<&str>) -> Result<Scenario, Failure> {
     match base {
-        Some(path) => Scenario::load(path).map_err(|e| Failure::usage(e.to_string())),
+        Some(path) => Ok(Scenario::load(path)?),
         None => Ok(Scenario::default()),
     }
 }
 
-fn print_table(table: &saarti::montecarlo::Table, json: bool) -> Result<(), Failure> {
+fn print_table(table: &studies::montecarlo::Table, json: bool) -> Result<(), Failure> {
     print!("{}", table.render());
     if json {
-        println!(
-            "{}",
-            serde_json::to_string(table).map_err(|e| Failure::runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string(table)?);
     }
     Ok(())
 }
 
 fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
-    use saarti::montecarlo::{Shard, execute_all, table_specs, tabulate, write_study};
+    use studies::montecarlo::{Shard, execute_all, table_specs, tabulate, write_study};
     if args.runs_per_cell == 0 {
         return Err(Failure::usage("--runs-per-cell must be at least 1"));
     }
-    let shard = args
-        .shard
-        .as_deref()
-        .map(Shard::parse)
-        .transpose()
-        .map_err(Failure::usage)?;
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     let base = base_scenario(args.base.as_deref())?;
     let specs = table_specs(&base, args.runs_per_cell, args.seed, shard);
     tracing::info!(runs = specs.len(), jobs = args.jobs, "Monte Carlo study");
     let started = std::time::Instant::now();
-    let rows = execute_all(&base, &specs, args.jobs).map_err(Failure::runtime)?;
+    let rows = execute_all(&base, &specs, args.jobs)?;
     tracing::info!(seconds = started.elapsed().as_secs_f64(), "runs done");
     let table = tabulate(&rows, args.runs_per_cell, args.seed);
     if let Some(dir) = &args.out {
-        write_study(dir, &rows, &table).map_err(|e| Failure::runtime(e.to_string()))?;
+        write_study(dir, &rows, &table)?;
     }
     print_table(&table, args.json)
 }
 
 fn merge(args: MergeArgs) -> Result<(), Failure> {
-    use saarti::montecarlo::{read_rows, tabulate, write_study};
+    use studies::montecarlo::{read_rows, tabulate, write_study};
     let dirs: Vec<&std::path::Path> = args.dirs.iter().map(|d| d.as_path()).collect();
-    let rows = read_rows(&dirs).map_err(Failure::usage)?;
+    let rows = read_rows(&dirs)?;
     // the merged table is the full study's only when the shards hold every draw of it exactly once
     if let Some(r) = rows.iter().find(|r| r.draw >= args.runs_per_cell) {
         return Err(Failure::usage(format!(
@@ -371,81 +350,73 @@ fn merge(args: MergeArgs) -> Result<(), Failure> {
     }
     let table = tabulate(&rows, args.runs_per_cell, args.seed);
     if let Some(dir) = &args.out {
-        write_study(dir, &rows, &table).map_err(|e| Failure::runtime(e.to_string()))?;
+        write_study(dir, &rows, &table)?;
     }
     print_table(&table, args.json)
 }
 
 fn write_json(dir: &std::path::Path, name: &str, value: &impl serde::Serialize) -> Result<(), Failure> {
-    saarti::output::ensure_dir(dir).map_err(|e| Failure::runtime(e.to_string()))?;
-    let text = serde_json::to_string_pretty(value).map_err(|e| Failure::runtime(e.to_string()))?;
-    saarti::output::write_text(&dir.join(name), &(text + "\n")).map_err(|e| Failure::runtime(e.to_string()))
+    studies::output::ensure_dir(dir)?;
+    let text = serde_json::to_string_pretty(value)?;
+    Ok(studies::output::write_text(&dir.join(name), &(text + "\n"))?)
 }
 
 fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
     if args.runs == 0 {
         return Err(Failure::usage("--runs must be at least 1"));
     }
-    let mut base = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
+    let mut base = Scenario::load(&args.scenario)?;
     if let Some(mu) = args.mu_act {
-        model::error::check::friction("--mu-act", mu).map_err(|e| Failure::usage(e.to_string()))?;
+        model::error::check::friction("--mu-act", mu)?;
         base.friction = plant::FrictionMap::uniform(mu);
     }
-    let (comparison, rows) =
-        saarti::experiments::compare_sss(&base, args.runs, args.seed, args.jobs).map_err(Failure::runtime)?;
+    let (comparison, rows) = studies::experiments::compare_sss(&base, args.runs, args.seed, args.jobs)?;
     if let Some(dir) = &args.out {
         write_json(dir, "summary.json", &comparison)?;
-        saarti::output::write_csv(&dir.join("runs.csv"), &rows)
-            .map_err(|e| Failure::runtime(e.to_string()))?;
+        studies::output::write_csv(&dir.join("runs.csv"), &rows)?;
     }
     print!("{}", comparison.render());
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string(&comparison).map_err(|e| Failure::runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string(&comparison)?);
     }
     Ok(())
 }
 
 fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
-    let scenario = saarti::experiments::local_minima_scenario();
-    let outcome = saarti::experiments::local_minima(&scenario).map_err(Failure::runtime)?;
+    let scenario = studies::experiments::local_minima_scenario();
+    let outcome = studies::experiments::local_minima(&scenario)?;
     if let Some(dir) = &args.out {
         write_json(dir, "summary.json", &outcome.result)?;
-        saarti::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)
-            .map_err(|e| Failure::runtime(e.to_string()))?;
+        studies::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)?;
     }
     print!("{}", outcome.result.render());
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string(&outcome.result).map_err(|e| Failure::runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string(&outcome.result)?);
     }
     Ok(())
 }
 
 fn shm(args: ShmArgs) -> Result<(), Failure> {
-    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
-    let batch = saarti::process::batch_config(&scenario);
+    let scenario = Scenario::load(&args.scenario)?;
+    let batches = runtime::stages::BatchPlan::of(&scenario);
+    let batch = transport::BatchConfig::new(batches.per_batch);
     println!(
         "QoS and preallocated shared memory per publisher, {} candidates per tick in batches of {} (namespace <ns>):\n",
-        scenario.sampler.grid_size() + 1,
-        batch.max_slice_len
+        batches.total, batch.max_slice_len
     );
-    print!("{}", model::ipc::qos_table_markdown(batch));
-    let total: usize = model::ipc::memory_table(batch).iter().map(|(_, m)| m.bytes).sum();
+    print!("{}", transport::qos_table_markdown(batch));
+    let total = transport::pipeline_memory(batch);
     println!(
-        "\ntotal per pipeline: {total} B ({:.1} MiB)",
+        "\ntotal per pipeline (telemetry has one publisher per stage): {total} B ({:.1} MiB)",
         total as f64 / (1024.0 * 1024.0)
     );
     Ok(())
 }
 
 fn scenario(args: ScenarioArgs) -> Result<(), Failure> {
-    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::usage(e.to_string()))?;
-    let text = toml::to_string(&scenario).map_err(|e| Failure::runtime(e.to_string()))?;
+    let scenario = Scenario::load(&args.scenario)?;
+    let text =
+        toml::to_string(&scenario).map_err(|e| Failure::usage(format!("cannot print the scenario: {e}")))?;
     print!("{text}");
     Ok(())
 }

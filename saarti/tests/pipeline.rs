@@ -6,10 +6,9 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-use model::ipc::{LayoutImpostor, Namespace, list_services};
-use saarti::run::{Clock, Mode, RunOptions, RunOutcome, run};
-use saarti::scenario::{Preset, Scenario};
-use saarti::strategy::Strategy;
+use runtime::scenario::{Preset, Scenario};
+use runtime::{Clock, Mode, RunOptions, RunOutcome, Strategy, Waiting, run};
+use transport::{LayoutImpostor, Namespace, list_services};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -24,7 +23,7 @@ fn options(mode: Mode, namespace: Namespace) -> RunOptions {
         mode,
         clock: Clock::Lockstep,
         namespace,
-        spin: false,
+        waiting: Waiting::Event,
         observers: 0,
     }
 }
@@ -56,13 +55,7 @@ fn lockstep_ipc_gives_the_records_of_inproc() {
                 preset.name()
             );
             assert!(list_services(&ns).unwrap().is_empty(), "services of {ns} remain");
-            for service in [
-                "plant/state",
-                "scene",
-                "sampler/candidates",
-                "checker/warm_start",
-                "optimizer/plan",
-            ] {
+            for service in msg::Topic::CONTROL.map(|t| t.path()) {
                 let hop = ipc
                     .summary
                     .timing
@@ -123,15 +116,15 @@ fn observer_process() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(u64::MAX);
     let ns = Namespace::new(&ns).unwrap();
-    let (stage, _) = model::ipc::Stage::open(&ns, "observer", model::ipc::WaitMode::Event).unwrap();
-    let plans = stage.inbox::<model::msg::PlanMsg>().unwrap();
+    let (stage, _) = transport::Endpoint::open(&ns, "observer", transport::WaitMode::Event).unwrap();
+    let plans = stage.inbox::<msg::PlanMsg>().unwrap();
     let waiter = stage.waiter().unwrap();
     let attached = waiter.attach(&[&plans]).unwrap();
     println!("observing");
     let mut seen = 0;
     let started = Instant::now();
     while seen < count && started.elapsed() < Duration::from_secs(60) {
-        if attached.wait(Duration::from_millis(50)).unwrap() == model::ipc::Wake::Shutdown {
+        if attached.wait(Duration::from_millis(50)).unwrap() == transport::Wake::Shutdown {
             break;
         }
         while let Some(plan) = plans.try_receive().unwrap() {
@@ -200,17 +193,9 @@ fn a_foreign_payload_layout_is_refused_with_a_clear_error() {
     let ns = unique_namespace("lay");
     let impostor = LayoutImpostor::create(&ns).unwrap();
     let path = scenario_file(&Scenario::default());
-    let report = path.with_extension("report.json");
     // the publisher stage reads plant/state: it must refuse the service and exit, not read it
     let out = Command::new(env!("CARGO_BIN_EXE_publisher"))
-        .args([
-            "--scenario",
-            path.to_str().unwrap(),
-            "--namespace",
-            ns.as_str(),
-            "--report",
-        ])
-        .arg(&report)
+        .args(["--scenario", path.to_str().unwrap(), "--namespace", ns.as_str()])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -315,9 +300,17 @@ fn realtime_falls_back_to_the_newest_plan_when_a_plan_is_late() {
     let misses = outcome.summary.timing.deadline_misses.unwrap();
     let ticks = outcome.records.len() as u64;
     assert!(misses > 0, "no deadline miss in {ticks} ticks of 5 ms");
-    // every missed tick applied a fallback input and says so
-    let fallbacks = outcome.records.iter().filter(|r| r.fallback).count() as u64;
-    assert!(fallbacks >= misses, "{fallbacks} fallbacks for {misses} misses");
+    // every missed tick applied the newest plan's input (or the held command) and says so
+    let degraded = outcome.records.iter().filter(|r| r.degraded).count() as u64;
+    assert_eq!(degraded, misses, "{degraded} degraded ticks for {misses} misses");
+    assert!(
+        outcome
+            .records
+            .iter()
+            .filter(|r| r.degraded)
+            .all(|r| r.command_source == msg::CommandSource::PreviousPlan as u32
+                || r.command_source == msg::CommandSource::Held as u32)
+    );
     // the plant kept the wall clock: the ticks took at least their 5 ms each
     assert!(wall >= 0.9 * ticks as f64 * 0.005, "{ticks} ticks in {wall} s");
     for r in &outcome.records {

@@ -28,7 +28,7 @@ pub mod reasons {
     pub const MALFORMED: u32 = 1 << 5;
 }
 
-pub use model::msg::CheckCounts;
+pub use model::CheckCounts;
 
 /// Count one candidate that failed the reasons `failed` (bits of [`reasons`]; 0 when feasible).
 fn count(counts: &mut CheckCounts, failed: u32) {

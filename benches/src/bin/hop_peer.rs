@@ -12,8 +12,9 @@ use benches::hop::{
     Command, HopStats, Payload, Reply, STOP_TICK, Transport, batch_checksum, decode, read_frame,
     read_frame_bytes, sample_plant_state, write_frame,
 };
-use model::ipc::{IpcError, Message, Namespace, Stage, WaitMode, Wake, monotonic_ns};
-use model::msg::{PlanMsg, PlantStateMsg, SceneMsg, WarmStartMsg};
+use msg::Payload as Message;
+use msg::{PlanMsg, PlantStateMsg, SceneMsg, WarmStartMsg};
+use transport::{Endpoint as Stage, IpcError, Namespace, WaitMode, Wake, monotonic_ns};
 
 /// How long a wait may last before the peer checks that the bench is still alive.
 const PATIENCE: Duration = Duration::from_secs(1);

@@ -1,5 +1,8 @@
-//! The `sampler` process of the pipeline: a thin wrapper around the stage code that `--mode inproc` runs.
+//! The `sampler` process of the pipeline: a thin wrapper around the node that `--mode inproc` runs.
+
+#[path = "../stage_cli.rs"]
+mod stage_cli;
 
 fn main() -> std::process::ExitCode {
-    saarti::process::stage_main("sampler", saarti::process::sampler_main)
+    stage_cli::main(msg::StageId::Sampler)
 }

@@ -1,0 +1,26 @@
+//! `sampler/candidates`: a tick's candidates in batches, each a slice of [`model::Candidate`] with a
+//! [`CandidateBatchHeader`], written in place by the sampler and read in place by the checker.
+
+use crate::header::MsgHeader;
+use crate::zero_copy::ZeroCopySend;
+
+/// User header of a `sampler/candidates` sample, whose payload is a slice of [`CandidatePayload`]s.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("saarti::CandidateBatchHeader::v2")]
+pub struct CandidateBatchHeader {
+    /// `header.compute_time_ns` is the sampler's compute time for the tick up to and including this batch.
+    pub header: MsgHeader,
+    /// Index of this batch in the tick, `0..batch_count`.
+    pub batch: u32,
+    /// Number of batches of the tick.
+    pub batch_count: u32,
+    /// Index of the first candidate of the slice in the tick's set.
+    pub first_index: u32,
+    /// Number of candidates of the whole tick.
+    pub total_candidates: u32,
+}
+
+/// The element type of the `sampler/candidates` slices (its type name `saarti::Candidate::v1` is the
+/// candidate's own layout version).
+pub type CandidatePayload = model::Candidate;

@@ -1,0 +1,166 @@
+//! `--mode inproc`: the five stage nodes and the recorder in this process, over the in-memory link, polled
+//! in pipeline order on one thread. One pass of polls runs a tick in lockstep; in realtime the loop sleeps
+//! until the plant's next deadline when every node waits.
+
+use std::time::Instant;
+
+use crate::link::mem::MemLink;
+use crate::node::{
+    CheckerNode, CheckerPorts, Node, NodeError, OptimizerNode, OptimizerPorts, PlantNode, PlantPorts, Poll,
+    PublisherNode, PublisherPorts, Recorder, RecorderPorts, SamplerNode, SamplerPorts,
+};
+use crate::options::{Clock, RunOptions};
+use crate::run::{RunError, RunOutcome};
+use crate::scenario::Scenario;
+use crate::stages::{BatchPlan, CheckerStage, OptimizerStage, PlantStage, PublisherStage, SamplerStage};
+
+/// The pipeline in this process, every message buffer allocated by the link and reused.
+pub struct InprocPipeline {
+    clock: Clock,
+    plant: PlantNode,
+    plant_ports: PlantPorts<MemLink>,
+    publisher: PublisherNode<MemLink>,
+    publisher_ports: PublisherPorts<MemLink>,
+    sampler: SamplerNode<MemLink>,
+    sampler_ports: SamplerPorts<MemLink>,
+    checker: CheckerNode<MemLink>,
+    checker_ports: CheckerPorts<MemLink>,
+    optimizer: OptimizerNode<MemLink>,
+    optimizer_ports: OptimizerPorts<MemLink>,
+    recorder: Recorder<MemLink>,
+    recorder_ports: RecorderPorts<MemLink>,
+}
+
+/// What one pass over the nodes did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Pass {
+    busy: bool,
+    /// The earliest deadline a waiting node gave.
+    wake_at: Option<Instant>,
+    /// The plant and the recorder are done: the run is over and recorded.
+    over: bool,
+}
+
+impl InprocPipeline {
+    pub fn new(scenario: &Scenario, options: &RunOptions) -> Result<Self, RunError> {
+        let link = MemLink::new();
+        let plant = PlantNode::new(
+            PlantStage::new(scenario)?,
+            options.clock,
+            scenario.discretization.ts,
+            scenario.estimator.mu_asm,
+        );
+        let publisher = PublisherNode::new(PublisherStage::new(scenario, options.strategy));
+        let sampler = SamplerNode::new(
+            SamplerStage::new(scenario)?,
+            options.clock,
+            BatchPlan::of(scenario),
+        );
+        let checker = CheckerNode::new(CheckerStage::new(scenario)?);
+        let optimizer = OptimizerNode::new(OptimizerStage::new(scenario, options.strategy)?);
+        let recorder = Recorder::new(scenario);
+        Ok(Self {
+            clock: options.clock,
+            plant_ports: plant.open(&link)?,
+            publisher_ports: publisher.open(&link)?,
+            sampler_ports: sampler.open(&link)?,
+            checker_ports: checker.open(&link)?,
+            optimizer_ports: optimizer.open(&link)?,
+            recorder_ports: recorder.open(&link)?,
+            plant,
+            publisher,
+            sampler,
+            checker,
+            optimizer,
+            recorder,
+        })
+    }
+
+    fn pass(&mut self) -> Result<Pass, NodeError> {
+        let mut pass = Pass {
+            busy: false,
+            wake_at: None,
+            over: false,
+        };
+        let mut note = |poll: Poll| match poll {
+            Poll::Busy => pass.busy = true,
+            Poll::Idle { wake_at } => {
+                pass.wake_at = match (pass.wake_at, wake_at) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+            }
+            Poll::Done => {}
+        };
+        let plant = self.plant.poll(&self.plant_ports)?;
+        note(plant);
+        note(self.publisher.poll(&self.publisher_ports)?);
+        note(self.sampler.poll(&self.sampler_ports)?);
+        note(self.checker.poll(&self.checker_ports)?);
+        note(self.optimizer.poll(&self.optimizer_ports)?);
+        // After the optimizer and before the plant's next state, so the recorder's work is in no tick's
+        // cycle time.
+        let recorder = self.recorder.poll(&self.recorder_ports)?;
+        note(recorder);
+        pass.over = plant == Poll::Done && recorder == Poll::Done;
+        Ok(pass)
+    }
+
+    /// Run passes until the plant has applied the current tick's command (or the run is over).
+    pub fn tick(&mut self) -> Result<(), RunError> {
+        let tick = self.plant.state().header.tick;
+        loop {
+            let pass = self.pass()?;
+            if pass.over || self.plant.state().header.tick > tick {
+                return Ok(());
+            }
+            self.wait(pass, tick)?;
+        }
+    }
+
+    /// When no node could do anything: sleep until the plant's deadline (realtime), or fail, because in
+    /// lockstep every message of a tick is produced within one pass and nothing else will come.
+    fn wait(&self, pass: Pass, tick: u64) -> Result<(), RunError> {
+        if pass.busy {
+            return Ok(());
+        }
+        match (self.clock, pass.wake_at) {
+            (Clock::Realtime, Some(at)) => {
+                std::thread::sleep(at.saturating_duration_since(Instant::now()));
+                Ok(())
+            }
+            _ => Err(RunError::Stalled { tick }),
+        }
+    }
+
+    /// The plant's state of the current tick.
+    pub fn state(&self) -> &msg::PlantStateMsg {
+        self.plant.state()
+    }
+
+    /// What was recorded so far (a tick's record is complete once the next tick has started).
+    pub fn recording(&self) -> &crate::node::Recording {
+        self.recorder.recording()
+    }
+
+    /// Run to the end of the scenario.
+    pub fn run(mut self) -> Result<crate::node::Recording, RunError> {
+        loop {
+            let tick = self.plant.state().header.tick;
+            let pass = self.pass()?;
+            if pass.over {
+                break;
+            }
+            self.wait(pass, tick)?;
+        }
+        self.recorder.finish(&self.recorder_ports)?;
+        Ok(self.recorder.into_recording())
+    }
+}
+
+/// The closed loop in this process.
+pub fn run_inproc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, RunError> {
+    let pipeline = InprocPipeline::new(scenario, options)?;
+    let recording = pipeline.run()?;
+    RunOutcome::new(scenario, options, recording)
+}

@@ -1,0 +1,135 @@
+//! The checker's node: the batches of the tick whose scene is in, checked in place in arrival order; when
+//! all of a tick's batches are checked, the warm start.
+
+use std::time::Instant;
+
+use msg::{MAX_BATCHES_PER_TICK, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
+
+use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use crate::link::{BatchInlet, HeldBatch, Link, LinkError, Outlet, Received};
+use crate::stages::{CheckerBatch, CheckerStage, Stage};
+
+pub struct CheckerPorts<L: Link> {
+    pub scenes: L::Inlet<SceneMsg>,
+    pub candidates: L::BatchInlet,
+    pub warm_starts: L::Outlet<WarmStartMsg>,
+    pub telemetry: L::Outlet<TelemetryMsg>,
+}
+
+type HeldBatchOf<L> = <<L as Link>::BatchInlet as BatchInlet>::Held;
+
+pub struct CheckerNode<L: Link> {
+    stage: CheckerStage,
+    scene: Slot<L, SceneMsg>,
+    /// Batches received and not yet checked (their scene is not in yet), held in place.
+    pending: Vec<Received<HeldBatchOf<L>>>,
+    /// The tick being checked, with what was measured so far.
+    current: Option<(u64, Measured)>,
+    /// The best candidate so far of the current tick.
+    best: WarmStartMsg,
+    done: bool,
+}
+
+impl<L: Link> CheckerNode<L> {
+    pub fn new(stage: CheckerStage) -> Self {
+        Self {
+            stage,
+            scene: Slot::new(),
+            pending: Vec::with_capacity(MAX_BATCHES_PER_TICK),
+            current: None,
+            best: <WarmStartMsg as msg::Payload>::zeroed(),
+            done: false,
+        }
+    }
+}
+
+impl<L: Link> Node<L> for CheckerNode<L> {
+    type Ports = CheckerPorts<L>;
+    const NAME: &'static str = StageId::Checker.name();
+
+    fn open(&self, link: &L) -> Result<CheckerPorts<L>, LinkError> {
+        Ok(CheckerPorts {
+            scenes: link.inlet()?,
+            candidates: link.batch_inlet()?,
+            warm_starts: link.outlet()?,
+            telemetry: link.outlet()?,
+        })
+    }
+
+    fn poll(&mut self, ports: &CheckerPorts<L>) -> Result<Poll, NodeError> {
+        if self.done {
+            return Ok(Poll::Done);
+        }
+        self.scene.drain(&ports.scenes)?;
+        if self.scene.get().is_some_and(|s| s.header.run_over()) {
+            self.done = true;
+            return Ok(Poll::Done);
+        }
+        while let Some(batch) = ports.candidates.try_receive()? {
+            self.pending.push(batch);
+        }
+        let idle = Ok(Poll::Idle { wake_at: None });
+        let Some(scene) = self.scene.get() else {
+            return idle;
+        };
+        let scene_tick = scene.header.tick;
+        let mut i = 0;
+        while i < self.pending.len() {
+            let header = *self.pending[i].message.header();
+            let tick = header.header.tick;
+            if tick < scene_tick {
+                self.pending.remove(i); // a stale batch (realtime): its tick was overtaken
+                continue;
+            }
+            if tick > scene_tick {
+                i += 1;
+                continue;
+            }
+            if self.current.as_ref().is_none_or(|(t, _)| *t != tick) {
+                self.stage.begin(tick);
+                let mut measured = Measured::new();
+                measured.hop(Topic::Scene, self.scene.hop_ns());
+                self.current = Some((tick, measured));
+            }
+            let batch = self.pending.remove(i);
+            let started = Instant::now();
+            self.stage.step(
+                CheckerBatch {
+                    scene,
+                    candidates: &batch.message,
+                },
+                &mut self.best,
+            )?;
+            let Some((_, measured)) = self.current.as_mut() else {
+                unreachable!("the current tick was set above")
+            };
+            measured.compute_ns += ns_since(started);
+            let n = measured.batches as usize;
+            if n < MAX_BATCHES_PER_TICK {
+                measured.batch_hops_ns[n] = batch.hop_ns;
+            }
+            measured.batches += 1;
+            if measured.batches < header.batch_count {
+                continue;
+            }
+            if self.stage.seen() != header.total_candidates as usize {
+                return Err(NodeError::LostBatch {
+                    tick,
+                    seen: self.stage.seen(),
+                    total: header.total_candidates as usize,
+                });
+            }
+            let finish = Instant::now();
+            self.stage.finish(&mut self.best)?;
+            measured.compute_ns += ns_since(finish);
+            self.best.header.compute_time_ns = measured.compute_ns;
+            let best = &self.best;
+            ports.warm_starts.publish(|out| *out = *best)?;
+            measured.publish(&ports.telemetry, StageId::Checker, tick)?;
+            self.current = None;
+            self.scene.release();
+            return Ok(Poll::Busy);
+        }
+        idle
+    }
+}

@@ -1,0 +1,101 @@
+//! The optimizer's node: when the state, the scene and the warm start of a tick are in, one RTI step.
+
+use std::time::Instant;
+
+use msg::{PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
+
+use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use crate::link::{Link, LinkError, Outlet};
+use crate::stages::{OptimizerInput, OptimizerStage, Stage};
+
+pub struct OptimizerPorts<L: Link> {
+    pub states: L::Inlet<PlantStateMsg>,
+    pub scenes: L::Inlet<SceneMsg>,
+    pub warm_starts: L::Inlet<WarmStartMsg>,
+    pub plans: L::Outlet<PlanMsg>,
+    pub telemetry: L::Outlet<TelemetryMsg>,
+}
+
+pub struct OptimizerNode<L: Link> {
+    stage: OptimizerStage,
+    state: Slot<L, PlantStateMsg>,
+    scene: Slot<L, SceneMsg>,
+    warm: Slot<L, WarmStartMsg>,
+    done: bool,
+}
+
+impl<L: Link> OptimizerNode<L> {
+    pub fn new(stage: OptimizerStage) -> Self {
+        Self {
+            stage,
+            state: Slot::new(),
+            scene: Slot::new(),
+            warm: Slot::new(),
+            done: false,
+        }
+    }
+}
+
+impl<L: Link> Node<L> for OptimizerNode<L> {
+    type Ports = OptimizerPorts<L>;
+    const NAME: &'static str = StageId::Optimizer.name();
+
+    fn open(&self, link: &L) -> Result<OptimizerPorts<L>, LinkError> {
+        Ok(OptimizerPorts {
+            states: link.inlet()?,
+            scenes: link.inlet()?,
+            warm_starts: link.inlet()?,
+            plans: link.outlet()?,
+            telemetry: link.outlet()?,
+        })
+    }
+
+    fn poll(&mut self, ports: &OptimizerPorts<L>) -> Result<Poll, NodeError> {
+        if self.done {
+            return Ok(Poll::Done);
+        }
+        self.state.drain(&ports.states)?;
+        self.scene.drain(&ports.scenes)?;
+        self.warm.drain(&ports.warm_starts)?;
+        if self.state.get().is_some_and(|s| s.header.run_over()) {
+            self.done = true;
+            return Ok(Poll::Done);
+        }
+        let idle = Ok(Poll::Idle { wake_at: None });
+        let (Some(a), Some(b), Some(c)) = (self.state.tick(), self.scene.tick(), self.warm.tick()) else {
+            return idle;
+        };
+        if a != b || b != c {
+            return idle;
+        }
+        let (Some(state), Some(scene), Some(warm_start)) =
+            (self.state.get(), self.scene.get(), self.warm.get())
+        else {
+            return idle;
+        };
+        let compute = Instant::now();
+        let mut measured = Measured::new();
+        measured.hop(Topic::PlantState, self.state.hop_ns());
+        measured.hop(Topic::Scene, self.scene.hop_ns());
+        measured.hop(Topic::WarmStart, self.warm.hop_ns());
+        let stage = &mut self.stage;
+        ports.plans.publish(|plan| -> Result<(), NodeError> {
+            stage.step(
+                OptimizerInput {
+                    state,
+                    scene,
+                    warm_start,
+                },
+                plan,
+            )?;
+            measured.compute_ns = ns_since(compute);
+            plan.header.compute_time_ns = measured.compute_ns;
+            Ok(())
+        })??;
+        measured.publish(&ports.telemetry, StageId::Optimizer, a)?;
+        self.state.release();
+        self.scene.release();
+        self.warm.release();
+        Ok(Poll::Busy)
+    }
+}

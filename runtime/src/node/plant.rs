@@ -1,0 +1,188 @@
+//! The plant's node: publish the state of the tick, wait for its plan (lockstep: until it comes; realtime:
+//! until the tick's deadline, then the newest plan's next input), apply it for one tick.
+
+use std::time::{Duration, Instant};
+
+use msg::{PlanMsg, PlantStateMsg, StageId, TelemetryMsg, Topic};
+use transport::monotonic_ns;
+
+use super::{Measured, Node, NodeError, Poll, ns_since};
+use crate::link::{Inlet, Link, LinkError, Outlet};
+use crate::options::Clock;
+use crate::stages::{Command, PlantStage, RunEnd, Stage};
+
+/// How long the lockstep plant waits for the plan of one tick before it gives up with an error.
+pub const LOCKSTEP_STALL: Duration = Duration::from_secs(30);
+
+pub struct PlantPorts<L: Link> {
+    pub states: L::Outlet<PlantStateMsg>,
+    pub plans: L::Inlet<PlanMsg>,
+    pub telemetry: L::Outlet<TelemetryMsg>,
+}
+
+pub struct PlantNode {
+    stage: PlantStage,
+    clock: Clock,
+    /// Tick length, s.
+    ts: f64,
+    /// Friction a held command assumes (no plan yet).
+    mu_asm: f64,
+    /// The state of the current tick (published or to publish).
+    state: PlantStateMsg,
+    /// When the current state was published: monotonic ns, and the instant for the stall timeout.
+    published: Option<(u64, Instant)>,
+    /// The newest plan received so far, even one that came too late for its own tick.
+    newest: Option<PlanMsg>,
+    /// Realtime: the wall-clock start of tick 0.
+    started: Option<Instant>,
+    deadline_misses: u64,
+    done: bool,
+}
+
+impl PlantNode {
+    pub fn new(stage: PlantStage, clock: Clock, ts: f64, mu_asm: f64) -> Self {
+        let state = stage.initial_state();
+        Self {
+            stage,
+            clock,
+            ts,
+            mu_asm,
+            state,
+            published: None,
+            newest: None,
+            started: None,
+            deadline_misses: 0,
+            done: false,
+        }
+    }
+
+    /// Ticks whose plan had not arrived by their deadline (realtime).
+    pub fn deadline_misses(&self) -> u64 {
+        self.deadline_misses
+    }
+
+    /// How the run ended, once it has.
+    pub fn end(&self) -> Option<RunEnd> {
+        self.stage.end()
+    }
+
+    /// The state of the current tick (after the end: the final state).
+    pub fn state(&self) -> &PlantStateMsg {
+        &self.state
+    }
+
+    fn tick_start(&self, tick: u64) -> Option<Instant> {
+        self.started
+            .map(|s| s + Duration::from_secs_f64(self.ts * tick as f64))
+    }
+
+    fn apply<L: Link>(
+        &mut self,
+        ports: &PlantPorts<L>,
+        command: Command,
+        plan_hop_ns: u64,
+        cycle_ns: u64,
+    ) -> Result<(), NodeError> {
+        let tick = self.state.header.tick;
+        let compute = Instant::now();
+        let mut next = self.state;
+        self.stage.step(command, &mut next)?;
+        let mut measured = Measured::new();
+        measured.compute_ns = ns_since(compute);
+        measured.cycle_ns = cycle_ns;
+        measured.hop(Topic::Plan, plan_hop_ns);
+        measured.publish(&ports.telemetry, StageId::Plant, tick)?;
+        self.state = next;
+        self.published = None;
+        Ok(())
+    }
+}
+
+impl<L: Link> Node<L> for PlantNode {
+    type Ports = PlantPorts<L>;
+    const NAME: &'static str = StageId::Plant.name();
+
+    fn open(&self, link: &L) -> Result<PlantPorts<L>, LinkError> {
+        Ok(PlantPorts {
+            states: link.outlet()?,
+            plans: link.inlet()?,
+            telemetry: link.outlet()?,
+        })
+    }
+
+    fn poll(&mut self, ports: &PlantPorts<L>) -> Result<Poll, NodeError> {
+        if self.done {
+            return Ok(Poll::Done);
+        }
+        let Some((published_ns, published_at)) = self.published else {
+            let tick = self.state.header.tick;
+            if self.clock == Clock::Realtime {
+                let start = *self.started.get_or_insert_with(Instant::now);
+                let tick_start = start + Duration::from_secs_f64(self.ts * tick as f64);
+                if Instant::now() < tick_start {
+                    return Ok(Poll::Idle {
+                        wake_at: Some(tick_start),
+                    });
+                }
+            }
+            let now_ns = monotonic_ns();
+            ports.states.publish(|out| *out = self.state)?;
+            self.published = Some((now_ns, Instant::now()));
+            if self.state.header.run_over() {
+                self.done = true;
+                return Ok(Poll::Done);
+            }
+            return Ok(Poll::Busy);
+        };
+        let tick = self.state.header.tick;
+        let mut plan_hop_ns = 0;
+        while let Some(received) = ports.plans.try_receive()? {
+            if self
+                .newest
+                .as_ref()
+                .is_none_or(|p| received.message.header.tick > p.header.tick)
+            {
+                self.newest = Some(*received.message);
+                plan_hop_ns = received.hop_ns;
+            }
+        }
+        if let Some(plan) = self.newest.filter(|p| p.header.tick == tick) {
+            // the tick ends when its plan was published
+            let cycle_ns = plan.header.publish_time_ns.saturating_sub(published_ns);
+            self.apply(ports, Command::of_plan(&plan), plan_hop_ns, cycle_ns)?;
+            return Ok(Poll::Busy);
+        }
+        match self.clock {
+            Clock::Realtime => {
+                let deadline = self
+                    .tick_start(tick + 1)
+                    .unwrap_or_else(|| published_at + Duration::from_secs_f64(self.ts));
+                if Instant::now() >= deadline {
+                    self.deadline_misses += 1;
+                    let command = Command::late(self.newest.as_ref(), &self.state, self.mu_asm);
+                    let cycle_ns = monotonic_ns().saturating_sub(published_ns);
+                    self.apply(ports, command, 0, cycle_ns)?;
+                    return Ok(Poll::Busy);
+                }
+                Ok(Poll::Idle {
+                    wake_at: Some(deadline),
+                })
+            }
+            Clock::Lockstep => {
+                if published_at.elapsed() > LOCKSTEP_STALL {
+                    return Err(NodeError::NoPlan {
+                        tick,
+                        seconds: LOCKSTEP_STALL.as_secs(),
+                        newest: self
+                            .newest
+                            .as_ref()
+                            .map_or("none".into(), |p| format!("tick {}", p.header.tick)),
+                    });
+                }
+                Ok(Poll::Idle {
+                    wake_at: Some(published_at + LOCKSTEP_STALL),
+                })
+            }
+        }
+    }
+}

@@ -1,0 +1,82 @@
+//! The publisher's node: the scene of each new state.
+
+use std::time::Instant;
+
+use msg::{FLAG_RUN_OVER, MsgHeader, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
+
+use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use crate::link::{Link, LinkError, Outlet};
+use crate::stages::{PublisherStage, Stage};
+
+pub struct PublisherPorts<L: Link> {
+    pub states: L::Inlet<PlantStateMsg>,
+    pub scenes: L::Outlet<SceneMsg>,
+    pub telemetry: L::Outlet<TelemetryMsg>,
+}
+
+pub struct PublisherNode<L: Link> {
+    stage: PublisherStage,
+    state: Slot<L, PlantStateMsg>,
+    last_tick: Option<u64>,
+    done: bool,
+}
+
+impl<L: Link> PublisherNode<L> {
+    pub fn new(stage: PublisherStage) -> Self {
+        Self {
+            stage,
+            state: Slot::new(),
+            last_tick: None,
+            done: false,
+        }
+    }
+}
+
+impl<L: Link> Node<L> for PublisherNode<L> {
+    type Ports = PublisherPorts<L>;
+    const NAME: &'static str = StageId::Publisher.name();
+
+    fn open(&self, link: &L) -> Result<PublisherPorts<L>, LinkError> {
+        Ok(PublisherPorts {
+            states: link.inlet()?,
+            scenes: link.outlet()?,
+            telemetry: link.outlet()?,
+        })
+    }
+
+    fn poll(&mut self, ports: &PublisherPorts<L>) -> Result<Poll, NodeError> {
+        if self.done {
+            return Ok(Poll::Done);
+        }
+        self.state.drain(&ports.states)?;
+        let Some(state) = self.state.get() else {
+            return Ok(Poll::Idle { wake_at: None });
+        };
+        let tick = state.header.tick;
+        if self.last_tick.is_some_and(|t| tick <= t) {
+            return Ok(Poll::Idle { wake_at: None });
+        }
+        self.last_tick = Some(tick);
+        if state.header.run_over() {
+            ports.scenes.publish(|scene| {
+                scene.header = MsgHeader::new(tick);
+                scene.header.flags = FLAG_RUN_OVER;
+            })?;
+            self.done = true;
+            return Ok(Poll::Done);
+        }
+        let compute = Instant::now();
+        let mut measured = Measured::new();
+        measured.hop(Topic::PlantState, self.state.hop_ns());
+        let stage = &mut self.stage;
+        ports.scenes.publish(|scene| -> Result<(), NodeError> {
+            stage.step(state, scene)?;
+            measured.compute_ns = ns_since(compute);
+            scene.header.compute_time_ns = measured.compute_ns;
+            Ok(())
+        })??;
+        measured.publish(&ports.telemetry, StageId::Publisher, tick)?;
+        self.state.release();
+        Ok(Poll::Busy)
+    }
+}

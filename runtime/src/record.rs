@@ -1,0 +1,165 @@
+//! What a run records: one [`TickRecord`] per control tick (deterministic: the same seed and scenario give
+//! the same records, in one process or across processes) and one [`TickTiming`] per tick (wall-clock, not
+//! reproducible). The recorder ([`crate::node::Recorder`]) assembles both from what the stages publish.
+
+use model::{Obstacle, Road, State, Trajectory, VehicleParams};
+use serde::{Deserialize, Serialize};
+
+/// Everything known about one control tick except wall-clock timings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TickRecord {
+    pub tick: u64,
+    /// Time at the start of the tick, s.
+    pub time: f64,
+    /// Measured state at the start of the tick.
+    pub s: f64,
+    pub d: f64,
+    pub dpsi: f64,
+    pub psidot: f64,
+    pub vx: f64,
+    pub vy: f64,
+    /// Friction the controller assumed (mu_t) and the true friction under the vehicle.
+    pub mu_t: f64,
+    pub mu_act: f64,
+    /// Applied command `(Fyf, Fx)`, N.
+    pub fyf_cmd: f64,
+    pub fx_cmd: f64,
+    /// What the road delivered for it, N (front lateral, rear lateral, front and rear longitudinal).
+    pub fyf_act: f64,
+    pub fyr_act: f64,
+    pub fxf_act: f64,
+    pub fxr_act: f64,
+    /// Steering angle the actuator held, rad.
+    pub steer: f64,
+    /// Body sideslip at the start of the tick, rad.
+    pub sideslip: f64,
+    /// Candidates: total, feasible, pruned by reason (a candidate counts under every reason it fails).
+    pub candidates: u32,
+    pub feasible: u32,
+    pub pruned_friction: u32,
+    pub pruned_actuator: u32,
+    pub pruned_off_road: u32,
+    pub pruned_collision: u32,
+    pub pruned_reverse: u32,
+    /// The warm start: index in the tick's set, 1 when it was the previous plan, its cost, feasibility.
+    pub warm_start_index: u32,
+    pub warm_start_previous_plan: bool,
+    pub warm_start_feasible: bool,
+    pub warm_start_cost: f64,
+    /// Where the applied command came from (`msg::CommandSource`: 0 the tick's plan, 1 a late tick's newest
+    /// plan, 2 a held command) and whether that was anything but the tick's own plan.
+    pub command_source: u32,
+    pub degraded: bool,
+    /// Solver outcome (`msg::QpStatusCode`), the QP solver (`msg::QpSolverCode`), interior-point
+    /// iterations, whether the warm start's input was applied instead, the plan's cost; for a tick whose
+    /// plan never arrived (realtime), status 255 and NaN.
+    pub solver_status: u32,
+    pub qp_solver: u32,
+    pub solver_iterations: u32,
+    pub fallback: bool,
+    pub plan_cost: f64,
+    pub slack_s: f64,
+    pub slack_d: f64,
+    pub slack_vx: f64,
+    /// This tick's share of J_cl: q(x_t, u_t) + sigma' beta sigma.
+    pub stage_cost: f64,
+    /// The slack part of it, sigma' beta sigma.
+    pub slack_cost: f64,
+    /// Footprint margins during the tick, m: inside the road, clear of the obstacles.
+    pub road_margin: f64,
+    pub obstacle_clearance: f64,
+    /// The same along the tick's plan (the optimizer's predicted trajectory, or the warm start it fell back
+    /// to), by the plant's geometry, m: negative where the plan itself leaves the road or overlaps an
+    /// obstacle. The plan's footprint is what the QP's bounds approximate; this shows how well they did.
+    pub plan_road_margin: f64,
+    pub plan_obstacle_clearance: f64,
+    pub collision: bool,
+    pub off_road: bool,
+}
+
+/// Wall-clock timings of one tick, µs, from the stages' telemetry; NaN where a stage did not work on the
+/// tick (a realtime stage that skipped it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TickTiming {
+    pub tick: u64,
+    pub publisher_us: f64,
+    pub sampler_us: f64,
+    pub checker_us: f64,
+    pub optimizer_us: f64,
+    /// The whole tick, from the publication of the state to the publication of its plan (or to the deadline
+    /// when the plan was late).
+    pub cycle_us: f64,
+}
+
+impl TickTiming {
+    /// A tick with nothing measured yet.
+    pub fn unmeasured(tick: u64) -> Self {
+        Self {
+            tick,
+            publisher_us: f64::NAN,
+            sampler_us: f64::NAN,
+            checker_us: f64::NAN,
+            optimizer_us: f64::NAN,
+            cycle_us: f64::NAN,
+        }
+    }
+}
+
+/// p50 / p99 / max of a latency or compute time, µs.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// Nearest-rank percentiles of the finite samples (all zero when there are none; NaN marks a value that
+    /// was not measured).
+    pub fn of(samples: &[f64]) -> Self {
+        let mut sorted: Vec<f64> = samples.iter().copied().filter(|v| v.is_finite()).collect();
+        if sorted.is_empty() {
+            return Self::default();
+        }
+        sorted.sort_by(f64::total_cmp);
+        let rank = |p: f64| sorted[((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
+        Self {
+            p50: rank(0.50),
+            p99: rank(0.99),
+            max: sorted[sorted.len() - 1],
+        }
+    }
+}
+
+/// The smallest road margin and obstacle clearance of the footprint along `plan`, m, by the plant's geometry
+/// (negative: the plan itself leaves the road or overlaps an obstacle). A length beyond `MAX_HORIZON` (a
+/// malformed message) is cut to it; states that are not finite are skipped.
+pub fn plan_margins(
+    vehicle: &VehicleParams,
+    road: &Road,
+    obstacles: &[Obstacle],
+    plan: &Trajectory,
+) -> (f64, f64) {
+    let steps = (plan.len as usize).min(model::MAX_HORIZON);
+    plan.states[..=steps]
+        .iter()
+        .filter(|x| x.iter().all(|v| v.is_finite()))
+        .map(|x| plant::safety_margins(vehicle, road, obstacles, &State::from(*x)))
+        .fold((f64::INFINITY, f64::INFINITY), |(m, c), (dm, dc)| {
+            (m.min(dm), c.min(dc))
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let samples: Vec<f64> = (1..=100).map(f64::from).collect();
+        let p = Percentiles::of(&samples);
+        assert_eq!((p.p50, p.p99, p.max), (50.0, 99.0, 100.0));
+        assert_eq!(Percentiles::of(&[]), Percentiles::default());
+        assert_eq!(Percentiles::of(&[3.0]).p99, 3.0);
+    }
+}

@@ -1,0 +1,84 @@
+//! Files a run leaves under `--out DIR`: `records.csv` (one row per tick, deterministic), `timing.csv` (wall
+//! clock per tick), `summary.json` (the `--json` object) and `run.svg` (the picture).
+
+use std::path::Path;
+
+use crate::render::run_picture;
+use runtime::scenario::Scenario;
+use runtime::{RunOptions, RunOutcome};
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("cannot write {path}: {message}")]
+    Write { path: String, message: String },
+}
+
+fn write_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
+    OutputError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// Write rows of a serde record type as CSV.
+pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<(), OutputError> {
+    let mut writer = csv::Writer::from_path(path).map_err(|e| write_err(path, e))?;
+    for row in rows {
+        writer.serialize(row).map_err(|e| write_err(path, e))?;
+    }
+    writer.flush().map_err(|e| write_err(path, e))
+}
+
+pub fn write_text(path: &Path, text: &str) -> Result<(), OutputError> {
+    std::fs::write(path, text).map_err(|e| write_err(path, e))
+}
+
+pub fn ensure_dir(dir: &Path) -> Result<(), OutputError> {
+    std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))
+}
+
+/// Everything of one run into `dir`.
+pub fn write_run(
+    dir: &Path,
+    scenario: &Scenario,
+    options: &RunOptions,
+    outcome: &RunOutcome,
+) -> Result<(), OutputError> {
+    ensure_dir(dir)?;
+    write_csv(&dir.join("records.csv"), &outcome.records)?;
+    write_csv(&dir.join("timing.csv"), &outcome.timings)?;
+    let json = serde_json::to_string_pretty(&outcome.summary)
+        .map_err(|e| write_err(&dir.join("summary.json"), e))?;
+    write_text(&dir.join("summary.json"), &(json + "\n"))?;
+    let s = &outcome.summary;
+    let title = format!(
+        "{} | {} | mu_act {:.2} | J_cl = {:.2}{}",
+        scenario.name,
+        options.strategy.name(),
+        s.mu_act,
+        s.j_cl,
+        if s.collision {
+            " | collision"
+        } else if s.off_road {
+            " | off road"
+        } else {
+            ""
+        }
+    );
+    // the friction the controller assumed at the end of the run: mu_asm when not adapting, the converged
+    // estimate when adapting
+    let mu_assumed = outcome
+        .records
+        .last()
+        .map_or(scenario.estimator.mu_asm, |r| r.mu_t);
+    let picture = run_picture(
+        &title,
+        &model::Road::new(&scenario.road),
+        &scenario.vehicle,
+        &scenario.obstacles(),
+        &outcome.records,
+        s.mu_act,
+        mu_assumed,
+    );
+    write_text(&dir.join("run.svg"), &picture)
+}
