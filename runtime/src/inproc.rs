@@ -4,13 +4,14 @@
 
 use std::time::Instant;
 
+use crate::error::RunError;
 use crate::link::mem::MemLink;
 use crate::node::{
     CheckerNode, CheckerPorts, Node, NodeError, OptimizerNode, OptimizerPorts, PlantNode, PlantPorts, Poll,
     PublisherNode, PublisherPorts, Recorder, RecorderPorts, SamplerNode, SamplerPorts,
 };
 use crate::options::{Clock, RunOptions};
-use crate::run::{RunError, RunOutcome};
+use crate::outcome::RunOutcome;
 use crate::scenario::Scenario;
 use crate::stages::{BatchPlan, CheckerStage, OptimizerStage, PlantStage, PublisherStage, SamplerStage};
 
@@ -35,6 +36,8 @@ pub struct InprocPipeline {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Pass {
     busy: bool,
+    /// The optimizer published a plan.
+    planned: bool,
     /// The earliest deadline a waiting node gave.
     wake_at: Option<Instant>,
     /// The plant and the recorder are done: the run is over and recorded.
@@ -79,6 +82,7 @@ impl InprocPipeline {
     fn pass(&mut self) -> Result<Pass, NodeError> {
         let mut pass = Pass {
             busy: false,
+            planned: false,
             wake_at: None,
             over: false,
         };
@@ -97,21 +101,25 @@ impl InprocPipeline {
         note(self.publisher.poll(&self.publisher_ports)?);
         note(self.sampler.poll(&self.sampler_ports)?);
         note(self.checker.poll(&self.checker_ports)?);
-        note(self.optimizer.poll(&self.optimizer_ports)?);
+        let optimizer = self.optimizer.poll(&self.optimizer_ports)?;
+        note(optimizer);
         // After the optimizer and before the plant's next state, so the recorder's work is in no tick's
         // cycle time.
         let recorder = self.recorder.poll(&self.recorder_ports)?;
         note(recorder);
         pass.over = plant == Poll::Done && recorder == Poll::Done;
+        pass.planned = optimizer == Poll::Busy;
         Ok(pass)
     }
 
-    /// Run passes until the plant has applied the current tick's command (or the run is over).
+    /// One tick: run passes until the optimizer has published the plan of a new tick (or the run is
+    /// over). In lockstep that is one pass: the plant applies the last tick's plan and publishes its new
+    /// state, the stages plan for it, and the recorder records the tick that ended.
     pub fn tick(&mut self) -> Result<(), RunError> {
-        let tick = self.plant.state().header.tick;
         loop {
+            let tick = self.plant.state().header.tick;
             let pass = self.pass()?;
-            if pass.over || self.plant.state().header.tick > tick {
+            if pass.over || pass.planned {
                 return Ok(());
             }
             self.wait(pass, tick)?;

@@ -17,7 +17,6 @@ use transport::{IpcError, Namespace, cleanup_dead_nodes, list_services};
 use crate::node::Recording;
 use crate::options::{RunOptions, Waiting};
 use crate::process::{CONNECT_TIMEOUT, ProcessError};
-use crate::run::{RunError, RunOutcome};
 use crate::scenario::Scenario;
 
 /// How long the children get to finish after the run (they stop by themselves on the final state).
@@ -184,13 +183,8 @@ fn spawn_stage(
     Ok(child)
 }
 
-/// Run the scenario across processes.
-pub fn run_ipc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, RunError> {
-    let recording = run_pipeline(scenario, options)?;
-    RunOutcome::new(scenario, options, recording)
-}
-
-fn run_pipeline(scenario: &Scenario, options: &RunOptions) -> Result<Recording, PipelineError> {
+/// Run the scenario across processes and return what the runner's recorder recorded.
+pub fn run_pipeline(scenario: &Scenario, options: &RunOptions) -> Result<Recording, PipelineError> {
     let namespace = &options.namespace;
     let cleanup = cleanup_dead_nodes()?;
     if cleanup.removed > 0 {

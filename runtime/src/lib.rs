@@ -9,14 +9,17 @@
 //!   and the [`node::Recorder`];
 //! - [`inproc`]: every node polled in pipeline order in this process;
 //! - [`process`]: one node in one process; [`launcher`]: starting, watching and stopping the five;
-//! - [`run`]: [`run::run`] and its [`run::RunOutcome`], [`summary`] the run's JSON contract;
+//! - [`run`]: [`run::run`] and its [`outcome::RunOutcome`] or [`error::RunError`]; [`summary`] the run's
+//!   JSON contract;
 //! - [`scenario`], [`options`]: what a run is asked to do.
 
+pub mod error;
 pub mod inproc;
 pub mod launcher;
 pub mod link;
 pub mod node;
 pub mod options;
+pub mod outcome;
 pub mod process;
 pub mod record;
 pub mod run;

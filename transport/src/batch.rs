@@ -19,9 +19,9 @@ use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use crate::clock::monotonic_ns;
-use crate::endpoint::{Channel, Ipc};
 use crate::error::IpcError;
 use crate::port::{check_layout_version, notify};
+use crate::service::{Channel, Ipc};
 use crate::wait::{Waitable, sealed};
 use model::Candidate;
 use msg::Topic;

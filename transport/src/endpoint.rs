@@ -20,7 +20,7 @@ use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     Builder as PubSubBuilder, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::port_factory::event;
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 
 use crate::batch::{BatchConfig, BatchInbox, BatchOutbox, CandidateSlice};
@@ -28,6 +28,7 @@ use crate::error::IpcError;
 use crate::names::{Namespace, validate_stage_name};
 use crate::port::{Inbox, Outbox};
 use crate::qos::EVENT_ID_MAX;
+use crate::service::{Channel, Ipc};
 use crate::signal::install_termination_handler;
 use crate::wait::{WaitMode, Waiter};
 use model::Candidate;
@@ -35,17 +36,6 @@ use msg::CandidateBatchHeader;
 use msg::Payload;
 use msg::Qos;
 use msg::Topic;
-
-/// The iceoryx2 service type of the pipeline: inter-process, ports not `Send` (keep each port on the
-/// thread that created it).
-pub type Ipc = iceoryx2::service::ipc::Service;
-
-/// The publish-subscribe and the event service of one topic, kept open by the ports that use them.
-pub(crate) struct Channel<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend + 'static> {
-    pub(crate) name: String,
-    pub(crate) pubsub: publish_subscribe::PortFactory<Ipc, P, H>,
-    pub(crate) event: event::PortFactory<Ipc>,
-}
 
 /// Dead nodes found and cleaned up when a stage starts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

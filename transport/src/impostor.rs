@@ -5,9 +5,9 @@
 
 use iceoryx2::prelude::{NodeBuilder, ServiceName, ZeroCopySend};
 
-use crate::endpoint::Ipc;
 use crate::error::IpcError;
 use crate::names::Namespace;
+use crate::service::Ipc;
 use msg::Topic;
 
 /// Same type name as this build's `PlantStateMsg`, another size.

@@ -111,13 +111,14 @@ mod impostor;
 mod names;
 mod port;
 mod qos;
+mod service;
 mod signal;
 mod wait;
 
 pub use batch::{BatchConfig, BatchInbox, BatchLoan, BatchLoanUninit, BatchOutbox, ReceivedBatch};
 pub use clock::monotonic_ns;
 pub use endpoint::{
-    CleanupReport, Endpoint, Ipc, Locations, ServiceEntry, cleanup_dead_nodes, list_services, locations,
+    CleanupReport, Endpoint, Locations, ServiceEntry, cleanup_dead_nodes, list_services, locations,
 };
 pub use error::{IpcError, REBUILD_ADVICE};
 #[doc(hidden)]
@@ -127,5 +128,6 @@ pub use port::{Inbox, Loan, Outbox, Received};
 pub use qos::{
     EVENT_ID_MAX, PublisherMemory, memory_table, pipeline_memory, publisher_memory, qos_table_markdown,
 };
+pub use service::Ipc;
 pub use signal::{request_shutdown, shutdown_requested};
 pub use wait::{Attached, SHUTDOWN_POLL, WaitMode, Waitable, Waiter, Wake};

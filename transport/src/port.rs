@@ -13,8 +13,8 @@ use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use crate::clock::monotonic_ns;
-use crate::endpoint::{Channel, Ipc};
 use crate::error::IpcError;
+use crate::service::{Channel, Ipc};
 use crate::wait::{Waitable, sealed};
 use msg::{LAYOUT_VERSION, MsgHeader, Payload};
 

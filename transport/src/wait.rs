@@ -7,8 +7,8 @@ use std::time::Instant;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSet, WaitSetBuilder, WaitSetGuard};
 
-use crate::endpoint::Ipc;
 use crate::error::IpcError;
+use crate::service::Ipc;
 use crate::signal::shutdown_requested;
 
 /// Longest single sleep in the event-driven wait: a SIGINT/SIGTERM delivered to another thread of the

@@ -568,12 +568,15 @@ fn assert_layout_error(result: Result<impl Sized, IpcError>, ns: &Namespace, fou
 
 #[test]
 fn another_payload_layout_is_refused_with_a_clear_error() {
-    let plan_size = format!("saarti::PlanMsg::v1, {} B", size_of::<PlanMsg>());
+    let plan_size = format!("saarti::PlanMsg::v{LAYOUT_VERSION}, {} B", size_of::<PlanMsg>());
     let ns = namespace("layout");
     let optimizer = stage(&ns, "optimizer");
     let _outbox = optimizer.outbox::<PlanMsg>().unwrap();
     let stranger = stage(&ns, "stranger");
-    let other_size = format!("saarti::PlanMsg::v1, {} B", size_of::<PlanWithOtherSize>());
+    let other_size = format!(
+        "saarti::PlanMsg::v{LAYOUT_VERSION}, {} B",
+        size_of::<PlanWithOtherSize>()
+    );
     assert_layout_error(
         stranger.inbox::<PlanWithOtherSize>(),
         &ns,
@@ -922,7 +925,8 @@ fn names_are_validated_and_spelled_in_one_place() {
             "saarti/scene",
             "saarti/sampler/candidates",
             "saarti/checker/warm_start",
-            "saarti/optimizer/plan"
+            "saarti/optimizer/plan",
+            "saarti/telemetry"
         ]
     );
     assert!(ns.contains("saarti/scene") && !ns.contains("saarti2/scene") && !ns.contains("saarti"));

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use msg::{MAX_BATCHES_PER_TICK, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
-use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
 use crate::link::{BatchInlet, HeldBatch, Link, LinkError, Outlet, Received};
 use crate::stages::{CheckerBatch, CheckerStage, Stage};
 

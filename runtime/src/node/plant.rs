@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use msg::{PlanMsg, PlantStateMsg, StageId, TelemetryMsg, Topic};
 use transport::monotonic_ns;
 
-use super::{Measured, Node, NodeError, Poll, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, ns_since};
 use crate::link::{Inlet, Link, LinkError, Outlet};
 use crate::options::Clock;
 use crate::stages::{Command, PlantStage, RunEnd, Stage};
@@ -114,25 +114,47 @@ impl<L: Link> Node<L> for PlantNode {
         if self.done {
             return Ok(Poll::Done);
         }
+        if self.published.is_none() {
+            return self.publish(ports);
+        }
+        match self.apply_plan(ports)? {
+            // Lockstep: the next state goes out at once; realtime: at the next tick's start.
+            Poll::Busy => match self.publish(ports)? {
+                Poll::Idle { .. } => Ok(Poll::Busy),
+                done_or_busy => Ok(done_or_busy),
+            },
+            waiting => Ok(waiting),
+        }
+    }
+}
+
+impl PlantNode {
+    /// Publish the current state (realtime: not before its tick's start).
+    fn publish<L: Link>(&mut self, ports: &PlantPorts<L>) -> Result<Poll, NodeError> {
+        let tick = self.state.header.tick;
+        if self.clock == Clock::Realtime {
+            let start = *self.started.get_or_insert_with(Instant::now);
+            let tick_start = start + Duration::from_secs_f64(self.ts * tick as f64);
+            if Instant::now() < tick_start {
+                return Ok(Poll::Idle {
+                    wake_at: Some(tick_start),
+                });
+            }
+        }
+        let now_ns = monotonic_ns();
+        ports.states.publish(|out| *out = self.state)?;
+        self.published = Some((now_ns, Instant::now()));
+        if self.state.header.run_over() {
+            self.done = true;
+            return Ok(Poll::Done);
+        }
+        Ok(Poll::Busy)
+    }
+
+    /// Apply the current tick's plan if it is in (realtime: the late command once its deadline has passed).
+    fn apply_plan<L: Link>(&mut self, ports: &PlantPorts<L>) -> Result<Poll, NodeError> {
         let Some((published_ns, published_at)) = self.published else {
-            let tick = self.state.header.tick;
-            if self.clock == Clock::Realtime {
-                let start = *self.started.get_or_insert_with(Instant::now);
-                let tick_start = start + Duration::from_secs_f64(self.ts * tick as f64);
-                if Instant::now() < tick_start {
-                    return Ok(Poll::Idle {
-                        wake_at: Some(tick_start),
-                    });
-                }
-            }
-            let now_ns = monotonic_ns();
-            ports.states.publish(|out| *out = self.state)?;
-            self.published = Some((now_ns, Instant::now()));
-            if self.state.header.run_over() {
-                self.done = true;
-                return Ok(Poll::Done);
-            }
-            return Ok(Poll::Busy);
+            return Ok(Poll::Idle { wake_at: None });
         };
         let tick = self.state.header.tick;
         let mut plan_hop_ns = 0;

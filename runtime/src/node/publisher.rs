@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use msg::{FLAG_RUN_OVER, MsgHeader, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
-use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{PublisherStage, Stage};
 

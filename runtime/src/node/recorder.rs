@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 use model::{CostWeights, Input, Obstacle, Road, State, Trajectory, VehicleParams};
 use msg::{CommandSource, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
-use super::{Node, NodeError, Poll};
+use super::protocol::{Node, NodeError, Poll};
 use crate::link::{Inlet, Link, LinkError};
 use crate::record::{TickRecord, TickTiming, plan_margins};
 use crate::scenario::{Scenario, Termination};

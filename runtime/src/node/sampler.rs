@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use msg::{CandidateBatchHeader, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
-use super::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
 use crate::link::{BatchOutlet, Link, LinkError};
 use crate::options::Clock;
 use crate::stages::{BatchPlan, SamplerBatch, SamplerStage, Stage};
