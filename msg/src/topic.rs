@@ -17,7 +17,7 @@ const MAX_NODES: usize = 16;
 
 /// Ticks a recorder's queue holds on the per-tick topics: the recorder (a reader off the control path) may
 /// fall this far behind before it loses a message, which it then reports as a gap.
-pub const RECORDER_BUFFER: usize = 256;
+pub const RECORDER_BUFFER: usize = 128;
 
 /// The publish-subscribe topics of the pipeline (DESIGN section 9), each paired with an event service of the
 /// same name for wake-ups.
