@@ -21,6 +21,33 @@ pub struct CandidateBatchHeader {
     pub total_candidates: u32,
 }
 
+impl CandidateBatchHeader {
+    /// Whether a batch of `len` candidates with this header is one the checker can use.
+    pub fn validate(&self, len: usize) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("CandidateBatchHeader");
+        c.header(&self.header)?;
+        c.count(
+            "batch_count",
+            u64::from(self.batch_count),
+            1,
+            crate::MAX_BATCHES_PER_TICK as u64,
+        )?;
+        c.count("batch", u64::from(self.batch), 0, u64::from(self.batch_count) - 1)?;
+        c.count(
+            "total_candidates",
+            u64::from(self.total_candidates),
+            1,
+            (crate::MAX_CANDIDATES_PER_BATCH * crate::MAX_BATCHES_PER_TICK) as u64,
+        )?;
+        c.count(
+            "first_index + slice length",
+            u64::from(self.first_index) + len as u64,
+            1,
+            u64::from(self.total_candidates),
+        )
+    }
+}
+
 /// The element type of the `sampler/candidates` slices (its type name `saarti::Candidate::v1` is the
 /// candidate's own layout version).
 pub type CandidatePayload = model::Candidate;

@@ -73,6 +73,10 @@ pub unsafe trait Payload: ZeroCopySend + Debug + Copy + Send + Sync + 'static {
         unsafe { &mut *(self as *mut Self).cast::<MsgHeader>() }
     }
 
+    /// Whether the message is one a stage can use: the layout version and flags, finite numbers where a stage
+    /// computes with them, lengths and counts within their capacity. Readers refuse what fails.
+    fn validate(&self) -> Result<(), Invalid>;
+
     /// The all-zero message with this build's layout version in its header.
     fn zeroed() -> Self {
         // SAFETY: the trait's contract makes all-zero bytes a valid value.
@@ -90,6 +94,9 @@ macro_rules! payload {
         // `header: MsgHeader` first (checked at compile time below), versioned `#[type_name]`.
         unsafe impl $crate::header::Payload for $ty {
             const TOPIC: $crate::topic::Topic = $topic;
+            fn validate(&self) -> Result<(), $crate::header::Invalid> {
+                <$ty>::check(self)
+            }
         }
         const _: () = assert!(core::mem::offset_of!($ty, header) == 0);
     };
@@ -125,5 +132,99 @@ mod tests {
             assert!(name.ends_with(&format!("::v{LAYOUT_VERSION}")), "{name}");
             assert!(name.starts_with("saarti::"), "{name}");
         }
+    }
+}
+
+/// Why a message read from shared memory was refused: any bit pattern is a valid value of a payload's plain
+/// fields, but not every one is a message a stage can use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Invalid {
+    /// The payload type.
+    pub payload: &'static str,
+    /// What is wrong, naming the field.
+    pub reason: String,
+}
+
+impl core::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: {}", self.payload, self.reason)
+    }
+}
+
+impl std::error::Error for Invalid {}
+
+/// Checks of the fields of a message, each naming the field it refuses.
+pub(crate) struct Checks {
+    payload: &'static str,
+}
+
+impl Checks {
+    pub fn new(payload: &'static str) -> Self {
+        Self { payload }
+    }
+
+    fn refuse(&self, reason: String) -> Result<(), Invalid> {
+        Err(Invalid {
+            payload: self.payload,
+            reason,
+        })
+    }
+
+    /// Every value finite.
+    pub fn finite(&self, field: &str, values: &[f64]) -> Result<(), Invalid> {
+        match values.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(i) => self.refuse(format!("{field}[{i}] is {}", values[i])),
+        }
+    }
+
+    /// No value NaN (infinities allowed: an infinite clearance means no obstacle).
+    pub fn not_nan(&self, field: &str, values: &[f64]) -> Result<(), Invalid> {
+        match values.iter().position(|v| v.is_nan()) {
+            None => Ok(()),
+            Some(i) => self.refuse(format!("{field}[{i}] is NaN")),
+        }
+    }
+
+    /// `value` in `lo..=hi`.
+    pub fn count(&self, field: &str, value: u64, lo: u64, hi: u64) -> Result<(), Invalid> {
+        if (lo..=hi).contains(&value) {
+            Ok(())
+        } else {
+            self.refuse(format!("{field} is {value}, outside {lo}..={hi}"))
+        }
+    }
+
+    pub fn header(&self, header: &MsgHeader) -> Result<(), Invalid> {
+        if header.layout_version != LAYOUT_VERSION {
+            return self.refuse(format!(
+                "layout version {} (this build has {LAYOUT_VERSION})",
+                header.layout_version
+            ));
+        }
+        if header.flags & !FLAG_RUN_OVER != 0 {
+            return self.refuse(format!("unknown flags {:#x}", header.flags));
+        }
+        Ok(())
+    }
+
+    /// The used part of a trajectory: its length in `1..=MAX_HORIZON` and, with `finite`, finite numbers.
+    pub fn trajectory(&self, field: &str, t: &model::Trajectory, finite: bool) -> Result<(), Invalid> {
+        self.count(
+            &format!("{field}.len"),
+            u64::from(t.len),
+            1,
+            model::MAX_HORIZON as u64,
+        )?;
+        if finite {
+            let n = t.len as usize;
+            for (k, x) in t.states[..=n].iter().enumerate() {
+                self.finite(&format!("{field}.states[{k}]"), x)?;
+            }
+            for (k, u) in t.inputs[..n].iter().enumerate() {
+                self.finite(&format!("{field}.inputs[{k}]"), u)?;
+            }
+        }
+        Ok(())
     }
 }

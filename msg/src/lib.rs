@@ -33,13 +33,13 @@ mod topic;
 mod warm_start;
 
 pub use candidates::{CandidateBatchHeader, CandidatePayload};
-pub use header::{FLAG_RUN_OVER, LAYOUT_VERSION, MsgHeader, Payload};
+pub use header::{FLAG_RUN_OVER, Invalid, LAYOUT_VERSION, MsgHeader, Payload};
 pub use plan::{PlanMsg, QpSolverCode, QpStatusCode};
 pub use plant_state::{CommandSource, PlantStateMsg};
 pub use scene::SceneMsg;
 pub use stage::StageId;
 pub use telemetry::TelemetryMsg;
-pub use topic::{MAX_BATCHES_PER_TICK, MAX_CANDIDATES_PER_BATCH, Qos, Topic};
+pub use topic::{MAX_BATCHES_PER_TICK, MAX_CANDIDATES_PER_BATCH, Qos, RECORDER_BUFFER, STATE_HISTORY, Topic};
 pub use warm_start::WarmStartMsg;
 
 /// The zero-copy marker (trait and derive) the payloads implement, re-exported for the transport.

@@ -33,6 +33,21 @@ pub struct PlanMsg {
 
 payload!(PlanMsg, Topic::Plan);
 
+impl PlanMsg {
+    fn check(&self) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("PlanMsg");
+        c.header(&self.header)?;
+        // the input is what the plant applies, the trajectory what a late tick applies next
+        c.finite("input", &self.input)?;
+        c.finite("mu", &[self.mu])?;
+        c.trajectory("trajectory", &self.trajectory, true)?;
+        c.not_nan("slack", &self.slack)?;
+        c.count("status", u64::from(self.status), 0, 7)?;
+        c.count("qp_solver", u64::from(self.qp_solver), 0, 1)?;
+        c.count("fallback", u64::from(self.fallback), 0, 1)
+    }
+}
+
 /// The outcome of a tick's QP as it travels in [`PlanMsg::status`] (the optimizer's `QpStatus`).
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

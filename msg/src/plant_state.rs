@@ -15,6 +15,9 @@ pub enum CommandSource {
     PreviousPlan = 1,
     /// No plan had arrived yet: the command held so far.
     Held = 2,
+    /// The newest plan had run out or was older than the hold time: a controlled stop in the lane
+    /// (DESIGN section 12).
+    ControlledStop = 3,
 }
 
 impl CommandSource {
@@ -24,6 +27,7 @@ impl CommandSource {
             0 => Some(Self::Plan),
             1 => Some(Self::PreviousPlan),
             2 => Some(Self::Held),
+            3 => Some(Self::ControlledStop),
             _ => None,
         }
     }
@@ -70,6 +74,22 @@ pub struct PlantStateMsg {
 payload!(PlantStateMsg, Topic::PlantState);
 
 impl PlantStateMsg {
+    fn check(&self) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("PlantStateMsg");
+        c.header(&self.header)?;
+        c.finite("time", &[self.time])?;
+        c.finite("state", &self.state)?;
+        c.finite("last_command", &self.last_command)?;
+        c.finite("actual_forces", &self.actual_forces)?;
+        c.finite(
+            "steer, mu_act, command_mu",
+            &[self.steer, self.mu_act, self.command_mu],
+        )?;
+        c.not_nan("margins", &[self.min_road_margin, self.min_obstacle_clearance])?;
+        c.count("command_source", u64::from(self.command_source), 0, 3)?;
+        c.count("accident", u64::from(self.accident), 0, 3)
+    }
+
     /// Where the applied command came from (`None` for a value no writer produces).
     pub fn command_source(&self) -> Option<CommandSource> {
         CommandSource::from_code(self.command_source)

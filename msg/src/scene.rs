@@ -20,3 +20,52 @@ pub struct SceneMsg {
 }
 
 payload!(SceneMsg, Topic::Scene);
+
+impl SceneMsg {
+    fn check(&self) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("SceneMsg");
+        c.header(&self.header)?;
+        if self.header.run_over() {
+            // the last scene of a run only says so
+            return Ok(());
+        }
+        let s = &self.scene;
+        c.finite("scene.mu, s_ref", &[s.mu, s.s_ref])?;
+        c.count(
+            "scene.obstacle_count",
+            u64::from(s.obstacle_count),
+            0,
+            model::MAX_OBSTACLES as u64,
+        )?;
+        for (i, o) in s.obstacles().iter().enumerate() {
+            c.finite(&format!("scene.obstacles[{i}]"), &[o.s, o.d, o.radius])?;
+        }
+        let road = &s.road;
+        c.count(
+            "scene.road.segment_count",
+            u64::from(road.segment_count),
+            1,
+            road.segments.len() as u64,
+        )?;
+        c.finite("scene.road.d_min, d_max", &[road.d_min, road.d_max])?;
+        for (i, p) in road.segments[..road.segment_count as usize].iter().enumerate() {
+            c.finite(
+                &format!("scene.road.segments[{i}]"),
+                &[p.s_start, p.curvature, p.x_start, p.y_start, p.heading_start],
+            )?;
+        }
+        let u = &self.input_set;
+        c.count(
+            "input_set.friction_rows",
+            u64::from(u.friction_rows),
+            4,
+            model::polytope::MAX_FRICTION_FACETS as u64,
+        )?;
+        c.finite("input_set.mu", &[u.mu, u.semi_axis_fyf, u.semi_axis_fx])?;
+        for i in 0..u.rows() {
+            let (n, h) = u.row(i);
+            c.finite(&format!("input_set.row[{i}]"), &[n[0], n[1], h])?;
+        }
+        Ok(())
+    }
+}

@@ -20,11 +20,24 @@ pub struct TelemetryMsg {
     pub hops_ns: [u64; 6],
     /// One-way latency of each candidate batch of the tick, ns (checker).
     pub batch_hops_ns: [u64; MAX_BATCHES_PER_TICK],
-    /// The whole tick as the plant saw it, from publishing the state to receiving the plan (or the deadline),
-    /// ns (plant; 0 for the others).
+    /// The whole tick as the plant saw it, from publishing the state to the publication of the plan (or the
+    /// deadline), ns (plant; 0 for the others).
     pub cycle_ns: u64,
+    /// Messages the stage has refused so far in the run (invalid: non-finite values, lengths out of range,
+    /// implausible ticks).
+    pub refused: u32,
+    pub _pad: u32,
 }
 
 payload!(TelemetryMsg, Topic::Telemetry);
+
+impl TelemetryMsg {
+    fn check(&self) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("TelemetryMsg");
+        c.header(&self.header)?;
+        c.count("stage", u64::from(self.stage), 0, 4)?;
+        c.count("batches", u64::from(self.batches), 0, MAX_BATCHES_PER_TICK as u64)
+    }
+}
 
 const _: () = assert!(Topic::ALL.len() == 6);

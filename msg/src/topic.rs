@@ -15,6 +15,11 @@ pub const MAX_CANDIDATES_PER_BATCH: usize = 4096;
 /// runner's recorder, observers and tests with room to spare.
 const MAX_NODES: usize = 16;
 
+/// States `plant/state` keeps for a reader that connects late: a restarted publisher rebuilds its friction
+/// estimate's delay line from them (the delay at Ts = 0.01 s is 10 ticks), so a scenario's estimator delay may
+/// be at most `STATE_HISTORY - 1` ticks.
+pub const STATE_HISTORY: usize = 16;
+
 /// Ticks a recorder's queue holds on the per-tick topics: the recorder (a reader off the control path) may
 /// fall this far behind before it loses a message, which it then reports as a gap.
 pub const RECORDER_BUFFER: usize = 128;
@@ -94,9 +99,11 @@ impl Topic {
             safe_overflow: true,
         };
         match self {
-            // publisher, sampler, optimizer, recorder + 1 observer
+            // publisher, sampler, optimizer, recorder + 1 observer; a restarted publisher gets the states its
+            // friction delay needs
             Topic::PlantState => Qos {
                 max_subscribers: 5,
+                history: STATE_HISTORY,
                 ..small
             },
             // sampler, checker, optimizer, recorder + 1 observer
@@ -104,13 +111,14 @@ impl Topic {
                 max_subscribers: 5,
                 ..small
             },
-            // checker + 1 observer; a whole tick (up to MAX_BATCHES_PER_TICK batches) queued and held; no
-            // history (a stray batch of an old tick is of no use to a late reader), no recorder.
+            // checker + 1 observer; a whole tick (up to MAX_BATCHES_PER_TICK batches) queued and held; the
+            // history holds the last tick's batches, so a checker restarted mid-tick can check that tick
+            // again (batches of older ticks it drops). No recorder.
             Topic::Candidates => Qos {
                 max_subscribers: 2,
                 subscriber_buffer: MAX_BATCHES_PER_TICK,
                 subscriber_max_buffer: MAX_BATCHES_PER_TICK,
-                history: 0,
+                history: MAX_BATCHES_PER_TICK,
                 subscriber_max_borrowed: MAX_BATCHES_PER_TICK,
                 publisher_max_loaned: 4,
                 ..small

@@ -25,3 +25,20 @@ pub struct WarmStartMsg {
 }
 
 payload!(WarmStartMsg, Topic::WarmStart);
+
+impl WarmStartMsg {
+    fn check(&self) -> Result<(), crate::Invalid> {
+        let c = crate::header::Checks::new("WarmStartMsg");
+        c.header(&self.header)?;
+        // the least-violating candidate may hold a diverged state; the optimizer refuses it on its own
+        c.trajectory("candidate.trajectory", &self.candidate.trajectory, false)?;
+        c.not_nan("cost, min_clearance", &[self.cost, self.min_clearance])?;
+        c.count("feasible", u64::from(self.feasible), 0, 1)?;
+        c.count(
+            "counts.feasible",
+            u64::from(self.counts.feasible),
+            0,
+            u64::from(self.counts.total),
+        )
+    }
+}

@@ -97,10 +97,30 @@ impl<F: Fn(f64) -> f64> ScenePublisher<F> {
     /// `mu_asm`; then the true friction where the vehicle was at `tick - delay`, or at the newest tick before
     /// that which was seen.
     pub fn estimate_friction(&mut self, tick: u64, x: &State) -> f64 {
+        self.observe(tick, x);
+        self.estimate(tick)
+    }
+
+    /// Remember where the vehicle was at `tick` (ticks in increasing order; a tick seen again is ignored).
+    /// A restarted publisher rebuilds its delay line by observing the states the plant's service kept.
+    pub fn observe(&mut self, tick: u64, x: &State) {
+        if self.positions.back().is_some_and(|(t, _)| *t >= tick) {
+            return;
+        }
         if self.positions.len() == self.delay_ticks + HISTORY_SPARE {
             self.positions.pop_front();
         }
         self.positions.push_back((tick, x[idx::S]));
+    }
+
+    /// Positions the estimate needs before `tick`: the delay in whole ticks.
+    pub fn delay_ticks(&self) -> usize {
+        self.delay_ticks
+    }
+
+    /// The friction estimate mu_t at `tick` from the positions observed so far (see
+    /// [`ScenePublisher::estimate_friction`]).
+    pub fn estimate(&self, tick: u64) -> f64 {
         match self.adaptation {
             FrictionAdaptation::Fixed => self.estimator.mu_asm,
             FrictionAdaptation::Adaptive => {
@@ -117,8 +137,13 @@ impl<F: Fn(f64) -> f64> ScenePublisher<F> {
 
     /// The scene for the state measured at `tick`.
     pub fn scene(&mut self, tick: u64, x: &State) -> Scene {
-        let mu = self.estimate_friction(tick, x);
-        Scene::new(self.road, &self.obstacles, mu, self.s_ref)
+        self.observe(tick, x);
+        self.scene_at(tick)
+    }
+
+    /// The scene at `tick` from the positions observed so far.
+    pub fn scene_at(&self, tick: u64) -> Scene {
+        Scene::new(self.road, &self.obstacles, self.estimate(tick), self.s_ref)
     }
 }
 

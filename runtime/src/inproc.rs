@@ -13,7 +13,10 @@ use crate::node::{
 use crate::options::{Clock, RunOptions};
 use crate::outcome::RunOutcome;
 use crate::scenario::Scenario;
-use crate::stages::{BatchPlan, CheckerStage, OptimizerStage, PlantStage, PublisherStage, SamplerStage};
+use crate::stages::{
+    BatchPlan, CheckerStage, DegradedPolicy, OptimizerStage, PlantStage, PublisherStage, SamplerStage,
+};
+use crate::summary::{End, Ending};
 
 /// The pipeline in this process, every message buffer allocated by the link and reused.
 pub struct InprocPipeline {
@@ -49,9 +52,9 @@ impl InprocPipeline {
         let link = MemLink::new();
         let plant = PlantNode::new(
             PlantStage::new(scenario)?,
+            DegradedPolicy::new(scenario),
             options.clock,
             scenario.discretization.ts,
-            scenario.estimator.mu_asm,
         );
         let publisher = PublisherNode::new(PublisherStage::new(scenario, options.strategy));
         let sampler = SamplerNode::new(
@@ -151,24 +154,56 @@ impl InprocPipeline {
         self.recorder.recording()
     }
 
-    /// Run to the end of the scenario.
-    pub fn run(mut self) -> Result<crate::node::Recording, RunError> {
+    /// Hand every complete record to `sink` as well (in tick order), e.g. to append it to a file.
+    pub fn with_sink(mut self, sink: Box<dyn crate::record::RecordSink>) -> Self {
+        self.recorder = self.recorder.with_sink(sink);
+        self
+    }
+
+    /// Run to the end of the scenario, or until SIGINT/SIGTERM (when the process installed the transport's
+    /// handler) or a write error of the sink ends it early; every tick recorded so far is kept.
+    pub fn run(mut self) -> Result<(crate::node::Recording, Ending), RunError> {
+        let mut ending = Ending::default();
         loop {
+            if transport::shutdown_requested() {
+                ending.signal = transport::shutdown_signal();
+                ending.abort = Some((End::Interrupted, "stopped by a signal".into()));
+                break;
+            }
             let tick = self.plant.state().header.tick;
-            let pass = self.pass()?;
+            let pass = match self.pass() {
+                Ok(pass) => pass,
+                Err(e @ NodeError::Sink(_)) => {
+                    ending.abort = Some((End::Failed, e.to_string()));
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            };
             if pass.over {
                 break;
             }
             self.wait(pass, tick)?;
         }
         self.recorder.finish(&self.recorder_ports)?;
-        Ok(self.recorder.into_recording())
+        Ok((self.recorder.into_recording(), ending))
     }
 }
 
 /// The closed loop in this process.
 pub fn run_inproc(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, RunError> {
-    let pipeline = InprocPipeline::new(scenario, options)?;
-    let recording = pipeline.run()?;
-    RunOutcome::new(scenario, options, recording)
+    run_inproc_with(scenario, options, None)
+}
+
+/// The closed loop in this process, every record also handed to `sink`.
+pub fn run_inproc_with(
+    scenario: &Scenario,
+    options: &RunOptions,
+    sink: Option<Box<dyn crate::record::RecordSink>>,
+) -> Result<RunOutcome, RunError> {
+    let mut pipeline = InprocPipeline::new(scenario, options)?;
+    if let Some(sink) = sink {
+        pipeline = pipeline.with_sink(sink);
+    }
+    let (recording, ending) = pipeline.run()?;
+    RunOutcome::ended(scenario, options, recording, ending)
 }

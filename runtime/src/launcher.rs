@@ -1,44 +1,70 @@
-//! `--mode ipc`: the runner that starts the five stage processes from the same build and its own recorder
-//! thread, waits until every service is connected, runs the scenario, stops them and checks that nothing of
-//! the namespace remains. When a child dies the others are stopped and the run fails with a message naming
-//! the child.
+//! `--mode ipc`: the runner. It creates every service of the run (with the run's id, so no stale or foreign
+//! service is mistaken for one of its own, and of two runs started at once in one namespace exactly one gets
+//! them), starts its recorder thread and the five stage processes from the same build, waits until every
+//! service is connected, runs the scenario and supervises the stages (DESIGN section 12): a dead or stalled
+//! stage is detected within two ticks and named; by default any stage but the plant is restarted and the
+//! pipeline resumes, with `--on-failure stop` the run ends. Faults are injected here too (`--inject`). A
+//! SIGINT or SIGTERM to the runner stops the run cleanly. Whatever the end, every tick recorded so far is
+//! kept, and nothing of the namespace remains.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use msg::StageId;
-use transport::{IpcError, Namespace, cleanup_dead_nodes, list_services};
+use transport::{
+    BatchConfig, Endpoint, IpcError, Namespace, RunIdentity, WaitMode, cleanup_dead_nodes, list_services,
+    monotonic_ns, shutdown_requested, shutdown_signal,
+};
 
-use crate::node::Recording;
-use crate::options::{RunOptions, Waiting};
-use crate::process::{CONNECT_TIMEOUT, ProcessError};
+use crate::fault::{Fault, FaultKind};
+use crate::link::ipc::IpcLink;
+use crate::node::{Recorder, Recording};
+use crate::options::{OnFailure, RunOptions, Waiting};
+use crate::process::{CONNECT_TIMEOUT, ProcessError, Recorded};
+use crate::progress::Progress;
+use crate::record::RecordSink;
 use crate::scenario::Scenario;
+use crate::stages::BatchPlan;
+use crate::summary::{End, Ending, FaultReport};
 
 /// How long the children get to finish after the run (they stop by themselves on the final state).
 const STOP_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// Why the multi-process pipeline could not run.
+/// The recorder thread's state, as the supervisor sees it.
+const RECORDING: u8 = 0;
+const RECORDED: u8 = 1;
+const RECORDER_FAILED: u8 = 2;
+
+/// How often the supervisor looks at the stages.
+const SUPERVISE_EVERY: Duration = Duration::from_millis(2);
+
+/// A stage is stalled when it has not reported the newest state's tick for this many ticks of wall time
+/// (DESIGN section 11: detected within two ticks).
+const STALL_TICKS: f64 = 2.0;
+
+/// Why the multi-process pipeline could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error(
-        "namespace `{namespace}` is in use by a live pipeline ({services}); choose another with --namespace"
-    )]
-    NamespaceInUse { namespace: String, services: String },
+    #[error("namespace in use: {0}")]
+    NamespaceInUse(IpcError),
     #[error("cannot find the `{stage}` binary in {dir} (build the whole workspace: cargo build --release)")]
     MissingBinary { stage: StageId, dir: String },
     #[error("{what}: {source}")]
     Io { what: String, source: std::io::Error },
-    #[error("child `{stage}` exited with {status}; stopped the others")]
+    #[error("child `{stage}` exited with {status} before the run started; stopped the others")]
     ChildFailed { stage: StageId, status: ExitStatus },
-    #[error("child `{stage}` did not stop at the end of the run")]
-    ChildHung { stage: StageId },
     #[error("the stages did not connect within {} s", CONNECT_TIMEOUT.as_secs() + 5)]
     ConnectTimeout,
+    #[error(
+        "/dev/shm has {free} B free, the pipeline's services need {needed} B (DESIGN section 9: every publisher \
+         preallocates its segment); free some or enlarge /dev/shm"
+    )]
+    SharedMemory { free: u64, needed: u64 },
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error("recorder: {0}")]
@@ -64,55 +90,160 @@ pub fn binary_dir() -> Result<PathBuf, PipelineError> {
     Ok(dir.to_path_buf())
 }
 
-/// The started children; dropping it stops whatever still runs.
+/// Bytes free in /dev/shm (statvfs), if it can be read.
+pub fn shm_free_bytes() -> Option<u64> {
+    let path = c"/dev/shm";
+    // SAFETY: a zeroed statvfs is a valid out-parameter; the path is a NUL-terminated C string.
+    let mut stats: libc::statvfs = unsafe { core::mem::zeroed() };
+    // SAFETY: as above.
+    if unsafe { libc::statvfs(path.as_ptr(), &mut stats) } != 0 {
+        return None;
+    }
+    Some(stats.f_bavail as u64 * stats.f_frsize as u64)
+}
+
+fn signal(pid: u32, signal: libc::c_int) {
+    if let Ok(pid) = libc::pid_t::try_from(pid) {
+        // SAFETY: kill(2) on a child of this process that has not been reaped yet (the callers hold its
+        // `Child` and have not waited for it), so its pid cannot have been reused.
+        unsafe {
+            libc::kill(pid, signal);
+        }
+    }
+}
+
+/// How the runner starts a stage process.
+struct Launch<'a> {
+    bin_dir: PathBuf,
+    scenario_path: &'a Path,
+    options: &'a RunOptions,
+    run: &'a RunIdentity,
+    ts: f64,
+    ready: mpsc::Sender<StageId>,
+}
+
+impl Launch<'_> {
+    fn spawn(&self, stage: StageId, restart: bool) -> Result<Child, PipelineError> {
+        let path = self.bin_dir.join(stage.name());
+        if !path.exists() {
+            return Err(PipelineError::MissingBinary {
+                stage,
+                dir: self.bin_dir.display().to_string(),
+            });
+        }
+        let options = self.options;
+        let mut command = Command::new(&path);
+        command
+            .arg("--scenario")
+            .arg(self.scenario_path)
+            .arg("--strategy")
+            .arg(options.strategy.name())
+            .arg("--namespace")
+            .arg(options.namespace.as_str())
+            .arg("--clock")
+            .arg(options.clock.name())
+            .arg("--observers")
+            .arg(options.observers.to_string())
+            .arg("--run-id")
+            .arg(self.run.run_id())
+            .arg("--parent-pid")
+            .arg(std::process::id().to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        if options.waiting == Waiting::Spin {
+            command.arg("--spin");
+        }
+        if restart {
+            command.arg("--restart");
+        }
+        // a corrupt-message fault is the stage's own to inject (once: not again after a restart)
+        if !restart
+            && let Some(fault) = options
+                .faults
+                .iter()
+                .find(|f| f.kind == FaultKind::Corrupt && f.stage == stage)
+        {
+            command.arg("--corrupt-at").arg(fault.tick(self.ts).to_string());
+        }
+        let mut child = command
+            .spawn()
+            .map_err(io_error(format!("cannot start `{stage}`")))?;
+        if let Some(stdout) = child.stdout.take() {
+            let tx = self.ready.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stdout).lines() {
+                    match line {
+                        Ok(l) if l.trim() == "ready" => {
+                            let _ = tx.send(stage);
+                        }
+                        Ok(_) => {}
+                        Err(_) => break,
+                    }
+                }
+            });
+        }
+        Ok(child)
+    }
+}
+
+/// The stage processes; dropping it stops whatever still runs.
 struct Children {
-    children: Vec<(StageId, Child)>,
+    children: Vec<(StageId, Option<Child>)>,
 }
 
 impl Children {
+    fn child(&mut self, stage: StageId) -> Option<&mut Child> {
+        self.children
+            .iter_mut()
+            .find(|(s, _)| *s == stage)
+            .and_then(|(_, c)| c.as_mut())
+    }
+
+    fn pid(&mut self, stage: StageId) -> Option<u32> {
+        self.child(stage).map(|c| c.id())
+    }
+
+    /// The exit status of `stage`, if it has exited (reaped).
+    fn exited(&mut self, stage: StageId) -> Option<ExitStatus> {
+        self.child(stage).and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    fn replace(&mut self, stage: StageId, child: Child) {
+        if let Some(slot) = self.children.iter_mut().find(|(s, _)| *s == stage) {
+            slot.1 = Some(child);
+        }
+    }
+
+    /// SIGKILL `stage` (a stopped process too) and reap it.
+    fn kill(&mut self, stage: StageId) {
+        if let Some(child) = self.child(stage) {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
     fn stop_all(&mut self) {
         for (_, child) in &mut self.children {
-            if matches!(child.try_wait(), Ok(None))
-                && let Ok(pid) = libc::pid_t::try_from(child.id())
+            if let Some(child) = child
+                && matches!(child.try_wait(), Ok(None))
             {
-                // SIGTERM first: the stages shut down cleanly and release their shared memory.
-                // SAFETY: kill(2) on a child of this process that has not been reaped yet (try_wait returned
-                // None), so its pid cannot have been reused.
-                unsafe {
-                    libc::kill(pid, libc::SIGTERM);
-                }
+                // SIGCONT first, so a stalled stage can take the SIGTERM; then it shuts down cleanly
+                signal(child.id(), libc::SIGCONT);
+                signal(child.id(), libc::SIGTERM);
             }
         }
         let deadline = Instant::now() + Duration::from_secs(2);
         for (_, child) in &mut self.children {
+            let Some(child) = child else { continue };
             while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(10));
+                std::thread::sleep(Duration::from_millis(5));
             }
             if matches!(child.try_wait(), Ok(None)) {
                 let _ = child.kill();
             }
             let _ = child.wait();
         }
-    }
-
-    /// The first child that has exited.
-    fn exited(&mut self) -> Option<(StageId, ExitStatus)> {
-        self.children
-            .iter_mut()
-            .find_map(|(stage, child)| match child.try_wait() {
-                Ok(Some(status)) => Some((*stage, status)),
-                _ => None,
-            })
-    }
-
-    /// The first child that has exited with a failure.
-    fn failed(&mut self) -> Option<(StageId, ExitStatus)> {
-        self.children
-            .iter_mut()
-            .find_map(|(stage, child)| match child.try_wait() {
-                Ok(Some(status)) if !status.success() => Some((*stage, status)),
-                _ => None,
-            })
     }
 }
 
@@ -131,61 +262,32 @@ impl Drop for TempDir {
     }
 }
 
-fn spawn_stage(
-    stage: StageId,
-    bin_dir: &Path,
-    scenario_path: &Path,
-    options: &RunOptions,
-    ready: &mpsc::Sender<StageId>,
-) -> Result<Child, PipelineError> {
-    let path = bin_dir.join(stage.name());
-    if !path.exists() {
-        return Err(PipelineError::MissingBinary {
-            stage,
-            dir: bin_dir.display().to_string(),
-        });
-    }
-    let mut command = Command::new(&path);
-    command
-        .arg("--scenario")
-        .arg(scenario_path)
-        .arg("--strategy")
-        .arg(options.strategy.name())
-        .arg("--namespace")
-        .arg(options.namespace.as_str())
-        .arg("--clock")
-        .arg(options.clock.name())
-        .arg("--observers")
-        .arg(options.observers.to_string())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit());
-    if options.waiting == Waiting::Spin {
-        command.arg("--spin");
-    }
-    let mut child = command
-        .spawn()
-        .map_err(io_error(format!("cannot start `{stage}`")))?;
-    if let Some(stdout) = child.stdout.take() {
-        let tx = ready.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                match line {
-                    Ok(l) if l.trim() == "ready" => {
-                        let _ = tx.send(stage);
-                    }
-                    Ok(_) => {}
-                    Err(_) => break,
-                }
-            }
-        });
-    }
-    Ok(child)
+/// A fault of the run and what became of it.
+struct Injection {
+    fault: Fault,
+    report: FaultReport,
+    injected: bool,
+    /// For a stall: when to send SIGCONT (unless the stage was restarted first).
+    resume_at: Option<Instant>,
 }
 
-/// Run the scenario across processes and return what the runner's recorder recorded.
-pub fn run_pipeline(scenario: &Scenario, options: &RunOptions) -> Result<Recording, PipelineError> {
+/// What the runner's recorder thread hands back.
+type RecorderResult = Result<Recorded, ProcessError>;
+
+/// What a multi-process run produced: every tick recorded, and how it went.
+pub struct PipelineRun {
+    pub recording: Recording,
+    pub ending: Ending,
+}
+
+/// Run the scenario across processes; `sink` receives every record as soon as it is complete.
+pub fn run_pipeline(
+    scenario: &Scenario,
+    options: &RunOptions,
+    sink: Option<Box<dyn RecordSink>>,
+) -> Result<PipelineRun, PipelineError> {
     let namespace = &options.namespace;
+    transport::install_termination_handler();
     let cleanup = cleanup_dead_nodes()?;
     if cleanup.removed > 0 {
         tracing::info!(
@@ -193,15 +295,24 @@ pub fn run_pipeline(scenario: &Scenario, options: &RunOptions) -> Result<Recordi
             "removed the resources of dead iceoryx2 nodes"
         );
     }
-    let existing = list_services(namespace)?;
-    if !existing.is_empty() {
-        let mut names: Vec<String> = existing.iter().map(|s| s.name.clone()).collect();
-        names.dedup();
-        return Err(PipelineError::NamespaceInUse {
-            namespace: namespace.to_string(),
-            services: names.join(", "),
-        });
+    let batches = BatchPlan::of(scenario);
+    let batch = BatchConfig::new(batches.per_batch);
+    let needed = transport::pipeline_memory(batch) as u64;
+    if let Some(free) = shm_free_bytes()
+        && free < needed
+    {
+        return Err(PipelineError::SharedMemory { free, needed });
     }
+
+    // The runner owns the run's services: create them all first (of two runs in one namespace, the one that
+    // creates them runs), then the recorder subscribes, then the stages open them.
+    let run = RunIdentity::random();
+    let (runner, _) = Endpoint::open(namespace, "runner", WaitMode::Event)?;
+    let _services = runner.create_run_services(&run, batch).map_err(|e| match e {
+        e @ IpcError::NamespaceInUse { .. } => PipelineError::NamespaceInUse(e),
+        e => PipelineError::Ipc(e),
+    })?;
+    tracing::info!(namespace = %namespace, run = %run, "created the run's services");
 
     // one folder per run; the namespace may hold `/`, which must not nest folders
     let folder = format!(
@@ -218,129 +329,391 @@ pub fn run_pipeline(scenario: &Scenario, options: &RunOptions) -> Result<Recordi
     })?;
     std::fs::write(&scenario_path, text).map_err(io_error("cannot write the scenario"))?;
 
-    // The recorder subscribes before any stage starts, so the stages' barrier counts it as a reader.
-    let abort = Arc::new(AtomicBool::new(false));
+    let progress = Arc::new(Progress::new());
+    let stop_recorder = Arc::new(AtomicBool::new(false));
+    // set by the recorder thread when it has recorded the final state (RECORDED) or failed (RECORDER_FAILED),
+    // before it waits for the stages to exit and reads their last telemetry
+    let recorder_done = Arc::new(AtomicU8::new(RECORDING));
     let (recorder_ready_tx, recorder_ready_rx) = mpsc::channel::<()>();
     let (gone_tx, gone_rx) = mpsc::channel::<()>();
-    let (result_tx, result_rx) = mpsc::channel::<Result<Recording, ProcessError>>();
-    let recorder = {
-        let scenario = scenario.clone();
+    let (result_tx, result_rx) = mpsc::channel::<RecorderResult>();
+    let recorder_thread = {
+        let mut recorder = Recorder::<IpcLink>::new(scenario).with_progress(Arc::clone(&progress));
+        if let Some(sink) = sink {
+            recorder = recorder.with_sink(sink);
+        }
         let namespace = namespace.clone();
-        let abort = Arc::clone(&abort);
+        let run = run.clone();
+        let stop = Arc::clone(&stop_recorder);
+        let done = Arc::clone(&recorder_done);
         std::thread::spawn(move || {
             let result = crate::process::record(
-                &scenario,
+                recorder,
                 &namespace,
+                &run,
                 || {
                     let _ = recorder_ready_tx.send(());
                 },
-                || abort.load(Ordering::Relaxed),
-                || {
+                || stop.load(Ordering::Relaxed),
+                |failed| {
+                    done.store(if failed { RECORDER_FAILED } else { RECORDED }, Ordering::Release);
                     let _ = gone_rx.recv();
                 },
             );
             let _ = result_tx.send(result);
         })
     };
-    let joined = |recorder: std::thread::JoinHandle<()>| {
-        let _ = recorder.join();
-    };
-    let fail = |abort: &AtomicBool, e: PipelineError| {
-        abort.store(true, Ordering::Relaxed);
-        e
-    };
+    if recorder_ready_rx.recv_timeout(CONNECT_TIMEOUT).is_err() {
+        return Err(match result_rx.try_recv() {
+            Ok(Err(e)) => PipelineError::Recorder(Box::new(e)),
+            _ => PipelineError::ConnectTimeout,
+        });
+    }
 
-    let outcome = (|| {
-        if recorder_ready_rx.recv_timeout(CONNECT_TIMEOUT).is_err() {
-            return match result_rx.try_recv() {
-                Ok(Err(e)) => Err(PipelineError::Recorder(Box::new(e))),
-                _ => Err(PipelineError::ConnectTimeout),
-            };
-        }
-        let bin_dir = binary_dir()?;
-        let mut children = Children { children: Vec::new() };
-        let (ready_tx, ready_rx) = mpsc::channel::<StageId>();
+    let (ready_tx, ready_rx) = mpsc::channel::<StageId>();
+    let launch = Launch {
+        bin_dir: binary_dir()?,
+        scenario_path: &scenario_path,
+        options,
+        run: &run,
+        ts: scenario.discretization.ts,
+        ready: ready_tx,
+    };
+    let mut children = Children { children: Vec::new() };
+    let started = (|| {
         for stage in StageId::ALL {
-            let child = spawn_stage(stage, &bin_dir, &scenario_path, options, &ready_tx)?;
-            children.children.push((stage, child));
+            let child = launch.spawn(stage, false)?;
+            children.children.push((stage, Some(child)));
         }
-        drop(ready_tx);
-
-        // Start-up barrier: every stage has its services connected.
+        // Start-up barrier: every stage has its services connected; before the run every exit is a failure.
         let mut ready = 0;
-        let started = Instant::now();
+        let begun = Instant::now();
         while ready < StageId::ALL.len() {
-            if let Ok(stage) = ready_rx.recv_timeout(Duration::from_millis(20)) {
-                tracing::debug!(%stage, "connected");
+            if ready_rx.recv_timeout(Duration::from_millis(20)).is_ok() {
                 ready += 1;
             }
-            // before the run every exit is a failure, even a successful one
-            if let Some((stage, status)) = children.exited() {
-                return Err(PipelineError::ChildFailed { stage, status });
+            for stage in StageId::ALL {
+                if let Some(status) = children.exited(stage) {
+                    return Err(PipelineError::ChildFailed { stage, status });
+                }
             }
-            if started.elapsed() > CONNECT_TIMEOUT + Duration::from_secs(5) {
+            if begun.elapsed() > CONNECT_TIMEOUT + Duration::from_secs(5) {
                 return Err(PipelineError::ConnectTimeout);
+            }
+            if shutdown_requested() {
+                return Err(PipelineError::Io {
+                    what: "stopped by a signal while the stages connected".into(),
+                    source: std::io::Error::from(std::io::ErrorKind::Interrupted),
+                });
             }
         }
         tracing::info!(namespace = %namespace, "pipeline connected; running");
-        let plant = &mut children.children[0].1;
-        plant
-            .stdin
-            .as_mut()
+        children
+            .child(StageId::Plant)
+            .and_then(|plant| plant.stdin.as_mut())
             .ok_or_else(|| PipelineError::Io {
                 what: "the plant has no stdin".into(),
                 source: std::io::Error::other("closed"),
             })?
             .write_all(b"go\n")
-            .map_err(io_error("cannot start the plant"))?;
+            .map_err(io_error("cannot start the plant"))
+    })();
+    if let Err(e) = started {
+        stop_recorder.store(true, Ordering::Relaxed);
+        children.stop_all();
+        drop(gone_tx);
+        let _ = recorder_thread.join();
+        return Err(e);
+    }
 
-        // Run until the plant is done; any child dying with an error stops the run.
-        loop {
-            if let Some((stage, status)) = children.failed() {
-                return Err(PipelineError::ChildFailed { stage, status });
-            }
-            if let Ok(Some(_)) = children.children[0].1.try_wait() {
-                break;
-            }
+    let mut supervisor = Supervisor {
+        options,
+        ts: scenario.discretization.ts,
+        progress: &progress,
+        injections: options
+            .faults
+            .iter()
+            .map(|&fault| Injection {
+                fault,
+                report: FaultReport {
+                    kind: fault.kind.name().into(),
+                    stage: fault.stage.name().into(),
+                    at_tick: fault.tick(scenario.discretization.ts),
+                    detected_tick: None,
+                    recovered_tick: None,
+                },
+                injected: false,
+                resume_at: None,
+            })
+            .collect(),
+        restarts: 0,
+        down: Vec::new(),
+    };
+    let mut recorded: Option<RecorderResult> = None;
+    let abort = supervisor.supervise(&mut children, &launch, &result_rx, &recorder_done, &mut recorded);
+
+    // The run is over (or aborted): the stages stop by themselves on the final state; stop the rest.
+    if abort.is_some() {
+        stop_recorder.store(true, Ordering::Relaxed);
+        children.stop_all();
+    } else {
+        let deadline = Instant::now() + STOP_TIMEOUT;
+        while StageId::ALL
+            .iter()
+            .any(|s| children.exited(*s).is_none() && children.pid(*s).is_some())
+            && Instant::now() < deadline
+        {
             std::thread::sleep(Duration::from_millis(5));
         }
-        // The others stop on the final state.
-        let deadline = Instant::now() + STOP_TIMEOUT;
-        for (stage, child) in &mut children.children {
-            loop {
-                match child.try_wait() {
-                    Ok(Some(status)) if status.success() => break,
-                    Ok(Some(status)) => {
-                        return Err(PipelineError::ChildFailed {
-                            stage: *stage,
-                            status,
-                        });
+        children.stop_all();
+    }
+    let _ = gone_tx.send(());
+    let recorded = match recorded {
+        Some(r) => r,
+        None => result_rx.recv().unwrap_or(Err(ProcessError::Stopped)),
+    };
+    let _ = recorder_thread.join();
+    drop(children);
+    let Recorded { recording, failure } = recorded.map_err(|e| PipelineError::Recorder(Box::new(e)))?;
+    let abort = abort.or_else(|| {
+        failure.and_then(|f| match f {
+            // the runner stopped the recorder: it was aborted already
+            ProcessError::Stopped => None,
+            f => Some((End::Failed, format!("recorder: {f}"))),
+        })
+    });
+    let signal = shutdown_signal();
+    let ending = Ending {
+        abort,
+        signal: signal.filter(|_| supervisor.interrupted()),
+        faults: supervisor.injections.into_iter().map(|i| i.report).collect(),
+        restarts: supervisor.restarts,
+    };
+    drop(_services);
+    drop(runner);
+    report_leftovers(namespace)?;
+    Ok(PipelineRun { recording, ending })
+}
+
+/// The supervisor's view of the stages during the run.
+struct Supervisor<'a> {
+    options: &'a RunOptions,
+    ts: f64,
+    progress: &'a Progress,
+    injections: Vec<Injection>,
+    restarts: u32,
+    /// Stages down and restarted, waiting to work again: (stage, fault report index or none, tick it went
+    /// down at).
+    down: Vec<(StageId, Option<usize>, u64)>,
+}
+
+impl Supervisor<'_> {
+    fn interrupted(&self) -> bool {
+        shutdown_requested()
+    }
+
+    /// Watch the run until it ends; `Some((end, why))` when it ended early.
+    fn supervise(
+        &mut self,
+        children: &mut Children,
+        launch: &Launch<'_>,
+        results: &mpsc::Receiver<RecorderResult>,
+        recorder_done: &AtomicU8,
+        recorded: &mut Option<RecorderResult>,
+    ) -> Option<(End, String)> {
+        loop {
+            std::thread::sleep(SUPERVISE_EVERY);
+            if shutdown_requested() {
+                let why = match shutdown_signal() {
+                    Some(libc::SIGINT) => "SIGINT",
+                    Some(libc::SIGTERM) => "SIGTERM",
+                    _ => "a stop request",
+                };
+                return Some((End::Interrupted, format!("stopped by {why}")));
+            }
+            if let Ok(result) = results.try_recv() {
+                // the recorder is done: the run is over (its final state recorded), or it failed
+                let failed = match &result {
+                    Ok(Recorded { failure: Some(f), .. }) => Some(format!("recorder: {f}")),
+                    Err(e) => Some(format!("recorder: {e}")),
+                    Ok(_) => None,
+                };
+                *recorded = Some(result);
+                return failed.map(|why| (End::Failed, why));
+            }
+            let tick = self.progress.newest_state().unwrap_or(0);
+            self.inject(children, tick);
+            if let Some(status) = children.exited(StageId::Plant) {
+                if !status.success() {
+                    return Some((End::Failed, format!("the plant exited with {status}")));
+                }
+                // the plant published the final state: the run is over once the recorder has it
+                if recorder_done.load(Ordering::Acquire) == RECORDED {
+                    return None;
+                }
+            }
+            if recorder_done.load(Ordering::Acquire) == RECORDER_FAILED {
+                // its result, after the stages are gone, says why
+                return Some((End::Failed, "the recorder failed".into()));
+            }
+            for stage in [
+                StageId::Publisher,
+                StageId::Sampler,
+                StageId::Checker,
+                StageId::Optimizer,
+            ] {
+                // a stage exits successfully only on the run's final state; any other exit is a death
+                let dead = children
+                    .exited(stage)
+                    .filter(|s| !s.success())
+                    .map(|s| format!("exited with {s}"));
+                let finished = children.exited(stage).is_some_and(|s| s.success());
+                let stalled = dead.is_none() && !finished && self.stalled(stage);
+                let Some(why) = dead.or_else(|| stalled.then(|| "stalled".to_string())) else {
+                    continue;
+                };
+                tracing::warn!(%stage, tick, "{stage} {why}");
+                let report = self.note_detected(stage, tick);
+                if self.options.on_failure == OnFailure::Stop {
+                    return Some((End::Failed, format!("{stage} {why} at tick {tick}")));
+                }
+                children.kill(stage);
+                for i in &mut self.injections {
+                    if i.fault.stage == stage {
+                        i.resume_at = None;
                     }
-                    Ok(None) if Instant::now() > deadline => {
-                        return Err(PipelineError::ChildHung { stage: *stage });
-                    }
-                    Ok(None) => std::thread::sleep(Duration::from_millis(5)),
-                    Err(e) => return Err(io_error(format!("child `{stage}`"))(e)),
+                }
+                match launch.spawn(stage, true) {
+                    Ok(child) => children.replace(stage, child),
+                    Err(e) => return Some((End::Failed, format!("cannot restart {stage}: {e}"))),
+                }
+                self.restarts += 1;
+                self.progress.restarted(stage);
+                self.down.retain(|(s, ..)| *s != stage);
+                self.down.push((stage, report, tick));
+            }
+            self.note_recovered();
+            self.plant_stall(tick);
+        }
+    }
+
+    /// Inject the faults whose time has come; resume stalled stages whose stall is over.
+    fn inject(&mut self, children: &mut Children, tick: u64) {
+        for i in &mut self.injections {
+            if let Some(at) = i.resume_at
+                && Instant::now() >= at
+            {
+                if let Some(pid) = children.pid(i.fault.stage) {
+                    signal(pid, libc::SIGCONT);
+                }
+                i.resume_at = None;
+            }
+            if i.injected || i.fault.kind == FaultKind::Corrupt || tick < i.report.at_tick {
+                continue;
+            }
+            let Some(pid) = children.pid(i.fault.stage) else {
+                continue;
+            };
+            i.injected = true;
+            i.report.at_tick = tick;
+            tracing::warn!(fault = %i.fault, tick, "injecting");
+            match i.fault.kind {
+                FaultKind::Kill => signal(pid, libc::SIGKILL),
+                FaultKind::Term => signal(pid, libc::SIGTERM),
+                FaultKind::Stall => {
+                    signal(pid, libc::SIGSTOP);
+                    i.resume_at = Some(Instant::now() + Duration::from_secs_f64(i.fault.duration));
+                }
+                FaultKind::Corrupt => {}
+            }
+        }
+        // a corrupt message is noticed when a reader refuses it
+        for i in &mut self.injections {
+            if i.fault.kind == FaultKind::Corrupt && i.report.detected_tick.is_none() {
+                let refused = StageId::ALL.iter().any(|s| self.progress.refused(*s) > 0);
+                if refused {
+                    i.report.detected_tick = Some(tick);
+                    i.report.recovered_tick = Some(tick);
                 }
             }
         }
-        Ok(())
-    })();
-    if let Err(e) = outcome {
-        let e = fail(&abort, e);
-        drop(gone_tx);
-        joined(recorder);
-        return Err(e);
     }
-    let _ = gone_tx.send(());
-    let recording = result_rx
-        .recv()
-        .map_err(|_| PipelineError::Recorder(Box::new(ProcessError::Stopped)))?
-        .map_err(|e| PipelineError::Recorder(Box::new(e)));
-    joined(recorder);
-    let recording = recording?;
-    report_leftovers(namespace)?;
-    Ok(recording)
+
+    /// Whether `stage` has not reported the newest state's tick for [`STALL_TICKS`] ticks while the stages
+    /// before it have (the first such stage in pipeline order is the one holding the others up).
+    fn stalled(&self, stage: StageId) -> bool {
+        let Some(newest) = self.progress.newest_state() else {
+            return false;
+        };
+        if self.down.iter().any(|(s, ..)| *s == stage) {
+            // restarted, still connecting: give it the connect timeout
+            return false;
+        }
+        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
+        let waiting_ns = monotonic_ns().saturating_sub(self.progress.newest_state_at_ns());
+        if waiting_ns < limit_ns {
+            return false;
+        }
+        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
+        let upstream_done = StageId::ALL
+            .iter()
+            .take_while(|s| **s != stage)
+            .filter(|s| **s != StageId::Plant)
+            .all(|s| !behind(*s));
+        behind(stage) && upstream_done
+    }
+
+    /// A stalled plant cannot be restarted: note it (the run goes on when it resumes).
+    fn plant_stall(&mut self, tick: u64) {
+        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
+        let plant_waiting = self.progress.newest_state().is_some()
+            && StageId::ALL[1..]
+                .iter()
+                .all(|s| self.progress.stage_tick(*s).is_some_and(|(t, _)| t >= tick))
+            && monotonic_ns().saturating_sub(self.progress.newest_state_at_ns()) > limit_ns;
+        if plant_waiting {
+            for i in &mut self.injections {
+                if i.fault.stage == StageId::Plant && i.injected && i.report.detected_tick.is_none() {
+                    i.report.detected_tick = Some(tick);
+                }
+            }
+        }
+        for i in &mut self.injections {
+            if i.fault.stage == StageId::Plant
+                && i.report.detected_tick.is_some()
+                && i.report.recovered_tick.is_none()
+                && tick > i.report.at_tick
+                && !plant_waiting
+            {
+                i.report.recovered_tick = Some(tick);
+            }
+        }
+    }
+
+    fn note_detected(&mut self, stage: StageId, tick: u64) -> Option<usize> {
+        let index = self
+            .injections
+            .iter()
+            .position(|i| i.fault.stage == stage && i.injected && i.report.detected_tick.is_none());
+        if let Some(i) = index {
+            self.injections[i].report.detected_tick = Some(tick);
+        }
+        index
+    }
+
+    /// A restarted stage that reports a tick at or after the one it went down at works again.
+    fn note_recovered(&mut self) {
+        let progress = self.progress;
+        let injections = &mut self.injections;
+        self.down.retain(|(stage, report, down_at)| {
+            let back = progress.stage_tick(*stage).is_some_and(|(t, _)| t >= *down_at);
+            if back && let Some(i) = report {
+                injections[*i].report.recovered_tick =
+                    Some(progress.stage_tick(*stage).map_or(*down_at, |(t, _)| t));
+            }
+            !back
+        });
+    }
 }
 
 /// After the run nothing of the namespace should remain: every stage and the recorder released their ports.

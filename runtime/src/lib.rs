@@ -14,6 +14,7 @@
 //! - [`scenario`], [`options`]: what a run is asked to do.
 
 pub mod error;
+pub mod fault;
 pub mod inproc;
 pub mod launcher;
 pub mod link;
@@ -21,12 +22,13 @@ pub mod node;
 pub mod options;
 pub mod outcome;
 pub mod process;
+pub mod progress;
 pub mod record;
 pub mod run;
 pub mod scenario;
 pub mod stages;
 pub mod summary;
 
-pub use options::{Clock, Mode, RunOptions, Strategy, Waiting};
-pub use run::{RunError, RunOutcome, run};
+pub use options::{Clock, Mode, OnFailure, RunOptions, Strategy, Waiting};
+pub use run::{RunError, RunOutcome, run, run_with};
 pub use scenario::{Preset, Scenario};

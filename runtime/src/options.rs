@@ -123,6 +123,17 @@ named_enum! {
     }
 }
 
+named_enum! {
+    /// What the supervisor does when a stage dies or stalls (ipc mode).
+    pub enum OnFailure {
+        /// Restart any stage but the plant; the pipeline resumes (the plant's degraded commands cover the gap
+        /// in realtime).
+        Restart => "restart",
+        /// End the run, with every tick so far recorded.
+        Stop => "stop",
+    }
+}
+
 /// How a stage process waits for its inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Waiting {
@@ -153,6 +164,9 @@ pub struct RunOptions {
     pub waiting: Waiting,
     /// Extra readers of `optimizer/plan` to wait for before the run starts (ipc mode).
     pub observers: usize,
+    /// Faults to inject (ipc mode).
+    pub faults: Vec<crate::fault::Fault>,
+    pub on_failure: OnFailure,
 }
 
 impl RunOptions {
@@ -165,6 +179,8 @@ impl RunOptions {
             namespace: Namespace::default(),
             waiting: Waiting::Event,
             observers: 0,
+            faults: Vec::new(),
+            on_failure: OnFailure::Restart,
         }
     }
 

@@ -5,8 +5,7 @@ use crate::node::Recording;
 use crate::options::{Clock, Mode, RunOptions};
 use crate::record::{TickRecord, TickTiming};
 use crate::scenario::Scenario;
-use crate::stages::RunEnd;
-use crate::summary::{RunSummary, TimingSummary};
+use crate::summary::{End, Ending, RunSummary, TimingSummary};
 
 /// Everything a run produced.
 #[derive(Debug, Clone)]
@@ -21,12 +20,28 @@ pub struct RunOutcome {
 impl RunOutcome {
     /// The outcome of a finished recording.
     pub fn new(scenario: &Scenario, options: &RunOptions, recording: Recording) -> Result<Self, RunError> {
-        let last = recording
-            .final_state
-            .ok_or(RunError::Incomplete("no final state"))?;
-        let end = recording
-            .end
-            .ok_or(RunError::Incomplete("the final state ends no run"))?;
+        Self::ended(scenario, options, recording, Ending::default())
+    }
+
+    /// The outcome of a recording that may have ended early (`ending.abort`): every tick recorded so far,
+    /// and the end it came to.
+    pub fn ended(
+        scenario: &Scenario,
+        options: &RunOptions,
+        recording: Recording,
+        ending: Ending,
+    ) -> Result<Self, RunError> {
+        let (end, failure) = match (&ending.abort, recording.end) {
+            (Some((end, why)), _) => (*end, why.clone()),
+            (None, Some(end)) => (End::from(end), String::new()),
+            (None, None) => return Err(RunError::Incomplete("the recording has no final state")),
+        };
+        // the run's last state: the final one, or (a run ended early) the last tick's outcome
+        let (final_s, final_time) = match (&recording.final_state, recording.records.last()) {
+            (Some(last), _) => (last.state[0], last.time),
+            (None, Some(r)) => (r.s, r.time),
+            (None, None) => (0.0, 0.0),
+        };
         let mut timing = TimingSummary::from_ticks(&recording.timings);
         if options.mode == Mode::Ipc {
             timing.hops_us = msg::Topic::CONTROL
@@ -51,11 +66,16 @@ impl RunOutcome {
             options.clock,
             &recording.records,
             end,
-            last.state[0],
-            last.time,
+            final_s,
+            final_time,
             scenario.vehicle.fz_front() / scenario.vehicle.weight(),
             timing,
         );
+        let mut summary = summary;
+        summary.failure = failure;
+        summary.signal = ending.signal;
+        summary.faults = ending.faults;
+        summary.restarts = ending.restarts;
         Ok(Self {
             summary,
             records: recording.records,
@@ -65,7 +85,7 @@ impl RunOutcome {
     }
 
     /// How the run ended.
-    pub fn end(&self) -> RunEnd {
+    pub fn end(&self) -> End {
         self.summary.end
     }
 }

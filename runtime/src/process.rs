@@ -10,7 +10,7 @@ use std::io::{BufRead, Write};
 use std::time::{Duration, Instant};
 
 use msg::{Payload, StageId};
-use transport::{Inbox, IpcError, Namespace, Outbox, Waitable, Wake, shutdown_requested};
+use transport::{Inbox, IpcError, Namespace, Outbox, RunIdentity, Waitable, Wake, shutdown_requested};
 
 use crate::link::LinkError;
 use crate::link::ipc::IpcLink;
@@ -20,7 +20,8 @@ use crate::node::{
 use crate::options::{Clock, Strategy, Waiting};
 use crate::scenario::Scenario;
 use crate::stages::{
-    BatchPlan, CheckerStage, OptimizerStage, PlantStage, PublisherStage, SamplerStage, StageError,
+    BatchPlan, CheckerStage, DegradedPolicy, OptimizerStage, PlantStage, PublisherStage, SamplerStage,
+    StageError,
 };
 
 /// How long a stage waits for its connections at start-up.
@@ -39,6 +40,16 @@ pub struct StageSettings {
     pub waiting: Waiting,
     /// Extra readers of `optimizer/plan` (observers such as the Python example) to wait for.
     pub observers: usize,
+    /// The run whose services the stage opens (the runner created them); `None` opens whatever exists or
+    /// creates it (a stage started by hand, tests).
+    pub run: Option<RunIdentity>,
+    /// A stage the supervisor restarted: it does not wait for the start signal and takes up the run from
+    /// what the services hold.
+    pub restart: bool,
+    /// Send one corrupt message on the stage's output service at this tick (fault injection).
+    pub corrupt_at: Option<u64>,
+    /// The runner's pid: the stage ends when it is gone.
+    pub parent: Option<u32>,
 }
 
 /// Why a stage process ended with an error.
@@ -58,6 +69,8 @@ pub enum ProcessError {
     StoppedWhileConnecting { missing: String },
     #[error("stopped by a signal")]
     Stopped,
+    #[error("the runner (pid {0}) is gone")]
+    Orphaned(u32),
     #[error("the runner did not say go ({0})")]
     NoGo(String),
 }
@@ -68,6 +81,9 @@ trait Connected {
     fn waitables(&self) -> Vec<&dyn Waitable>;
     /// What is still missing, if anything.
     fn missing(&self, observers: usize) -> Result<Option<String>, IpcError>;
+    /// Hand the history to readers that connected since the last send (a restarted stage): iceoryx2 does
+    /// that only from the writer's side, so an idle writer calls this when it wakes.
+    fn refresh(&self) -> Result<(), IpcError>;
 }
 
 fn need_readers<T: Payload>(outbox: &Outbox<T>, n: usize) -> Result<Option<String>, IpcError> {
@@ -88,6 +104,10 @@ impl Connected for crate::node::PlantPorts<IpcLink> {
     fn waitables(&self) -> Vec<&dyn Waitable> {
         vec![&self.plans]
     }
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.states.update_connections()?;
+        self.telemetry.update_connections()
+    }
     fn missing(&self, _: usize) -> Result<Option<String>, IpcError> {
         // plant/state: publisher, sampler, optimizer, recorder
         Ok(need_readers(&self.states, 4)?
@@ -100,6 +120,10 @@ impl Connected for crate::node::PublisherPorts<IpcLink> {
     fn waitables(&self) -> Vec<&dyn Waitable> {
         vec![&self.states]
     }
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.scenes.update_connections()?;
+        self.telemetry.update_connections()
+    }
     fn missing(&self, _: usize) -> Result<Option<String>, IpcError> {
         // scene: sampler, checker, optimizer, recorder
         Ok(need_readers(&self.scenes, 4)?
@@ -111,6 +135,10 @@ impl Connected for crate::node::PublisherPorts<IpcLink> {
 impl Connected for crate::node::SamplerPorts<IpcLink> {
     fn waitables(&self) -> Vec<&dyn Waitable> {
         vec![&self.states, &self.scenes, &self.plans]
+    }
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.candidates.update_connections()?;
+        self.telemetry.update_connections()
     }
     fn missing(&self, _: usize) -> Result<Option<String>, IpcError> {
         let candidates = (self.candidates.subscriber_count() < 1)
@@ -127,6 +155,10 @@ impl Connected for crate::node::CheckerPorts<IpcLink> {
     fn waitables(&self) -> Vec<&dyn Waitable> {
         vec![&self.scenes, &self.candidates]
     }
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.warm_starts.update_connections()?;
+        self.telemetry.update_connections()
+    }
     fn missing(&self, _: usize) -> Result<Option<String>, IpcError> {
         let candidates = (self.candidates.publisher_count() < 1)
             .then(|| format!("the writer of {}", self.candidates.service()));
@@ -141,6 +173,10 @@ impl Connected for crate::node::CheckerPorts<IpcLink> {
 impl Connected for crate::node::OptimizerPorts<IpcLink> {
     fn waitables(&self) -> Vec<&dyn Waitable> {
         vec![&self.states, &self.scenes, &self.warm_starts]
+    }
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.plans.update_connections()?;
+        self.telemetry.update_connections()
     }
     fn missing(&self, observers: usize) -> Result<Option<String>, IpcError> {
         // optimizer/plan: plant, sampler, recorder and the observers the runner was told about
@@ -160,6 +196,9 @@ impl Connected for crate::node::RecorderPorts<IpcLink> {
     fn missing(&self, _: usize) -> Result<Option<String>, IpcError> {
         Ok(None)
     }
+    fn refresh(&self) -> Result<(), IpcError> {
+        Ok(())
+    }
 }
 
 /// Wait until nothing is missing, polling; an error names what did not connect.
@@ -177,11 +216,15 @@ fn wait_for_connections(ports: &impl Connected, observers: usize) -> Result<(), 
     Ok(())
 }
 
+/// How often an idle node hands history to late readers and checks that its runner lives.
+const REFRESH_EVERY: Duration = Duration::from_millis(20);
+
 /// Poll `node` whenever one of its inputs has something, or its deadline comes, until it is done.
 fn drive<N: Node<IpcLink>>(
     node: &mut N,
     ports: &N::Ports,
     link: &IpcLink,
+    parent: Option<u32>,
     stop: impl Fn() -> bool,
 ) -> Result<(), ProcessError>
 where
@@ -189,6 +232,7 @@ where
 {
     let waiter = link.endpoint().waiter()?;
     let attached = waiter.attach(&ports.waitables())?;
+    let mut refreshed = Instant::now();
     loop {
         match node.poll(ports)? {
             Poll::Busy => continue,
@@ -197,15 +241,45 @@ where
                 if stop() {
                     return Err(ProcessError::Stopped);
                 }
+                if refreshed.elapsed() >= REFRESH_EVERY {
+                    ports.refresh()?;
+                    if let Some(pid) = parent
+                        && parent_gone(pid)
+                    {
+                        return Err(ProcessError::Orphaned(pid));
+                    }
+                    refreshed = Instant::now();
+                }
                 let timeout = wake_at
                     .map_or(IDLE_WAIT, |at| at.saturating_duration_since(Instant::now()))
-                    .min(IDLE_WAIT);
+                    .min(REFRESH_EVERY);
                 if attached.wait(timeout)? == Wake::Shutdown {
                     return Err(ProcessError::Stopped);
                 }
             }
         }
     }
+}
+
+/// Whether the process `parent` is no longer this process's parent (it died and the process was
+/// re-parented).
+fn parent_gone(parent: u32) -> bool {
+    // SAFETY: getppid(2) has no preconditions.
+    let ppid = unsafe { libc::getppid() };
+    u32::try_from(ppid).is_ok_and(|p| p != parent) || ppid <= 0
+}
+
+/// Ask the kernel to send SIGTERM to this process when its parent dies, and end at once if that has already
+/// happened: the stage processes of a run never outlive their runner.
+pub fn die_with_parent(parent: u32) -> Result<(), ProcessError> {
+    // SAFETY: prctl(2) with PR_SET_PDEATHSIG and a signal number has no memory effects.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+    }
+    if parent_gone(parent) {
+        return Err(ProcessError::Orphaned(parent));
+    }
+    Ok(())
 }
 
 fn announce_ready() -> Result<(), ProcessError> {
@@ -223,12 +297,24 @@ fn open_and_drive<N: Node<IpcLink>>(
 where
     N::Ports: Connected,
 {
-    let link = IpcLink::open(&settings.namespace, N::NAME, settings.waiting.into())?;
+    let link = match &settings.run {
+        Some(run) => IpcLink::open_for_run(&settings.namespace, N::NAME, settings.waiting.into(), run)?,
+        None => IpcLink::open(&settings.namespace, N::NAME, settings.waiting.into())?,
+    };
     let ports = node.open(&link)?;
     wait_for_connections(&ports, settings.observers)?;
     announce_ready()?;
-    before_start()?;
-    drive(&mut node, &ports, &link, || false)
+    if !settings.restart {
+        before_start()?;
+    }
+    let result = drive(&mut node, &ports, &link, settings.parent, || false);
+    if matches!(result, Err(ProcessError::Orphaned(_))) {
+        // the runner died without cleaning up: its node's resources go with the last of its stages
+        drop(ports);
+        drop(link);
+        let _ = transport::cleanup_dead_nodes();
+    }
+    result
 }
 
 /// The stage process `stage`: build the stage from the scenario, connect, run until the run is over.
@@ -240,14 +326,16 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
         StageId::Plant => {
             let node = PlantNode::new(
                 PlantStage::new(scenario)?,
+                DegradedPolicy::new(scenario),
                 settings.clock,
                 scenario.discretization.ts,
-                scenario.estimator.mu_asm,
-            );
+            )
+            .with_corruption_at(settings.corrupt_at);
             open_and_drive(node, settings, wait_for_go)
         }
         StageId::Publisher => {
-            let node = PublisherNode::new(PublisherStage::new(scenario, settings.strategy));
+            let node = PublisherNode::new(PublisherStage::new(scenario, settings.strategy))
+                .with_corruption_at(settings.corrupt_at);
             open_and_drive(node, settings, nothing)
         }
         StageId::Sampler => {
@@ -255,12 +343,17 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
                 SamplerStage::new(scenario)?,
                 settings.clock,
                 BatchPlan::of(scenario),
-            );
+            )
+            .with_corruption_at(settings.corrupt_at);
             open_and_drive(node, settings, nothing)
         }
-        StageId::Checker => open_and_drive(CheckerNode::new(CheckerStage::new(scenario)?), settings, nothing),
+        StageId::Checker => {
+            let node = CheckerNode::new(CheckerStage::new(scenario)?).with_corruption_at(settings.corrupt_at);
+            open_and_drive(node, settings, nothing)
+        }
         StageId::Optimizer => {
-            let node = OptimizerNode::new(OptimizerStage::new(scenario, settings.strategy)?);
+            let node = OptimizerNode::new(OptimizerStage::new(scenario, settings.strategy)?)
+                .with_corruption_at(settings.corrupt_at);
             open_and_drive(node, settings, nothing)
         }
     }
@@ -279,22 +372,37 @@ fn wait_for_go() -> Result<(), ProcessError> {
     }
 }
 
-/// The runner's recorder: subscribe to the namespace's services (before the stages start), signal through
-/// `on_ready`, record until the final state or until `stop` says the run failed, then, once
-/// `stages_gone` returns (the stages have exited), read the telemetry still queued.
+/// What the runner's recorder recorded, and why it stopped early if it did (a full reader queue, a write
+/// error of the sink, the runner's stop): the records before it are kept either way.
+pub struct Recorded {
+    pub recording: crate::node::Recording,
+    pub failure: Option<ProcessError>,
+}
+
+/// The runner's recorder: subscribe to the run's services (before the stages start), signal through
+/// `on_ready`, record until the final state or until `stop` says the run is over, then, once `stages_gone`
+/// returns (the stages have exited; it is told whether the recording failed), read the telemetry still
+/// queued.
 pub fn record(
-    scenario: &Scenario,
+    recorder: Recorder<IpcLink>,
     namespace: &Namespace,
+    run: &RunIdentity,
     on_ready: impl FnOnce(),
     stop: impl Fn() -> bool,
-    stages_gone: impl FnOnce(),
-) -> Result<crate::node::Recording, ProcessError> {
-    let link = IpcLink::open(namespace, "recorder", transport::WaitMode::Event)?;
-    let mut recorder = Recorder::<IpcLink>::new(scenario);
+    stages_gone: impl FnOnce(bool),
+) -> Result<Recorded, ProcessError> {
+    let link = IpcLink::open_for_run(namespace, "recorder", transport::WaitMode::Event, run)?;
+    let mut recorder = recorder;
     let ports = recorder.open(&link)?;
     on_ready();
-    drive(&mut recorder, &ports, &link, stop)?;
-    stages_gone();
-    recorder.finish(&ports)?;
-    Ok(recorder.into_recording())
+    let failure = drive(&mut recorder, &ports, &link, None, stop).err();
+    stages_gone(failure.is_some());
+    let failure = match recorder.finish(&ports) {
+        Ok(()) => failure,
+        Err(e) => failure.or(Some(e.into())),
+    };
+    Ok(Recorded {
+        recording: recorder.into_recording(),
+        failure,
+    })
 }

@@ -131,6 +131,12 @@ impl Percentiles {
     }
 }
 
+/// Where the recorder puts each tick's record as soon as it is complete (`saarti run --out` appends it to
+/// records.csv and flushes), so a run that fails or is interrupted keeps every tick before it.
+pub trait RecordSink: Send {
+    fn record(&mut self, record: &TickRecord) -> std::io::Result<()>;
+}
+
 /// The smallest road margin and obstacle clearance of the footprint along `plan`, m, by the plant's geometry
 /// (negative: the plan itself leaves the road or overlaps an obstacle). A length beyond `MAX_HORIZON` (a
 /// malformed message) is cut to it; states that are not finite are skipped.

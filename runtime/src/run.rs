@@ -4,15 +4,26 @@
 pub use crate::error::RunError;
 use crate::options::{Mode, RunOptions};
 pub use crate::outcome::RunOutcome;
+use crate::record::RecordSink;
 use crate::scenario::Scenario;
 
 /// Run the scenario with the given options.
 pub fn run(scenario: &Scenario, options: &RunOptions) -> Result<RunOutcome, RunError> {
+    run_with(scenario, options, None)
+}
+
+/// Run the scenario, handing every record to `sink` as soon as it is complete (so a failed or interrupted
+/// run keeps every tick before its end).
+pub fn run_with(
+    scenario: &Scenario,
+    options: &RunOptions,
+    sink: Option<Box<dyn RecordSink>>,
+) -> Result<RunOutcome, RunError> {
     match options.mode {
-        Mode::Inproc => crate::inproc::run_inproc(scenario, options),
+        Mode::Inproc => crate::inproc::run_inproc_with(scenario, options, sink),
         Mode::Ipc => {
-            let recording = crate::launcher::run_pipeline(scenario, options)?;
-            RunOutcome::new(scenario, options, recording)
+            let run = crate::launcher::run_pipeline(scenario, options, sink)?;
+            RunOutcome::ended(scenario, options, run.recording, run.ending)
         }
     }
 }

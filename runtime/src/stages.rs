@@ -44,8 +44,8 @@ pub enum RunEnd {
     Stopped,
     /// The footprint touched an obstacle or left the road.
     Accident,
-    /// The time limit passed first.
-    TimeOut,
+    /// The scenario's time ran out first.
+    Horizon,
 }
 
 /// How the run ends at `state`, the plant's state after a tick, if it does: an accident during the tick, the
@@ -56,7 +56,7 @@ pub fn run_end(state: &PlantStateMsg, termination: &Termination) -> Option<RunEn
     } else if state.state[idx::VX] < termination.stop_speed {
         Some(RunEnd::Stopped)
     } else if state.time >= termination.max_time - 1e-9 {
-        Some(RunEnd::TimeOut)
+        Some(RunEnd::Horizon)
     } else {
         None
     }
@@ -87,29 +87,100 @@ impl Command {
             plan_tick: plan.header.tick,
         }
     }
+}
 
-    /// The plan of `tick` is late (realtime): the newest plan's input for this tick (its step
-    /// `tick - plan tick`, the last one past its horizon) at the friction it assumed; with no plan yet, the
-    /// command held so far at the assumed friction `mu_asm`.
-    pub fn late(newest: Option<&PlanMsg>, state: &PlantStateMsg, mu_asm: f64) -> Self {
-        match newest {
-            Some(p) => {
-                let steps = (p.trajectory.len as usize).clamp(1, model::MAX_HORIZON);
-                let ahead = state.header.tick.saturating_sub(p.header.tick) as usize;
-                Self {
-                    input: p.trajectory.inputs[ahead.min(steps - 1)],
-                    mu: p.mu,
-                    source: CommandSource::PreviousPlan,
-                    plan_tick: p.header.tick,
-                }
-            }
-            None => Self {
+/// How long the newest plan's inputs are used when plans stop coming (DESIGN section 12), s.
+pub const PLAN_HOLD: f64 = 1.0;
+
+/// Share of U(mu_t) a controlled stop may use (DESIGN section 12: brake as hard as 0.9 U(mu_t) allows).
+const STOP_MARGIN: f64 = 0.9;
+
+/// Lane-holding gains of the controlled stop: front force per metre of offset and per radian of heading
+/// error, N. A car at 10 m/s 0.5 m off the lane centre turns back with about 1 kN.
+const STOP_GAIN_D: f64 = 2000.0;
+const STOP_GAIN_DPSI: f64 = 10_000.0;
+
+/// What the plant applies when the plan of its tick is not in (realtime, or a stage down): the degraded-command
+/// policy of DESIGN section 12.
+pub struct DegradedPolicy {
+    vehicle: model::VehicleParams,
+    limits: model::ActuatorLimits,
+    n_facets: usize,
+    road: Road,
+    ts: f64,
+    mu_asm: f64,
+}
+
+impl DegradedPolicy {
+    pub fn new(scenario: &Scenario) -> Self {
+        Self {
+            vehicle: scenario.vehicle,
+            limits: scenario.limits,
+            n_facets: scenario.polytope.n_facets,
+            road: Road::new(&scenario.road),
+            ts: scenario.discretization.ts,
+            mu_asm: scenario.estimator.mu_asm,
+        }
+    }
+
+    /// The command for `state`'s tick from the newest plan: its input for this tick (its step
+    /// `tick - plan tick`) while the plan lasts and is younger than [`PLAN_HOLD`]; then a controlled stop in
+    /// the lane; before any plan, the command held so far at the assumed friction `mu_asm`.
+    pub fn command(&self, newest: Option<&PlanMsg>, state: &PlantStateMsg) -> Command {
+        let Some(p) = newest else {
+            return Command {
                 input: state.last_command,
-                mu: mu_asm,
+                mu: self.mu_asm,
                 source: CommandSource::Held,
                 plan_tick: state.header.tick,
-            },
+            };
+        };
+        let steps = (p.trajectory.len as usize).min(model::MAX_HORIZON);
+        let ahead = state.header.tick.saturating_sub(p.header.tick) as usize;
+        if ahead < steps && ahead as f64 * self.ts <= PLAN_HOLD + 1e-9 {
+            return Command {
+                input: p.trajectory.inputs[ahead],
+                mu: p.mu,
+                source: CommandSource::PreviousPlan,
+                plan_tick: p.header.tick,
+            };
         }
+        Command {
+            input: self.controlled_stop(state, p.mu),
+            mu: p.mu,
+            source: CommandSource::ControlledStop,
+            plan_tick: p.header.tick,
+        }
+    }
+
+    /// Hold the road's heading and the lane (curvature feed-forward plus a PD on `dpsi` and `d`) and brake as
+    /// hard as `0.9 U(mu)` allows beside that front force.
+    fn controlled_stop(&self, state: &PlantStateMsg, mu: f64) -> [f64; 2] {
+        let x = state.state;
+        let (d, dpsi, vx) = (x[idx::D], x[idx::DPSI], x[idx::VX].max(0.0));
+        let v = &self.vehicle;
+        let kappa = self.road.curvature_at(x[idx::S]);
+        let feed_forward = v.mass * vx * vx * kappa * v.lr / (v.lf + v.lr);
+        let set = InputPolytope::new(v, &self.limits, mu, self.n_facets);
+        // the polygon's lateral reach at Fx = 0 is at least its inscribed circle's: mu Fzf cos(pi / n)
+        let lateral = STOP_MARGIN * set.semi_axis_fyf * (core::f64::consts::PI / self.n_facets as f64).cos();
+        let fyf = (feed_forward - STOP_GAIN_D * d - STOP_GAIN_DPSI * dpsi).clamp(-lateral, lateral);
+        // the most braking every row of 0.9 U(mu) allows beside fyf: n0 fyf + n1 fx <= 0.9 h
+        let mut fx: f64 = 0.0;
+        let mut lower = f64::NEG_INFINITY;
+        for i in 0..set.rows() {
+            let (n, h) = set.row(i);
+            if n[1] < 0.0 {
+                lower = lower.max((STOP_MARGIN * h - n[0] * fyf) / n[1]);
+            }
+        }
+        if lower.is_finite() {
+            fx = lower.min(0.0);
+        }
+        if vx <= 0.0 {
+            fx = 0.0;
+        }
+        [fyf, fx]
     }
 }
 
@@ -255,13 +326,29 @@ impl PublisherStage {
     }
 }
 
+impl PublisherStage {
+    /// Remember the vehicle's position at the state's tick for the friction estimate's delay line.
+    pub fn observe(&mut self, state: &PlantStateMsg) {
+        self.publisher
+            .observe(state.header.tick, &State::from(state.state));
+    }
+
+    /// Ticks of state history the friction estimate needs (a restarted publisher gets them from the plant's
+    /// service).
+    pub fn delay_ticks(&self) -> usize {
+        self.publisher.delay_ticks()
+    }
+}
+
 impl Stage for PublisherStage {
     type Input<'a> = &'a PlantStateMsg;
     type Output = SceneMsg;
 
+    /// The scene of the state's tick (its position observed, if it was not before).
     fn step(&mut self, state: &PlantStateMsg, out: &mut SceneMsg) -> Result<(), StageError> {
+        self.observe(state);
         out.header = MsgHeader::new(state.header.tick);
-        out.scene = self.publisher.scene(state.header.tick, &State::from(state.state));
+        out.scene = self.publisher.scene_at(state.header.tick);
         out.input_set = InputPolytope::new(&self.vehicle, &self.limits, out.scene.mu, self.n_facets);
         Ok(())
     }

@@ -8,6 +8,57 @@ use crate::options::{Clock, Mode, Strategy};
 use crate::record::{Percentiles, TickRecord, TickTiming};
 use crate::stages::RunEnd;
 
+/// How a run ended (the summary's `end`, DESIGN section 12).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum End {
+    /// The vehicle came to a stop.
+    Stopped,
+    /// The footprint touched an obstacle or left the road.
+    Accident,
+    /// The scenario's time ran out.
+    Horizon,
+    /// A stage failed and the run could not go on (the plant died, `--on-failure stop`, a write error, ...):
+    /// exit code 1.
+    Failed,
+    /// SIGINT or SIGTERM stopped the run: exit code 130 or 143.
+    Interrupted,
+}
+
+impl From<RunEnd> for End {
+    fn from(end: RunEnd) -> Self {
+        match end {
+            RunEnd::Stopped => End::Stopped,
+            RunEnd::Accident => End::Accident,
+            RunEnd::Horizon => End::Horizon,
+        }
+    }
+}
+
+/// One injected fault and what became of it (ticks of the run).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaultReport {
+    /// kill, term, stall or corrupt.
+    pub kind: String,
+    pub stage: String,
+    /// The tick at which it was injected.
+    pub at_tick: u64,
+    /// The tick at which the supervisor (or, for a corrupt message, a reader) noticed it.
+    pub detected_tick: Option<u64>,
+    /// The tick from which the stage worked again.
+    pub recovered_tick: Option<u64>,
+}
+
+/// How a run went beside what the recording shows: a failure or interrupt, the faults and restarts.
+#[derive(Debug, Clone, Default)]
+pub struct Ending {
+    /// The run failed or was interrupted: the end and why.
+    pub abort: Option<(End, String)>,
+    pub signal: Option<i32>,
+    pub faults: Vec<FaultReport>,
+    pub restarts: u32,
+}
+
 /// Wall-clock timing summary of a run, µs.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TimingSummary {
@@ -63,7 +114,19 @@ pub struct RunSummary {
     pub collision: bool,
     pub off_road: bool,
     pub stopped: bool,
-    pub end: RunEnd,
+    pub end: End,
+    /// Why the run failed or was interrupted (empty otherwise).
+    #[serde(skip_serializing_if = "String::is_empty", default)]
+    pub failure: String,
+    /// The signal that interrupted the run (2 SIGINT, 15 SIGTERM).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub signal: Option<i32>,
+    /// Faults injected (`--inject`) and when they were noticed and recovered from.
+    pub faults: Vec<FaultReport>,
+    /// Stages the supervisor restarted.
+    pub restarts: u32,
+    /// Ticks commanded by anything but the tick's own plan (the degraded-command policy).
+    pub degraded_ticks: u64,
     /// Arc length covered from the detection to the end of the run, m.
     pub stop_distance_m: f64,
     /// Control ticks run.
@@ -101,7 +164,7 @@ impl RunSummary {
         mode: Mode,
         clock: Clock,
         records: &[TickRecord],
-        end: RunEnd,
+        end: End,
         final_s: f64,
         final_time: f64,
         fx_front_share: f64,
@@ -124,8 +187,13 @@ impl RunSummary {
             accident: collision || off_road,
             collision,
             off_road,
-            stopped: end == RunEnd::Stopped,
+            stopped: end == End::Stopped,
             end,
+            failure: String::new(),
+            signal: None,
+            faults: Vec::new(),
+            restarts: 0,
+            degraded_ticks: records.iter().filter(|r| r.degraded).count() as u64,
             stop_distance_m: final_s - records.first().map_or(0.0, |r| r.s),
             ticks: records.len() as u64,
             duration_s: final_time,
@@ -150,7 +218,11 @@ impl RunSummary {
 
     /// One line for people.
     pub fn human(&self) -> String {
-        let outcome = if self.collision {
+        let outcome = if self.end == End::Failed {
+            format!("FAILED after {} ticks ({})", self.ticks, self.failure)
+        } else if self.end == End::Interrupted {
+            format!("INTERRUPTED after {} ticks", self.ticks)
+        } else if self.collision {
             "COLLISION".to_string()
         } else if self.off_road {
             "OFF ROAD".to_string()

@@ -7,7 +7,9 @@ use runtime::node::{
     CheckerNode, Node, OptimizerNode, PlantNode, Poll, PublisherNode, Recorder, SamplerNode,
 };
 use runtime::scenario::Scenario;
-use runtime::stages::{BatchPlan, CheckerStage, OptimizerStage, PlantStage, PublisherStage, SamplerStage};
+use runtime::stages::{
+    BatchPlan, CheckerStage, DegradedPolicy, OptimizerStage, PlantStage, PublisherStage, SamplerStage,
+};
 use runtime::{Clock, RunOptions, Strategy};
 
 #[test]
@@ -17,9 +19,9 @@ fn three_ticks_driven_by_hand_equal_the_first_three_of_a_run() {
     let link = MemLink::new();
     let mut plant = PlantNode::new(
         PlantStage::new(&scenario).unwrap(),
+        DegradedPolicy::new(&scenario),
         Clock::Lockstep,
         scenario.discretization.ts,
-        scenario.estimator.mu_asm,
     );
     let mut publisher = PublisherNode::<MemLink>::new(PublisherStage::new(&scenario, strategy));
     let mut sampler = SamplerNode::<MemLink>::new(

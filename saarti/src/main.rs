@@ -8,8 +8,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use runtime::options::{Clock, Mode, RunOptions, Strategy, Waiting};
+use runtime::options::{Clock, Mode, OnFailure, RunOptions, Strategy, Waiting};
 use runtime::scenario::Scenario;
+use runtime::summary::End;
 use transport::Namespace;
 
 #[path = "stage_cli.rs"]
@@ -150,15 +151,15 @@ struct RunArgs {
     #[arg(long, default_value = "curve-15")]
     scenario: String,
     /// True road friction, uniform along the road (wet 0.55, dry 0.95); overrides the scenario's map.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     mu_act: Option<f64>,
     #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
     strategy: Strategy,
     /// Distance of the obstacle ahead of the start, m (replaces the scenario's obstacles by one).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     obstacle_ds: Option<f64>,
     /// Lateral offset of that obstacle, m (positive left).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     obstacle_d: Option<f64>,
     #[arg(long, default_value = "inproc", value_parser = enum_parser::<Mode>(Mode::NAMES))]
     mode: Mode,
@@ -173,12 +174,29 @@ struct RunArgs {
     /// Wait for this many extra readers of optimizer/plan (e.g. the Python example) before starting (ipc mode).
     #[arg(long, default_value_t = 0)]
     observers: usize,
-    /// Write the per-tick records, timings, the summary and a picture of the run into this folder.
+    /// Faults to inject (ipc mode), comma-separated: kill:STAGE@T, term:STAGE@T, stall:STAGE@T+D,
+    /// corrupt:SERVICE@T (T, D in seconds of run time; STAGE plant, publisher, sampler, checker, optimizer).
+    #[arg(long, value_parser = parse_faults)]
+    inject: Option<FaultList>,
+    /// What to do when a stage dies or stalls (ipc mode): restart it (any stage but the plant) or stop the run.
+    #[arg(long, default_value = "restart", value_parser = enum_parser::<OnFailure>(OnFailure::NAMES))]
+    on_failure: OnFailure,
+    /// Write the per-tick records (as the run goes), timings, the summary and a picture into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the summary as one JSON object on the last line of stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The faults of one `--inject` flag (one value for clap, a list for the run).
+#[derive(Debug, Clone)]
+struct FaultList(Vec<runtime::fault::Fault>);
+
+fn parse_faults(text: &str) -> Result<FaultList, String> {
+    runtime::fault::Fault::parse_list(text)
+        .map(FaultList)
+        .map_err(|e| e.to_string())
 }
 
 /// An error that ends the program; [`Failure::code`] is its exit code.
@@ -221,7 +239,12 @@ fn main() -> ExitCode {
     stage_cli::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(args) => run(args),
+        Command::Run(args) => match run(args) {
+            // a run that ended early still printed its summary; its end is the exit code
+            Ok(Some(code)) => return ExitCode::from(code),
+            Ok(None) => Ok(()),
+            Err(e) => Err(e),
+        },
         Command::Montecarlo(args) => montecarlo(args),
         Command::Merge(args) => merge(args),
         Command::CompareSss(args) => compare_sss(args),
@@ -269,6 +292,19 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
             args.observers
         )));
     }
+    let faults = args.inject.clone().map(|f| f.0).unwrap_or_default();
+    if !faults.is_empty() && args.mode != Mode::Ipc {
+        return Err(Failure::usage(
+            "--inject needs --mode ipc: faults hit stage processes",
+        ));
+    }
+    let horizon = scenario.termination.max_time;
+    if let Some(f) = faults.iter().find(|f| f.at > horizon) {
+        return Err(Failure::usage(format!(
+            "--inject `{f}`: at {} s is after the scenario's end ({horizon} s)",
+            f.at
+        )));
+    }
     let options = RunOptions {
         strategy: args.strategy,
         mode: args.mode,
@@ -276,13 +312,25 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         namespace: args.namespace.clone(),
         waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
         observers: args.observers,
+        faults,
+        on_failure: args.on_failure,
     };
     Ok((scenario, options))
 }
 
-fn run(args: RunArgs) -> Result<(), Failure> {
+/// Run one scenario. `Some(code)` when the run ended early (failed: 1, interrupted: 130 / 143) after its
+/// summary and files were written.
+fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
     let (scenario, options) = run_settings(&args)?;
-    let outcome = runtime::run(&scenario, &options)?;
+    // the folder is checked (and records.csv opened) before the run, so a finished run cannot lose its files
+    let sink = match &args.out {
+        Some(dir) => Some(studies::output::prepare_run_dir(dir).map_err(|e| Failure::usage(e.to_string()))?),
+        None => None,
+    };
+    // SIGINT / SIGTERM end the run cleanly, with what was recorded
+    transport::install_termination_handler();
+    let sink = sink.map(|s| Box::new(s) as Box<dyn runtime::record::RecordSink>);
+    let outcome = runtime::run_with(&scenario, &options, sink)?;
     if let Some(dir) = &args.out {
         studies::output::write_run(dir, &scenario, &options, &outcome)?;
         tracing::info!(dir = %dir.display(), "wrote records, timings, summary and picture");
@@ -292,7 +340,15 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     if args.json {
         println!("{}", serde_json::to_string(summary)?);
     }
-    Ok(())
+    Ok(match summary.end {
+        End::Failed => {
+            eprintln!("saarti: the run failed: {}", summary.failure);
+            Some(1)
+        }
+        // 128 + the signal: 130 for SIGINT, 143 for SIGTERM
+        End::Interrupted => Some(128 + summary.signal.unwrap_or(2).clamp(1, 64) as u8),
+        _ => None,
+    })
 }
 
 fn base_scenario(base: Option<&str>) -> Result<Scenario, Failure> {

@@ -8,9 +8,9 @@ use std::process::ExitCode;
 use clap::Parser;
 use msg::StageId;
 use runtime::options::{Clock, Strategy, Waiting};
-use runtime::process::{StageSettings, run_stage};
+use runtime::process::{ProcessError, StageSettings, die_with_parent, run_stage};
 use runtime::scenario::Scenario;
-use transport::Namespace;
+use transport::{Namespace, RunIdentity};
 
 /// Flags every stage process takes (the runner passes them).
 #[derive(Parser, Debug)]
@@ -29,6 +29,23 @@ struct StageArgs {
     /// Extra readers of `optimizer/plan` (observers such as the Python example) to wait for before starting.
     #[arg(long, default_value_t = 0)]
     observers: usize,
+    /// The run whose services to open (the runner created them); without it the stage opens or creates
+    /// whatever it finds (a stage started by hand).
+    #[arg(long, value_parser = parse_run_id)]
+    run_id: Option<RunIdentity>,
+    /// The supervisor restarted this stage: take up the run from what the services hold.
+    #[arg(long)]
+    restart: bool,
+    /// Send one corrupt message on the stage's output service at this tick (fault injection).
+    #[arg(long)]
+    corrupt_at: Option<u64>,
+    /// The runner's pid: end when it is gone.
+    #[arg(long)]
+    parent_pid: Option<u32>,
+}
+
+fn parse_run_id(text: &str) -> Result<RunIdentity, String> {
+    RunIdentity::new(text).map_err(|e| e.to_string())
 }
 
 fn parse<T: std::str::FromStr>(text: &str) -> Result<T, String>
@@ -38,7 +55,8 @@ where
     text.parse().map_err(|e: T::Err| e.to_string())
 }
 
-/// `main` of a stage binary.
+/// `main` of a stage binary. Exit codes: 0 at the run's end, 2 for bad flags or a bad scenario, 130 / 143
+/// when SIGINT / SIGTERM stopped it, 1 for any other failure.
 pub fn main(stage: StageId) -> ExitCode {
     init_logging();
     let args = match StageArgs::try_parse() {
@@ -48,6 +66,14 @@ pub fn main(stage: StageId) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // before anything else: a stage of a run never outlives its runner
+    if let Some(parent) = args.parent_pid
+        && let Err(e) = die_with_parent(parent)
+    {
+        eprintln!("{stage}: {e}");
+        return ExitCode::from(1);
+    }
+    transport::install_termination_handler();
     let text = match std::fs::read_to_string(&args.scenario) {
         Ok(text) => text,
         Err(e) => {
@@ -69,9 +95,20 @@ pub fn main(stage: StageId) -> ExitCode {
         clock: args.clock,
         waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
         observers: args.observers,
+        run: args.run_id,
+        restart: args.restart,
+        corrupt_at: args.corrupt_at,
+        parent: args.parent_pid,
     };
     match run_stage(stage, &settings) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e @ (ProcessError::Stopped | ProcessError::StoppedWhileConnecting { .. })) => {
+            eprintln!("{stage}: {e}");
+            match transport::shutdown_signal() {
+                Some(signal) => ExitCode::from(128 + signal as u8),
+                None => ExitCode::from(1),
+            }
+        }
         Err(e) => {
             eprintln!("{stage}: {e}");
             ExitCode::from(1)

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use runtime::scenario::{Preset, Scenario};
-use runtime::{Clock, Mode, RunOptions, RunOutcome, Strategy, Waiting, run};
+use runtime::{Clock, Mode, RunOptions, RunOutcome, Strategy, run};
 use transport::{LayoutImpostor, Namespace, list_services};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
@@ -19,12 +19,9 @@ fn unique_namespace(tag: &str) -> Namespace {
 
 fn options(mode: Mode, namespace: Namespace) -> RunOptions {
     RunOptions {
-        strategy: Strategy::SaaRti,
         mode,
-        clock: Clock::Lockstep,
         namespace,
-        waiting: Waiting::Event,
-        observers: 0,
+        ..RunOptions::inproc(Strategy::SaaRti)
     }
 }
 
@@ -116,8 +113,20 @@ fn observer_process() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(u64::MAX);
     let ns = Namespace::new(&ns).unwrap();
+    // an observer only opens (the runner creates the run's services, one after the other): retry until the
+    // plan service is there
     let (stage, _) = transport::Endpoint::open(&ns, "observer", transport::WaitMode::Event).unwrap();
-    let plans = stage.inbox::<msg::PlanMsg>().unwrap();
+    let stage = stage.observer();
+    let opened = Instant::now();
+    let plans = loop {
+        match stage.inbox::<msg::PlanMsg>() {
+            Ok(plans) => break plans,
+            Err(transport::IpcError::NotCreated { .. }) if opened.elapsed() < Duration::from_secs(20) => {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Err(e) => panic!("{e}"),
+        }
+    };
     let waiter = stage.waiter().unwrap();
     let attached = waiter.attach(&[&plans]).unwrap();
     println!("observing");

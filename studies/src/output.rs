@@ -37,7 +37,41 @@ pub fn ensure_dir(dir: &Path) -> Result<(), OutputError> {
     std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))
 }
 
-/// Everything of one run into `dir`.
+/// `records.csv` written as the run goes: each record appended and flushed as soon as the recorder has it,
+/// so a run that fails or is interrupted leaves every tick before its end on disk.
+pub struct CsvRecordSink {
+    writer: csv::Writer<std::fs::File>,
+}
+
+impl runtime::record::RecordSink for CsvRecordSink {
+    fn record(&mut self, record: &runtime::record::TickRecord) -> std::io::Result<()> {
+        self.writer.serialize(record).map_err(std::io::Error::other)?;
+        self.writer.flush()
+    }
+}
+
+/// Check before a run that `dir` can hold its files: create it and `records.csv` (empty), and return the
+/// sink that appends to it. A folder that cannot be written is refused here, not after the run.
+pub fn prepare_run_dir(dir: &Path) -> Result<CsvRecordSink, OutputError> {
+    ensure_dir(dir)?;
+    let path = dir.join("records.csv");
+    let file = std::fs::File::create(&path).map_err(|e| write_err(&path, e))?;
+    // the other files too, so a read-only file among them is found now
+    for name in ["timing.csv", "summary.json", "run.svg"] {
+        let other = dir.join(name);
+        std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .append(true)
+            .open(&other)
+            .map_err(|e| write_err(&other, e))?;
+    }
+    Ok(CsvRecordSink {
+        writer: csv::Writer::from_writer(file),
+    })
+}
+
+/// Everything of one run into `dir`; `records.csv` was written as the run went (see [`prepare_run_dir`]).
 pub fn write_run(
     dir: &Path,
     scenario: &Scenario,
@@ -45,7 +79,6 @@ pub fn write_run(
     outcome: &RunOutcome,
 ) -> Result<(), OutputError> {
     ensure_dir(dir)?;
-    write_csv(&dir.join("records.csv"), &outcome.records)?;
     write_csv(&dir.join("timing.csv"), &outcome.timings)?;
     let json = serde_json::to_string_pretty(&outcome.summary)
         .map_err(|e| write_err(&dir.join("summary.json"), e))?;

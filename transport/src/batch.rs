@@ -154,6 +154,16 @@ impl BatchOutbox {
         &self.channel.name
     }
 
+    /// Connects subscribers that appeared since the last send and hands them the history (the last tick's
+    /// batches), as [`crate::Outbox::update_connections`] does for the fixed-size messages.
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections as _;
+        self.publisher.update_connections().map_err(|e| IpcError::Send {
+            service: self.channel.name.clone(),
+            detail: format!("cannot connect to new subscribers: {e:?}"),
+        })
+    }
+
     /// Subscribers currently connected.
     pub fn subscriber_count(&self) -> usize {
         self.channel.pubsub.dynamic_config().number_of_subscribers()

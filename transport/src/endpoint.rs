@@ -16,11 +16,14 @@ use iceoryx2::prelude::{
     PortName, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::Service as _;
-use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
-use iceoryx2::service::builder::publish_subscribe::{
-    Builder as PubSubBuilder, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+use iceoryx2::service::builder::event::{
+    Builder as EventBuilder, EventCreateError, EventOpenError, EventOpenOrCreateError,
 };
-use iceoryx2::service::port_factory::event;
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder as PubSubBuilder, PublishSubscribeCreateError, PublishSubscribeOpenError,
+    PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 
 use crate::batch::{BatchConfig, BatchInbox, BatchOutbox, CandidateSlice};
@@ -28,6 +31,7 @@ use crate::error::IpcError;
 use crate::names::{Namespace, validate_stage_name};
 use crate::port::{Inbox, Outbox};
 use crate::qos::EVENT_ID_MAX;
+use crate::run::{RunIdentity, owner_of};
 use crate::service::{Channel, Ipc};
 use crate::signal::install_termination_handler;
 use crate::wait::{WaitMode, Waiter};
@@ -47,13 +51,33 @@ pub struct CleanupReport {
     pub failed: u64,
 }
 
-/// One stage of the pipeline in one process: an iceoryx2 node named `<namespace>/<stage>` from which the
-/// stage opens its ports.
+/// How an endpoint gets the services its ports need.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Access {
+    /// Open a service, or create it when it does not exist (tools, tests, benchmarks: no runner).
+    OpenOrCreate,
+    /// Open an existing service whatever its owner (observers of a live pipeline).
+    Open,
+    /// Open only services of this run (a pipeline's stages and recorder); never create one.
+    Run(RunIdentity),
+}
+
+/// One participant of the pipeline in one process: an iceoryx2 node named `<namespace>/<name>` from which
+/// it opens its ports.
 pub struct Endpoint {
     node: Node<Ipc>,
     namespace: Namespace,
     name: String,
     wait_mode: WaitMode,
+    access: Access,
+}
+
+/// Every service of one run, created by the runner with the run's attributes and kept alive while it lives:
+/// stages open them, never create them, so a stale or foreign service of the same name is refused.
+pub struct RunServices {
+    _fixed: Vec<Box<dyn core::any::Any>>,
+    _batch: publish_subscribe::PortFactory<Ipc, CandidateSlice, CandidateBatchHeader>,
+    _events: Vec<event::PortFactory<Ipc>>,
 }
 
 impl Endpoint {
@@ -84,9 +108,83 @@ impl Endpoint {
                 namespace: namespace.clone(),
                 name: stage.to_owned(),
                 wait_mode,
+                access: Access::OpenOrCreate,
             },
             report,
         ))
+    }
+
+    /// From now on open only services of `run` (created by its runner), and never create one.
+    pub fn for_run(mut self, run: &RunIdentity) -> Self {
+        self.access = Access::Run(run.clone());
+        self
+    }
+
+    /// From now on open services only (of whatever owner), never create one: an observer.
+    pub fn observer(mut self) -> Self {
+        self.access = Access::Open;
+        self
+    }
+
+    /// Create every service of `run` in this namespace, with the run's attributes. Fails with
+    /// [`IpcError::NamespaceInUse`] when any of them exists already (another run, or another application's
+    /// service of the same name): of two runs started at once in one namespace, exactly one gets them.
+    pub fn create_run_services(
+        &self,
+        run: &RunIdentity,
+        batch: BatchConfig,
+    ) -> Result<RunServices, IpcError> {
+        let spec = run.specifier()?;
+        // the event services first: a reader that waits for a publish-subscribe service to appear then finds
+        // its event service there too
+        let mut events = Vec::new();
+        for topic in Topic::ALL {
+            let name = self.namespace.service_name(topic);
+            let builder = event_builder(&self.node, &service_name(&name)?, topic);
+            events.push(
+                builder
+                    .create_with_attributes(&spec)
+                    .map_err(|e| event_create_error(&name, e))?,
+            );
+        }
+        let fixed: Vec<Box<dyn core::any::Any>> = vec![
+            Box::new(self.create_fixed::<msg::PlantStateMsg>(&spec)?),
+            Box::new(self.create_fixed::<msg::SceneMsg>(&spec)?),
+            Box::new(self.create_fixed::<msg::WarmStartMsg>(&spec)?),
+            Box::new(self.create_fixed::<msg::PlanMsg>(&spec)?),
+            Box::new(self.create_fixed::<msg::TelemetryMsg>(&spec)?),
+        ];
+        let name = self.namespace.service_name(Topic::Candidates);
+        batch.check(&name)?;
+        let batch_service = with_qos(
+            self.node
+                .service_builder(&service_name(&name)?)
+                .publish_subscribe::<CandidateSlice>()
+                .user_header::<CandidateBatchHeader>(),
+            &Topic::Candidates.qos(),
+        )
+        .create_with_attributes(&spec)
+        .map_err(|e| create_error(&name, e))?;
+        Ok(RunServices {
+            _fixed: fixed,
+            _batch: batch_service,
+            _events: events,
+        })
+    }
+
+    fn create_fixed<T: Payload>(
+        &self,
+        spec: &iceoryx2::prelude::AttributeSpecifier,
+    ) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, IpcError> {
+        let name = self.namespace.service_name(T::TOPIC);
+        with_qos(
+            self.node
+                .service_builder(&service_name(&name)?)
+                .publish_subscribe::<T>(),
+            &T::TOPIC.qos(),
+        )
+        .create_with_attributes(spec)
+        .map_err(|e| create_error(&name, e))
     }
 
     pub fn namespace(&self) -> &Namespace {
@@ -143,7 +241,8 @@ impl Endpoint {
             .subscriber_builder()
             .name(&self.port_name())
             .buffer_size(queue)
-            .history_request(qos.history)
+            // the history a reader can take is bounded by its queue
+            .history_request(qos.history.min(queue))
             .create()
             .map_err(|e| subscriber_error(&channel.name, e))?;
         let listener = self.listener(&channel.name, &channel.event)?;
@@ -194,12 +293,20 @@ impl Endpoint {
         let topic = T::TOPIC;
         let name = self.namespace.service_name(topic);
         let service_name = service_name(&name)?;
-        let pubsub = with_qos(
+        let builder = with_qos(
             self.node.service_builder(&service_name).publish_subscribe::<T>(),
             &topic.qos(),
-        )
-        .open_or_create()
-        .map_err(|e| pubsub_error(&name, e, describe::<T>(TypeVariant::FixedSize, None)))?;
+        );
+        let expected = || describe::<T>(TypeVariant::FixedSize, None);
+        let pubsub = match &self.access {
+            Access::OpenOrCreate => builder
+                .open_or_create()
+                .map_err(|e| pubsub_error(&name, e, expected()))?,
+            Access::Open => builder.open().map_err(|e| open_error(&name, e, expected()))?,
+            Access::Run(run) => builder
+                .open_with_attributes(&run.verifier()?)
+                .map_err(|e| open_error(&name, e, expected()))?,
+        };
         let event = self.open_event(topic, &name, &service_name)?;
         Ok(Channel { name, pubsub, event })
     }
@@ -208,19 +315,24 @@ impl Endpoint {
         let topic = Topic::Candidates;
         let name = self.namespace.service_name(topic);
         let service_name = service_name(&name)?;
-        let pubsub = with_qos(
+        let builder = with_qos(
             self.node
                 .service_builder(&service_name)
                 .publish_subscribe::<CandidateSlice>()
                 .user_header::<CandidateBatchHeader>(),
             &topic.qos(),
-        )
-        .open_or_create()
-        .map_err(|e| {
-            let expected =
-                describe::<Candidate>(TypeVariant::Dynamic, Some(type_detail::<CandidateBatchHeader>()));
-            pubsub_error(&name, e, expected)
-        })?;
+        );
+        let expected =
+            || describe::<Candidate>(TypeVariant::Dynamic, Some(type_detail::<CandidateBatchHeader>()));
+        let pubsub = match &self.access {
+            Access::OpenOrCreate => builder
+                .open_or_create()
+                .map_err(|e| pubsub_error(&name, e, expected()))?,
+            Access::Open => builder.open().map_err(|e| open_error(&name, e, expected()))?,
+            Access::Run(run) => builder
+                .open_with_attributes(&run.verifier()?)
+                .map_err(|e| open_error(&name, e, expected()))?,
+        };
         let event = self.open_event(topic, &name, &service_name)?;
         Ok(Channel { name, pubsub, event })
     }
@@ -231,20 +343,14 @@ impl Endpoint {
         name: &str,
         service_name: &ServiceName,
     ) -> Result<event::PortFactory<Ipc>, IpcError> {
-        let qos = topic.qos();
-        self.node
-            .service_builder(service_name)
-            .event()
-            .max_notifiers(qos.max_publishers)
-            .max_listeners(qos.max_subscribers)
-            .max_nodes(qos.max_nodes)
-            .event_id_max_value(EVENT_ID_MAX)
-            .disable_deadline()
-            .disable_notifier_created_event()
-            .disable_notifier_dropped_event()
-            .disable_notifier_dead_event()
-            .open_or_create()
-            .map_err(|e| event_error(name, e))
+        let builder = event_builder(&self.node, service_name, topic);
+        match &self.access {
+            Access::OpenOrCreate => builder.open_or_create().map_err(|e| event_error(name, e)),
+            Access::Open => builder.open().map_err(|e| event_open_error(name, e)),
+            Access::Run(run) => builder
+                .open_with_attributes(&run.verifier()?)
+                .map_err(|e| event_open_error(name, e)),
+        }
     }
 
     fn notifier(
@@ -292,6 +398,21 @@ impl Endpoint {
                 },
             })
     }
+}
+
+/// The event service of `topic` with its QoS.
+fn event_builder(node: &Node<Ipc>, service_name: &ServiceName, topic: Topic) -> EventBuilder<Ipc> {
+    let qos = topic.qos();
+    node.service_builder(service_name)
+        .event()
+        .max_notifiers(qos.max_publishers)
+        .max_listeners(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .event_id_max_value(EVENT_ID_MAX)
+        .disable_deadline()
+        .disable_notifier_created_event()
+        .disable_notifier_dropped_event()
+        .disable_notifier_dead_event()
 }
 
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {
@@ -373,41 +494,106 @@ fn existing_layout(name: &str) -> String {
 }
 
 fn pubsub_error(name: &str, e: PublishSubscribeOpenOrCreateError, expected: String) -> IpcError {
+    match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(open) => {
+            open_error(name, open, expected)
+        }
+        e => IpcError::Service {
+            service: name.to_owned(),
+            pattern: "publish-subscribe",
+            detail: format!("{e:?}"),
+        },
+    }
+}
+
+/// The owner named by the attributes of the existing service `name` (for the foreign-service error).
+fn existing_owner(name: &str, pattern: MessagingPattern) -> String {
+    let Ok(service_name) = ServiceName::new(name) else {
+        return "unknown".into();
+    };
+    match Ipc::details(&service_name, Config::global_config(), pattern) {
+        Ok(Some(details)) => owner_of(details.static_details.attributes()),
+        _ => "unknown".into(),
+    }
+}
+
+fn open_error(name: &str, e: PublishSubscribeOpenError, expected: String) -> IpcError {
     use PublishSubscribeOpenError as Open;
     let service = name.to_owned();
     let detail = format!("{e:?}");
     match e {
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(open) => match open {
-            Open::IncompatibleTypes => IpcError::PayloadLayout {
-                service,
-                found: existing_layout(name),
-                expected,
-            },
-            Open::DoesNotSupportRequestedMinBufferSize
-            | Open::DoesNotSupportRequestedMinHistorySize
-            | Open::DoesNotSupportRequestedMinSubscriberBorrowedSamples
-            | Open::DoesNotSupportRequestedAmountOfPublishers
-            | Open::DoesNotSupportRequestedAmountOfSubscribers
-            | Open::DoesNotSupportRequestedAmountOfNodes
-            | Open::IncompatibleOverflowBehavior
-            | Open::IncompatibleAttributes => IpcError::Qos { service, detail },
-            Open::VersionMismatch => IpcError::Iceoryx2Version { service },
-            Open::ExceedsMaxNumberOfNodes => IpcError::PortsExhausted {
-                service,
-                port: "node",
-                detail,
-            },
-            _ => IpcError::Service {
-                service,
-                pattern: "publish-subscribe",
-                detail,
-            },
+        Open::IncompatibleTypes => IpcError::PayloadLayout {
+            service,
+            found: existing_layout(name),
+            expected,
+        },
+        Open::IncompatibleAttributes => IpcError::ForeignService {
+            owner: existing_owner(name, MessagingPattern::PublishSubscribe),
+            service,
+        },
+        Open::DoesNotExist => IpcError::NotCreated { service },
+        Open::DoesNotSupportRequestedMinBufferSize
+        | Open::DoesNotSupportRequestedMinHistorySize
+        | Open::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+        | Open::DoesNotSupportRequestedAmountOfPublishers
+        | Open::DoesNotSupportRequestedAmountOfSubscribers
+        | Open::DoesNotSupportRequestedAmountOfNodes
+        | Open::IncompatibleOverflowBehavior => IpcError::Qos { service, detail },
+        Open::VersionMismatch => IpcError::Iceoryx2Version { service },
+        Open::ExceedsMaxNumberOfNodes => IpcError::PortsExhausted {
+            service,
+            port: "node",
+            detail,
         },
         _ => IpcError::Service {
             service,
             pattern: "publish-subscribe",
             detail,
         },
+    }
+}
+
+fn create_error(name: &str, e: PublishSubscribeCreateError) -> IpcError {
+    match e {
+        PublishSubscribeCreateError::AlreadyExists
+        | PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance => IpcError::NamespaceInUse {
+            owner: existing_owner(name, MessagingPattern::PublishSubscribe),
+            service: name.to_owned(),
+        },
+        e => IpcError::Service {
+            service: name.to_owned(),
+            pattern: "publish-subscribe",
+            detail: format!("cannot create it: {e:?}"),
+        },
+    }
+}
+
+fn event_create_error(name: &str, e: EventCreateError) -> IpcError {
+    match e {
+        EventCreateError::AlreadyExists | EventCreateError::IsBeingCreatedByAnotherInstance => {
+            IpcError::NamespaceInUse {
+                owner: existing_owner(name, MessagingPattern::Event),
+                service: name.to_owned(),
+            }
+        }
+        e => IpcError::Service {
+            service: name.to_owned(),
+            pattern: "event",
+            detail: format!("cannot create it: {e:?}"),
+        },
+    }
+}
+
+fn event_open_error(name: &str, e: EventOpenError) -> IpcError {
+    match e {
+        EventOpenError::IncompatibleAttributes => IpcError::ForeignService {
+            owner: existing_owner(name, MessagingPattern::Event),
+            service: name.to_owned(),
+        },
+        EventOpenError::DoesNotExist => IpcError::NotCreated {
+            service: name.to_owned(),
+        },
+        e => event_error(name, EventOpenOrCreateError::EventOpenError(e)),
     }
 }
 

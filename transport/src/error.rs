@@ -59,6 +59,23 @@ pub enum IpcError {
         detail: String,
     },
 
+    /// The service exists but does not belong to this run (another run, a stale service, another
+    /// application's service of the same name).
+    #[error("service {service} does not belong to this run (its owner: {owner}); refusing to use it")]
+    ForeignService { service: String, owner: String },
+
+    /// A stage of a run found no service to open: the runner creates every service of a run.
+    #[error(
+        "service {service} does not exist: the runner creates every service of a run before its stages start"
+    )]
+    NotCreated { service: String },
+
+    /// The runner could not create a service of its run because it exists already.
+    #[error(
+        "namespace in use: service {service} exists already (its owner: {owner}); choose another --namespace"
+    )]
+    NamespaceInUse { service: String, owner: String },
+
     /// Any other failure while opening or creating a service.
     #[error("service {service}: cannot open or create the {pattern} service ({detail})")]
     Service {

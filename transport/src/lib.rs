@@ -111,6 +111,7 @@ mod impostor;
 mod names;
 mod port;
 mod qos;
+mod run;
 mod service;
 mod signal;
 mod wait;
@@ -118,7 +119,8 @@ mod wait;
 pub use batch::{BatchConfig, BatchInbox, BatchLoan, BatchLoanUninit, BatchOutbox, ReceivedBatch};
 pub use clock::monotonic_ns;
 pub use endpoint::{
-    CleanupReport, Endpoint, Locations, ServiceEntry, cleanup_dead_nodes, list_services, locations,
+    CleanupReport, Endpoint, Locations, RunServices, ServiceEntry, cleanup_dead_nodes, list_services,
+    locations,
 };
 pub use error::{IpcError, REBUILD_ADVICE};
 #[doc(hidden)]
@@ -128,6 +130,7 @@ pub use port::{Inbox, Loan, Outbox, Received};
 pub use qos::{
     EVENT_ID_MAX, PublisherMemory, memory_table, pipeline_memory, publisher_memory, qos_table_markdown,
 };
+pub use run::{LAYOUT_VERSION_KEY, RUN_ID_KEY, RunIdentity};
 pub use service::Ipc;
-pub use signal::{request_shutdown, shutdown_requested};
+pub use signal::{install_termination_handler, request_shutdown, shutdown_requested, shutdown_signal};
 pub use wait::{Attached, SHUTDOWN_POLL, WaitMode, Waitable, Waiter, Wake};

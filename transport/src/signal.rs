@@ -9,11 +9,13 @@
 //! process that is stuck outside a wait.
 
 use std::sync::Once;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicUsize, Ordering};
 
 use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
 static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+/// The signal that requested the shutdown (0: none, or [`request_shutdown`]).
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
 static PREVIOUS_SIGINT: AtomicUsize = AtomicUsize::new(libc::SIG_DFL);
 static PREVIOUS_SIGTERM: AtomicUsize = AtomicUsize::new(libc::SIG_DFL);
 static INSTALL: Once = Once::new();
@@ -22,6 +24,12 @@ static INSTALL: Once = Once::new();
 #[inline]
 pub fn shutdown_requested() -> bool {
     SHUTDOWN.load(Ordering::Relaxed)
+}
+
+/// The signal (SIGINT 2, SIGTERM 15) that requested the shutdown, if a signal did.
+pub fn shutdown_signal() -> Option<i32> {
+    let signal = SIGNAL.load(Ordering::Relaxed);
+    (signal != 0).then_some(signal)
 }
 
 /// Makes every wait of this process return [`crate::Wake::Shutdown`], as a signal would. Process-wide:
@@ -36,13 +44,16 @@ pub fn install_termination_handler() {
     INSTALL.call_once(|| {
         // Let iceoryx2 install its capture handlers now (its singleton is created on first use); a signal
         // it already recorded is taken over.
-        if let Some(sig) = SignalHandler::last_signal()
-            && matches!(
-                sig,
-                NonFatalFetchableSignal::Interrupt | NonFatalFetchableSignal::Terminate
-            )
-        {
-            SHUTDOWN.store(true, Ordering::Relaxed);
+        if let Some(sig) = SignalHandler::last_signal() {
+            let number = match sig {
+                NonFatalFetchableSignal::Interrupt => libc::SIGINT,
+                NonFatalFetchableSignal::Terminate => libc::SIGTERM,
+                _ => 0,
+            };
+            if number != 0 {
+                SIGNAL.store(number, Ordering::Relaxed);
+                SHUTDOWN.store(true, Ordering::Relaxed);
+            }
         }
         for (signal, previous) in [
             (libc::SIGINT, &PREVIOUS_SIGINT),
@@ -65,6 +76,7 @@ pub fn install_termination_handler() {
 }
 
 extern "C" fn on_termination(signal: libc::c_int) {
+    let _ = SIGNAL.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
     if SHUTDOWN.swap(true, Ordering::SeqCst) {
         // Second request: give up on a clean shutdown.
         // SAFETY: signal() and raise() are async-signal-safe.

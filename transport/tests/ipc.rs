@@ -527,6 +527,9 @@ struct PlanWithOtherSize {
 // SAFETY: repr(C), plain numbers, header first.
 unsafe impl Message for PlanWithOtherSize {
     const TOPIC: Topic = Topic::Plan;
+    fn validate(&self) -> Result<(), msg::Invalid> {
+        Ok(())
+    }
 }
 
 /// Same size as `PlanMsg`, another type name: another layout version.
@@ -540,6 +543,9 @@ struct PlanOfAnotherVersion {
 // SAFETY: as above.
 unsafe impl Message for PlanOfAnotherVersion {
     const TOPIC: Topic = Topic::Plan;
+    fn validate(&self) -> Result<(), msg::Invalid> {
+        Ok(())
+    }
 }
 
 fn assert_layout_error(result: Result<impl Sized, IpcError>, ns: &Namespace, found: &str, expected: &str) {

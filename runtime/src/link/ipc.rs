@@ -29,6 +29,20 @@ impl IpcLink {
         Ok(Self { endpoint })
     }
 
+    /// Open the node `<namespace>/<name>` of the run `run`: its ports open only services the run's runner
+    /// created, and never create one.
+    pub fn open_for_run(
+        namespace: &Namespace,
+        name: &str,
+        wait_mode: WaitMode,
+        run: &transport::RunIdentity,
+    ) -> Result<Self, LinkError> {
+        let link = Self::open(namespace, name, wait_mode)?;
+        Ok(Self {
+            endpoint: link.endpoint.for_run(run),
+        })
+    }
+
     pub fn endpoint(&self) -> &Endpoint {
         &self.endpoint
     }

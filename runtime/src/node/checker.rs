@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use msg::{MAX_BATCHES_PER_TICK, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
-use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{MAX_TICK_JUMP, Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use crate::link::{BatchInlet, HeldBatch, Link, LinkError, Outlet, Received};
 use crate::stages::{CheckerBatch, CheckerStage, Stage};
 
@@ -27,6 +27,8 @@ pub struct CheckerNode<L: Link> {
     current: Option<(u64, Measured)>,
     /// The best candidate so far of the current tick.
     best: WarmStartMsg,
+    refusals: Refusals,
+    corrupt_at: Option<u64>,
     done: bool,
 }
 
@@ -38,8 +40,16 @@ impl<L: Link> CheckerNode<L> {
             pending: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             current: None,
             best: <WarmStartMsg as msg::Payload>::zeroed(),
+            refusals: Refusals::default(),
+            corrupt_at: None,
             done: false,
         }
+    }
+
+    /// Send one corrupt warm start before the real one of `tick` (fault injection).
+    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
+        self.corrupt_at = tick;
+        self
     }
 }
 
@@ -60,13 +70,24 @@ impl<L: Link> Node<L> for CheckerNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.scene.drain(&ports.scenes)?;
+        self.scene.drain(&ports.scenes, "checker", &mut self.refusals)?;
         if self.scene.get().is_some_and(|s| s.header.run_over()) {
             self.done = true;
             return Ok(Poll::Done);
         }
         while let Some(batch) = ports.candidates.try_receive()? {
-            self.pending.push(batch);
+            let header = batch.message.header();
+            let newest = self.scene.newest_tick();
+            if let Err(e) = header.validate(batch.message.len()) {
+                self.refusals.note("checker", &e);
+            } else if newest.is_some_and(|n| header.header.tick > n.saturating_add(MAX_TICK_JUMP)) {
+                self.refusals.note(
+                    "checker",
+                    &format!("a batch of the implausible tick {}", header.header.tick),
+                );
+            } else {
+                self.pending.push(batch);
+            }
         }
         let idle = Ok(Poll::Idle { wake_at: None });
         let Some(scene) = self.scene.get() else {
@@ -85,7 +106,8 @@ impl<L: Link> Node<L> for CheckerNode<L> {
                 i += 1;
                 continue;
             }
-            if self.current.as_ref().is_none_or(|(t, _)| *t != tick) {
+            // a new tick, or the same tick sent again from its first batch (a restarted sampler)
+            if self.current.as_ref().is_none_or(|(t, _)| *t != tick) || header.batch == 0 {
                 self.stage.begin(tick);
                 let mut measured = Measured::new();
                 measured.hop(Topic::Scene, self.scene.hop_ns());
@@ -121,6 +143,12 @@ impl<L: Link> Node<L> for CheckerNode<L> {
             }
             let finish = Instant::now();
             self.stage.finish(&mut self.best)?;
+            measured.refused = self.refusals.count();
+            if self.corrupt_at == Some(tick) {
+                ports
+                    .warm_starts
+                    .publish(|w| *w = crate::fault::corrupted(tick))?;
+            }
             measured.compute_ns += ns_since(finish);
             self.best.header.compute_time_ns = measured.compute_ns;
             let best = &self.best;

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use msg::{PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
-use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{OptimizerInput, OptimizerStage, Stage};
 
@@ -21,6 +21,8 @@ pub struct OptimizerNode<L: Link> {
     state: Slot<L, PlantStateMsg>,
     scene: Slot<L, SceneMsg>,
     warm: Slot<L, WarmStartMsg>,
+    refusals: Refusals,
+    corrupt_at: Option<u64>,
     done: bool,
 }
 
@@ -31,8 +33,16 @@ impl<L: Link> OptimizerNode<L> {
             state: Slot::new(),
             scene: Slot::new(),
             warm: Slot::new(),
+            refusals: Refusals::default(),
+            corrupt_at: None,
             done: false,
         }
+    }
+
+    /// Send one corrupt plan before the real one of `tick` (fault injection).
+    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
+        self.corrupt_at = tick;
+        self
     }
 }
 
@@ -54,9 +64,10 @@ impl<L: Link> Node<L> for OptimizerNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.state.drain(&ports.states)?;
-        self.scene.drain(&ports.scenes)?;
-        self.warm.drain(&ports.warm_starts)?;
+        self.state.drain(&ports.states, "optimizer", &mut self.refusals)?;
+        self.scene.drain(&ports.scenes, "optimizer", &mut self.refusals)?;
+        self.warm
+            .drain(&ports.warm_starts, "optimizer", &mut self.refusals)?;
         if self.state.get().is_some_and(|s| s.header.run_over()) {
             self.done = true;
             return Ok(Poll::Done);
@@ -73,8 +84,12 @@ impl<L: Link> Node<L> for OptimizerNode<L> {
         else {
             return idle;
         };
+        if self.corrupt_at == Some(a) {
+            ports.plans.publish(|plan| *plan = crate::fault::corrupted(a))?;
+        }
         let compute = Instant::now();
         let mut measured = Measured::new();
+        measured.refused = self.refusals.count();
         measured.hop(Topic::PlantState, self.state.hop_ns());
         measured.hop(Topic::Scene, self.scene.hop_ns());
         measured.hop(Topic::WarmStart, self.warm.hop_ns());

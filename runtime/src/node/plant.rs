@@ -6,10 +6,10 @@ use std::time::{Duration, Instant};
 use msg::{PlanMsg, PlantStateMsg, StageId, TelemetryMsg, Topic};
 use transport::monotonic_ns;
 
-use super::protocol::{Measured, Node, NodeError, Poll, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Refusals, accept, ns_since};
 use crate::link::{Inlet, Link, LinkError, Outlet};
 use crate::options::Clock;
-use crate::stages::{Command, PlantStage, RunEnd, Stage};
+use crate::stages::{Command, DegradedPolicy, PlantStage, RunEnd, Stage};
 
 /// How long the lockstep plant waits for the plan of one tick before it gives up with an error.
 pub const LOCKSTEP_STALL: Duration = Duration::from_secs(30);
@@ -22,11 +22,11 @@ pub struct PlantPorts<L: Link> {
 
 pub struct PlantNode {
     stage: PlantStage,
+    /// What to apply when the tick's plan is not in by its deadline.
+    degraded: DegradedPolicy,
     clock: Clock,
     /// Tick length, s.
     ts: f64,
-    /// Friction a held command assumes (no plan yet).
-    mu_asm: f64,
     /// The state of the current tick (published or to publish).
     state: PlantStateMsg,
     /// When the current state was published: monotonic ns, and the instant for the stall timeout.
@@ -36,24 +36,34 @@ pub struct PlantNode {
     /// Realtime: the wall-clock start of tick 0.
     started: Option<Instant>,
     deadline_misses: u64,
+    refusals: Refusals,
+    corrupt_at: Option<u64>,
     done: bool,
 }
 
 impl PlantNode {
-    pub fn new(stage: PlantStage, clock: Clock, ts: f64, mu_asm: f64) -> Self {
+    pub fn new(stage: PlantStage, degraded: DegradedPolicy, clock: Clock, ts: f64) -> Self {
         let state = stage.initial_state();
         Self {
             stage,
+            degraded,
             clock,
             ts,
-            mu_asm,
             state,
             published: None,
             newest: None,
             started: None,
             deadline_misses: 0,
+            refusals: Refusals::default(),
+            corrupt_at: None,
             done: false,
         }
+    }
+
+    /// Send one corrupt state before the real one of `tick` (fault injection).
+    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
+        self.corrupt_at = tick;
+        self
     }
 
     /// Ticks whose plan had not arrived by their deadline (realtime).
@@ -91,6 +101,7 @@ impl PlantNode {
         measured.compute_ns = ns_since(compute);
         measured.cycle_ns = cycle_ns;
         measured.hop(Topic::Plan, plan_hop_ns);
+        measured.refused = self.refusals.count();
         measured.publish(&ports.telemetry, StageId::Plant, tick)?;
         self.state = next;
         self.published = None;
@@ -141,6 +152,9 @@ impl PlantNode {
                 });
             }
         }
+        if self.corrupt_at == Some(tick) {
+            ports.states.publish(|out| *out = crate::fault::corrupted(tick))?;
+        }
         let now_ns = monotonic_ns();
         ports.states.publish(|out| *out = self.state)?;
         self.published = Some((now_ns, Instant::now()));
@@ -159,11 +173,19 @@ impl PlantNode {
         let tick = self.state.header.tick;
         let mut plan_hop_ns = 0;
         while let Some(received) = ports.plans.try_receive()? {
-            if self
-                .newest
-                .as_ref()
-                .is_none_or(|p| received.message.header.tick > p.header.tick)
-            {
+            let newest_tick = self.newest.as_ref().map(|p| p.header.tick);
+            if !accept(&*received.message, newest_tick, "plant", &mut self.refusals) {
+                continue;
+            }
+            if received.message.header.tick > tick {
+                // a plan for a tick the plant has not reached cannot exist
+                self.refusals.note(
+                    "plant",
+                    &format!("a plan of tick {} at tick {tick}", received.message.header.tick),
+                );
+                continue;
+            }
+            if newest_tick.is_none_or(|t| received.message.header.tick > t) {
                 self.newest = Some(*received.message);
                 plan_hop_ns = received.hop_ns;
             }
@@ -181,7 +203,7 @@ impl PlantNode {
                     .unwrap_or_else(|| published_at + Duration::from_secs_f64(self.ts));
                 if Instant::now() >= deadline {
                     self.deadline_misses += 1;
-                    let command = Command::late(self.newest.as_ref(), &self.state, self.mu_asm);
+                    let command = self.degraded.command(self.newest.as_ref(), &self.state);
                     let cycle_ns = monotonic_ns().saturating_sub(published_ns);
                     self.apply(ports, command, 0, cycle_ns)?;
                     return Ok(Poll::Busy);

@@ -35,6 +35,9 @@ pub enum NodeError {
     /// The recorder fell so far behind that a reader queue overflowed.
     #[error("recorder: {0}")]
     Recording(String),
+    /// The recorder could not write a record where it was told to.
+    #[error("cannot write the records: {0}")]
+    Sink(String),
 }
 
 /// A stage's node over link `L`: its ports and its part of the tick protocol. The ports are apart from the
@@ -50,24 +53,99 @@ pub trait Node<L: Link> {
 /// A message of topic `T` held in place by a reader of link `L`.
 pub(crate) type Held<L, T> = <<L as Link>::Inlet<T> as Inlet<T>>::Held;
 
+/// Largest jump of ticks between two messages of one topic a reader accepts: a reader may miss that many
+/// (its queue overflowed, a realtime stage skipped ticks); a larger jump is a corrupt tick.
+pub(crate) const MAX_TICK_JUMP: u64 = msg::RECORDER_BUFFER as u64;
+
+/// Messages a node refused (invalid content, implausible tick), with a log line for the first few.
+#[derive(Debug, Default)]
+pub(crate) struct Refusals {
+    count: u32,
+}
+
+impl Refusals {
+    /// Logs the first ten refusals of a node and counts all of them.
+    pub fn note(&mut self, node: &str, what: &dyn core::fmt::Display) {
+        self.count = self.count.saturating_add(1);
+        if self.count <= 10 {
+            tracing::warn!(node, "refused a message: {what}");
+        }
+    }
+
+    pub fn count(&self) -> u32 {
+        self.count
+    }
+}
+
+/// Whether `message` is valid and its tick plausible after `newest` (the newest tick accepted so far on the
+/// topic); counts and logs a refusal.
+pub(crate) fn accept<T: Payload>(
+    message: &T,
+    newest: Option<u64>,
+    node: &str,
+    refusals: &mut Refusals,
+) -> bool {
+    if let Err(e) = message.validate() {
+        refusals.note(node, &e);
+        return false;
+    }
+    let tick = message.header().tick;
+    if newest.is_some_and(|n| tick > n.saturating_add(MAX_TICK_JUMP)) {
+        refusals.note(
+            node,
+            &format!(
+                "{} of tick {tick} after tick {}: an implausible jump",
+                T::TOPIC,
+                newest.unwrap_or(0)
+            ),
+        );
+        return false;
+    }
+    true
+}
+
 /// The newest message of an input, held in place, with its hop.
 pub(crate) struct Slot<L: Link, T: Payload> {
     held: Option<Received<Held<L, T>>>,
+    /// The newest tick accepted (also after the held message was released).
+    newest: Option<u64>,
 }
 
 impl<L: Link, T: Payload> Slot<L, T> {
     pub fn new() -> Self {
-        Self { held: None }
+        Self {
+            held: None,
+            newest: None,
+        }
     }
 
-    /// Take everything queued, keeping the newest.
-    pub fn drain(&mut self, inlet: &L::Inlet<T>) -> Result<(), LinkError> {
+    /// Take everything queued, keeping the newest valid message; invalid ones are refused (counted in
+    /// `refusals`, logged by `node`).
+    pub fn drain(
+        &mut self,
+        inlet: &L::Inlet<T>,
+        node: &str,
+        refusals: &mut Refusals,
+    ) -> Result<(), LinkError> {
+        self.drain_each(inlet, node, refusals, |_| {})
+    }
+
+    /// [`Slot::drain`], showing `each` every accepted message in arrival order.
+    pub fn drain_each(
+        &mut self,
+        inlet: &L::Inlet<T>,
+        node: &str,
+        refusals: &mut Refusals,
+        mut each: impl FnMut(&T),
+    ) -> Result<(), LinkError> {
         while let Some(received) = inlet.try_receive()? {
-            if self
-                .held
-                .as_ref()
-                .is_none_or(|h| received.message.header().tick >= h.message.header().tick)
-            {
+            if !accept(&*received.message, self.newest, node, refusals) {
+                continue;
+            }
+            each(&received.message);
+            let tick = received.message.header().tick;
+            self.newest = Some(self.newest.map_or(tick, |n| n.max(tick)));
+            if self.held.as_ref().is_none_or(|h| tick >= h.message.header().tick) {
                 self.held = Some(received);
             }
         }
@@ -76,6 +154,11 @@ impl<L: Link, T: Payload> Slot<L, T> {
 
     pub fn tick(&self) -> Option<u64> {
         self.held.as_ref().map(|m| m.message.header().tick)
+    }
+
+    /// The newest tick accepted on this input so far.
+    pub fn newest_tick(&self) -> Option<u64> {
+        self.newest
     }
 
     pub fn get(&self) -> Option<&T> {
@@ -99,6 +182,7 @@ pub(crate) struct Measured {
     pub batch_hops_ns: [u64; MAX_BATCHES_PER_TICK],
     pub batches: u32,
     pub cycle_ns: u64,
+    pub refused: u32,
 }
 
 impl Measured {
@@ -109,6 +193,7 @@ impl Measured {
             batch_hops_ns: [0; MAX_BATCHES_PER_TICK],
             batches: 0,
             cycle_ns: 0,
+            refused: 0,
         }
     }
 
@@ -132,6 +217,7 @@ impl Measured {
             t.hops_ns = self.hops_ns;
             t.batch_hops_ns = self.batch_hops_ns;
             t.cycle_ns = self.cycle_ns;
+            t.refused = self.refused;
         })
     }
 }

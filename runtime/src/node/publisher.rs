@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use msg::{FLAG_RUN_OVER, MsgHeader, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
-use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{PublisherStage, Stage};
 
@@ -18,6 +18,10 @@ pub struct PublisherNode<L: Link> {
     stage: PublisherStage,
     state: Slot<L, PlantStateMsg>,
     last_tick: Option<u64>,
+    /// The newest state whose position the friction estimate has seen.
+    observed_tick: Option<u64>,
+    refusals: Refusals,
+    corrupt_at: Option<u64>,
     done: bool,
 }
 
@@ -27,8 +31,17 @@ impl<L: Link> PublisherNode<L> {
             stage,
             state: Slot::new(),
             last_tick: None,
+            observed_tick: None,
+            refusals: Refusals::default(),
+            corrupt_at: None,
             done: false,
         }
+    }
+
+    /// Send one corrupt scene before the real one of `tick` (fault injection).
+    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
+        self.corrupt_at = tick;
+        self
     }
 }
 
@@ -38,7 +51,8 @@ impl<L: Link> Node<L> for PublisherNode<L> {
 
     fn open(&self, link: &L) -> Result<PublisherPorts<L>, LinkError> {
         Ok(PublisherPorts {
-            states: link.inlet()?,
+            // deep: a restarted publisher takes the states its friction delay needs from the history
+            states: link.deep_inlet()?,
             scenes: link.outlet()?,
             telemetry: link.outlet()?,
         })
@@ -48,7 +62,17 @@ impl<L: Link> Node<L> for PublisherNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.state.drain(&ports.states)?;
+        // Every state's position goes into the friction estimate's delay line, also those a realtime publisher
+        // skips and the history a restarted one is handed on connecting; only the newest gets a scene.
+        let stage = &mut self.stage;
+        let observed = &mut self.observed_tick;
+        self.state
+            .drain_each(&ports.states, "publisher", &mut self.refusals, |state| {
+                if observed.is_none_or(|t| state.header.tick > t) {
+                    stage.observe(state);
+                    *observed = Some(state.header.tick);
+                }
+            })?;
         let Some(state) = self.state.get() else {
             return Ok(Poll::Idle { wake_at: None });
         };
@@ -65,9 +89,15 @@ impl<L: Link> Node<L> for PublisherNode<L> {
             self.done = true;
             return Ok(Poll::Done);
         }
+        if self.corrupt_at == Some(tick) {
+            ports
+                .scenes
+                .publish(|scene| *scene = crate::fault::corrupted(tick))?;
+        }
         let compute = Instant::now();
         let mut measured = Measured::new();
         measured.hop(Topic::PlantState, self.state.hop_ns());
+        measured.refused = self.refusals.count();
         let stage = &mut self.stage;
         ports.scenes.publish(|scene| -> Result<(), NodeError> {
             stage.step(state, scene)?;

@@ -10,13 +10,15 @@
 //! means a reader queue overflowed, which ends the run with an error rather than losing a tick.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use model::{CostWeights, Input, Obstacle, Road, State, Trajectory, VehicleParams};
 use msg::{CommandSource, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
-use super::protocol::{Node, NodeError, Poll};
+use super::protocol::{Node, NodeError, Poll, Refusals, accept};
 use crate::link::{Inlet, Link, LinkError};
-use crate::record::{TickRecord, TickTiming, plan_margins};
+use crate::progress::Progress;
+use crate::record::{RecordSink, TickRecord, TickTiming, plan_margins};
 use crate::scenario::{Scenario, Termination};
 use crate::stages::{RunEnd, S_REF, run_end};
 
@@ -99,6 +101,12 @@ pub struct Recorder<L: Link> {
     warms: Pending<WarmSummary>,
     plans: Pending<PlanMsg>,
     recording: Recording,
+    /// Where each complete record also goes.
+    sink: Option<Box<dyn RecordSink>>,
+    /// What the supervisor watches.
+    progress: Option<Arc<Progress>>,
+    refusals: Refusals,
+    newest: [Option<u64>; 5],
     done: bool,
     _link: core::marker::PhantomData<fn() -> L>,
 }
@@ -126,9 +134,30 @@ impl<L: Link> Recorder<L> {
                 final_state: None,
                 end: None,
             },
+            sink: None,
+            progress: None,
+            refusals: Refusals::default(),
+            newest: [None; 5],
             done: false,
             _link: core::marker::PhantomData,
         }
+    }
+
+    /// Also hand every complete record to `sink` (in tick order).
+    pub fn with_sink(mut self, sink: Box<dyn RecordSink>) -> Self {
+        self.sink = Some(sink);
+        self
+    }
+
+    /// Report what it sees to `progress` (the supervisor's view of the run).
+    pub fn with_progress(mut self, progress: Arc<Progress>) -> Self {
+        self.progress = Some(progress);
+        self
+    }
+
+    /// Messages the recorder refused (invalid content).
+    pub fn refused(&self) -> u32 {
+        self.refusals.count()
     }
 
     /// After the run (the stages are done): the telemetry still queued, and one timing row per record.
@@ -155,6 +184,9 @@ impl<L: Link> Recorder<L> {
     }
 
     fn telemetry(&mut self, t: &TelemetryMsg) {
+        if let (Some(progress), Some(stage)) = (&self.progress, StageId::from_code(t.stage)) {
+            progress.stage(stage, t.header.tick, t.refused);
+        }
         let tick = t.header.tick as usize;
         let timings = &mut self.recording.timings;
         while timings.len() <= tick {
@@ -258,11 +290,30 @@ impl<L: Link> Recorder<L> {
             collision: outcome.accident & 1 != 0,
             off_road: outcome.accident & 2 != 0,
         };
+        if let Some(sink) = &mut self.sink {
+            sink.record(&record).map_err(|e| NodeError::Sink(e.to_string()))?;
+        }
         self.recording.records.push(record);
         self.recording
             .plans
             .push(plan.map_or(Trajectory::zeroed(), |p| p.trajectory));
         Ok(())
+    }
+}
+
+/// A message the recorder checks before it keeps it (any payload).
+trait ValidMessage {
+    fn accept(&self, newest: Option<u64>, refusals: &mut Refusals) -> bool;
+    fn tick(&self) -> u64;
+}
+
+impl<T: msg::Payload> ValidMessage for T {
+    fn accept(&self, newest: Option<u64>, refusals: &mut Refusals) -> bool {
+        accept(self, newest, "recorder", refusals)
+    }
+
+    fn tick(&self) -> u64 {
+        self.header().tick
     }
 }
 
@@ -286,16 +337,33 @@ impl<L: Link> Node<L> for Recorder<L> {
         }
         // The states first: whatever a stage published before a state is queued by the time it is read.
         let mut busy = false;
+        let (refusals, newest) = (&mut self.refusals, &mut self.newest);
+        let mut valid = |topic: usize, message: &dyn ValidMessage| -> bool {
+            let ok = message.accept(newest[topic], refusals);
+            if ok {
+                newest[topic] = Some(newest[topic].map_or(message.tick(), |n| n.max(message.tick())));
+            }
+            ok
+        };
+        let mut states = Vec::new();
         while let Some(r) = ports.states.try_receive()? {
-            self.states.push_back(*r.message);
-            busy = true;
+            if valid(0, &*r.message) {
+                states.push(*r.message);
+            }
         }
+        let mut scenes = Vec::new();
         while let Some(r) = ports.scenes.try_receive()? {
-            self.scenes.push((r.message.header.tick, r.message.scene.mu));
+            if valid(1, &*r.message) {
+                scenes.push((r.message.header.tick, r.message.scene.mu));
+            }
         }
+        let mut warms = Vec::new();
         while let Some(r) = ports.warm_starts.try_receive()? {
+            if !valid(2, &*r.message) {
+                continue;
+            }
             let w = &*r.message;
-            self.warms.push(WarmSummary {
+            warms.push(WarmSummary {
                 tick: w.header.tick,
                 index: w.candidate.index,
                 origin: w.candidate.origin,
@@ -304,11 +372,30 @@ impl<L: Link> Node<L> for Recorder<L> {
                 counts: w.counts,
             });
         }
+        let mut plans = Vec::new();
         while let Some(r) = ports.plans.try_receive()? {
-            self.plans.push(*r.message);
+            if valid(3, &*r.message) {
+                plans.push(*r.message);
+            }
         }
+        let mut telemetry = Vec::new();
         while let Some(r) = ports.telemetry.try_receive()? {
-            self.telemetry(&r.message);
+            if valid(4, &*r.message) {
+                telemetry.push(*r.message);
+            }
+        }
+        for state in states {
+            if let Some(progress) = &self.progress {
+                progress.state(state.header.tick);
+            }
+            self.states.push_back(state);
+            busy = true;
+        }
+        scenes.into_iter().for_each(|s| self.scenes.push(s));
+        warms.into_iter().for_each(|w| self.warms.push(w));
+        plans.into_iter().for_each(|p| self.plans.push(p));
+        for t in &telemetry {
+            self.telemetry(t);
         }
         while let Some(state) = self.states.pop_front() {
             match self.current.take() {

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use msg::{CandidateBatchHeader, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
-use super::protocol::{Measured, Node, NodeError, Poll, Slot, ns_since};
+use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use crate::link::{BatchOutlet, Link, LinkError};
 use crate::options::Clock;
 use crate::stages::{BatchPlan, SamplerBatch, SamplerStage, Stage};
@@ -28,6 +28,8 @@ pub struct SamplerNode<L: Link> {
     plan: Slot<L, PlanMsg>,
     next_tick: u64,
     last_plan_tick: Option<u64>,
+    refusals: Refusals,
+    corrupt_at: Option<u64>,
     done: bool,
 }
 
@@ -43,8 +45,16 @@ impl<L: Link> SamplerNode<L> {
             plan: Slot::new(),
             next_tick: 0,
             last_plan_tick: None,
+            refusals: Refusals::default(),
+            corrupt_at: None,
             done: false,
         }
+    }
+
+    /// Send one corrupt batch before the real ones of `tick` (fault injection).
+    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
+        self.corrupt_at = tick;
+        self
     }
 }
 
@@ -67,9 +77,9 @@ impl<L: Link> Node<L> for SamplerNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.state.drain(&ports.states)?;
-        self.scene.drain(&ports.scenes)?;
-        self.plan.drain(&ports.plans)?;
+        self.state.drain(&ports.states, "sampler", &mut self.refusals)?;
+        self.scene.drain(&ports.scenes, "sampler", &mut self.refusals)?;
+        self.plan.drain(&ports.plans, "sampler", &mut self.refusals)?;
         let plan_hop_ns = self.plan.hop_ns();
         if let Some(p) = self.plan.get() {
             if self.last_plan_tick.is_none_or(|t| p.header.tick > t) {
@@ -106,6 +116,14 @@ impl<L: Link> Node<L> for SamplerNode<L> {
             per_batch: self.max_batch,
         };
         let mut compute_ns = ns_since(compute);
+        if self.corrupt_at == Some(t) {
+            ports
+                .candidates
+                .publish(layout.per_batch.min(total), |header, candidates| {
+                    header.header.tick = t;
+                    crate::fault::corrupt_batch(header, candidates);
+                })?;
+        }
         let stage = &mut self.stage;
         for b in 0..layout.count() {
             let range = layout.range(b);
@@ -133,6 +151,7 @@ impl<L: Link> Node<L> for SamplerNode<L> {
         measured.hop(Topic::PlantState, self.state.hop_ns());
         measured.hop(Topic::Scene, self.scene.hop_ns());
         measured.hop(Topic::Plan, plan_hop_ns);
+        measured.refused = self.refusals.count();
         measured.publish(&ports.telemetry, StageId::Sampler, t)?;
         self.next_tick = t + 1;
         self.state.release();
