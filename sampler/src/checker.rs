@@ -5,7 +5,7 @@ use model::polytope::{BOX_ROWS, MAX_FRICTION_FACETS};
 use model::road::MAX_ROAD_SEGMENTS;
 use model::{
     Candidate, ConfigError, CostWeights, Input, InputPolytope, MAX_HORIZON, Obstacle, Pose, Road, Scene,
-    State, VehicleParams, idx,
+    State, Trajectory, VehicleParams, idx,
 };
 use rayon::prelude::*;
 
@@ -77,6 +77,17 @@ impl Choice {
         violation: f64::INFINITY,
         min_clearance: f64::INFINITY,
     };
+
+    /// The verdict on a candidate that cannot be assessed.
+    const fn malformed(index: u32) -> Choice {
+        Choice {
+            index,
+            reasons: reasons::MALFORMED,
+            cost: f64::INFINITY,
+            violation: f64::INFINITY,
+            min_clearance: f64::NEG_INFINITY,
+        }
+    }
 
     pub fn feasible(&self) -> bool {
         self.reasons == 0
@@ -171,6 +182,17 @@ impl Selection {
         }
     }
 
+    /// Add the pass-1 verdict on one candidate ([`Checker::screen`]): counted by its first failure, and
+    /// ranked when feasible; an infeasible one is not ranked (its violation is computed only by
+    /// [`Checker::finish`], when nothing is feasible).
+    pub fn add_screened(&mut self, choice: &Choice) {
+        count(&mut self.counts, choice.reasons);
+        if choice.feasible() && (self.has_feasible == 0 || choice.cheaper_than(&self.best_feasible)) {
+            self.best_feasible = *choice;
+            self.has_feasible = 1;
+        }
+    }
+
     /// Fold another partial selection of the same tick into this one.
     pub fn merge(&mut self, other: &Selection) {
         self.counts.merge(&other.counts);
@@ -211,6 +233,49 @@ impl Selection {
     pub fn chosen_in<'a>(&self, batch: &'a [Candidate]) -> Option<&'a Candidate> {
         let index = self.chosen()?.index;
         batch.iter().find(|c| c.index == index)
+    }
+}
+
+/// The least-violating candidate of a part of pass 2: (violation, index) as [`Choice`] ranks it.
+#[derive(Clone, Copy)]
+struct LeastViolating<'b> {
+    violation: f64,
+    index: u32,
+    candidate: Option<&'b Candidate>,
+}
+
+impl<'b> LeastViolating<'b> {
+    fn none() -> Self {
+        Self {
+            violation: f64::INFINITY,
+            index: u32::MAX,
+            candidate: None,
+        }
+    }
+
+    fn of(candidate: &'b Candidate, violation: f64) -> Self {
+        Self {
+            violation,
+            index: candidate.index,
+            candidate: Some(candidate),
+        }
+    }
+
+    /// The smaller of two by (violation, index), the order of `Choice::less_violating_than`; one that
+    /// holds no candidate always loses.
+    fn less(a: Self, b: Self) -> Self {
+        match (a.candidate, b.candidate) {
+            (None, _) => b,
+            (_, None) => a,
+            _ => {
+                let b_first = b
+                    .violation
+                    .total_cmp(&a.violation)
+                    .then(b.index.cmp(&a.index))
+                    .is_lt();
+                if b_first { b } else { a }
+            }
+        }
     }
 }
 
@@ -316,8 +381,145 @@ impl Checker {
         &self.weights
     }
 
-    /// Check `batch` in parallel on the rayon pool and fold the result into `selection`.
-    pub fn check(
+    /// Pass 1 of the fast path on one batch, in parallel on the rayon pool: each candidate is stopped at its
+    /// first violation, feasible ones are ranked by J into `selection`, and every candidate is counted by
+    /// its first failure (see the crate documentation). Call it on every batch of the tick as the batch
+    /// arrives, then [`Checker::finish`] once. The feasible set, the cheapest feasible candidate and its
+    /// [`Choice`] are bit for bit those of [`Checker::check_full`].
+    pub fn screen(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        let tick = self.tick(scene, input_set);
+        let part = batch
+            .par_iter()
+            .with_min_len(16)
+            .fold(Selection::new, |mut acc, candidate| {
+                acc.add_screened(&self.screen_in(&tick, candidate));
+                acc
+            })
+            .reduce(Selection::new, |mut a, b| {
+                a.merge(&b);
+                a
+            });
+        selection.merge(&part);
+    }
+
+    /// As [`Checker::screen`], on the calling thread.
+    pub fn screen_serial(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        let tick = self.tick(scene, input_set);
+        for candidate in batch {
+            selection.add_screened(&self.screen_in(&tick, candidate));
+        }
+    }
+
+    /// The end of a tick screened with [`Checker::screen`]: when no candidate was feasible, pass 2 computes
+    /// the violation measure of every candidate in `batches` (all the tick's batches, still in place), in
+    /// parallel, and sets the least-violating one in `selection` with its full [`Choice`]
+    /// ([`Checker::assess_full`]), exactly as [`Checker::check_full`] would have chosen it. When a candidate
+    /// was feasible nothing is computed and `batches` is only searched for the chosen one, so a caller that
+    /// copied it out already may pass no batches at all.
+    ///
+    /// Returns the chosen candidate when it is in `batches`; `None` when it is not, or when no candidate was
+    /// screened. The counts are left as pass 1 made them.
+    pub fn finish<'b, I>(
+        &self,
+        batches: I,
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) -> Option<&'b Candidate>
+    where
+        I: IntoIterator<Item = &'b [Candidate]>,
+    {
+        self.finish_with(batches, scene, input_set, selection, |tick, batch| {
+            batch
+                .par_iter()
+                .with_min_len(16)
+                .map(|c| LeastViolating::of(c, self.violation_in(tick, c)))
+                .reduce(LeastViolating::none, LeastViolating::less)
+        })
+    }
+
+    /// As [`Checker::finish`], on the calling thread.
+    pub fn finish_serial<'b, I>(
+        &self,
+        batches: I,
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) -> Option<&'b Candidate>
+    where
+        I: IntoIterator<Item = &'b [Candidate]>,
+    {
+        self.finish_with(batches, scene, input_set, selection, |tick, batch| {
+            batch
+                .iter()
+                .map(|c| LeastViolating::of(c, self.violation_in(tick, c)))
+                .fold(LeastViolating::none(), LeastViolating::less)
+        })
+    }
+
+    fn finish_with<'b, I, F>(
+        &self,
+        batches: I,
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+        least_in: F,
+    ) -> Option<&'b Candidate>
+    where
+        I: IntoIterator<Item = &'b [Candidate]>,
+        F: Fn(&Tick<'_>, &'b [Candidate]) -> LeastViolating<'b>,
+    {
+        if selection.has_feasible != 0 {
+            let index = selection.best_feasible.index;
+            return batches
+                .into_iter()
+                .find_map(|batch| batch.iter().find(|c| c.index == index));
+        }
+        if selection.counts.total == 0 {
+            return None;
+        }
+        let tick = self.tick(scene, input_set);
+        let least = batches
+            .into_iter()
+            .map(|batch| least_in(&tick, batch))
+            .fold(LeastViolating::none(), LeastViolating::less);
+        let candidate = least.candidate?;
+        // The full verdict of the one candidate kept: its cost, reasons and clearance as the reference
+        // gives them (pass 2 computes only the measure, which is bit for bit the reference's).
+        selection.least_violating = self.assess_in(&tick, candidate);
+        selection.has_infeasible = 1;
+        Some(candidate)
+    }
+
+    /// The pass-1 verdict on one candidate: as [`Checker::assess_full`] when it is feasible; otherwise the
+    /// single reason bit of its first failure, with `cost`, `violation` and `min_clearance` NaN (not
+    /// computed).
+    pub fn screen_one(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
+        self.screen_in(&self.tick(scene, input_set), candidate)
+    }
+
+    /// Pass 2's violation measure of one candidate: [`Choice::violation`] of [`Checker::assess_full`], bit
+    /// for bit, without its cost or reasons.
+    pub fn violation_of(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> f64 {
+        self.violation_in(&self.tick(scene, input_set), candidate)
+    }
+
+    /// The reference check (one full pass per candidate, every reason, the violation measure of every
+    /// candidate) of `batch`, in parallel on the rayon pool, folded into `selection`. The fast path
+    /// ([`Checker::screen`] + [`Checker::finish`]) must choose what this chooses.
+    pub fn check_full(
         &self,
         batch: &[Candidate],
         scene: &Scene,
@@ -339,8 +541,8 @@ impl Checker {
         selection.merge(&part);
     }
 
-    /// As [`Checker::check`], on the calling thread.
-    pub fn check_serial(
+    /// As [`Checker::check_full`], on the calling thread.
+    pub fn check_full_serial(
         &self,
         batch: &[Candidate],
         scene: &Scene,
@@ -353,9 +555,37 @@ impl Checker {
         }
     }
 
-    /// The verdict on one candidate.
-    pub fn assess(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
+    /// The reference verdict on one candidate: every reason it fails, its cost, its violation measure.
+    pub fn assess_full(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
         self.assess_in(&self.tick(scene, input_set), candidate)
+    }
+
+    /// [`Checker::check_full`] under its former name, kept so that the runtime builds unchanged until it
+    /// moves to [`Checker::screen`] + [`Checker::finish`].
+    pub fn check(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        self.check_full(batch, scene, input_set, selection);
+    }
+
+    /// [`Checker::check_full_serial`] under its former name (see [`Checker::check`]).
+    pub fn check_serial(
+        &self,
+        batch: &[Candidate],
+        scene: &Scene,
+        input_set: &InputPolytope,
+        selection: &mut Selection,
+    ) {
+        self.check_full_serial(batch, scene, input_set, selection);
+    }
+
+    /// [`Checker::assess_full`] under its former name (see [`Checker::check`]).
+    pub fn assess(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
+        self.assess_full(candidate, scene, input_set)
     }
 
     fn tick<'a>(&self, scene: &'a Scene, input_set: &'a InputPolytope) -> Tick<'a> {
@@ -412,13 +642,7 @@ impl Checker {
     fn assess_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> Choice {
         let traj = &candidate.trajectory;
         let n = traj.len as usize;
-        let malformed = Choice {
-            index: candidate.index,
-            reasons: reasons::MALFORMED,
-            cost: f64::INFINITY,
-            violation: f64::INFINITY,
-            min_clearance: f64::NEG_INFINITY,
-        };
+        let malformed = Choice::malformed(candidate.index);
         if n == 0 || n > MAX_HORIZON {
             return malformed;
         }
@@ -447,24 +671,17 @@ impl Checker {
                 dpsi: x[idx::DPSI],
             };
             if !self.surely_on_road(tick, road, &pose) {
-                let margin = match self.road_margin(road, &pose) {
-                    m if m.abs() > ROAD_MARGIN_TOLERANCE => m,
-                    _ => road.road_margin(&self.vehicle, &pose),
-                };
+                let margin = self.exact_road_margin(road, &pose);
                 if margin < 0.0 {
                     failed |= reasons::OFF_ROAD;
                     road_excess -= margin;
                 }
             }
             for zone in obstacles {
-                let obstacle = &zone.obstacle;
-                if (pose.s - obstacle.s).abs() > zone.window {
+                if (pose.s - zone.obstacle.s).abs() > zone.window {
                     continue;
                 }
-                let clearance = match self.frenet_clearance(zone, &pose) {
-                    Some(c) if c.abs() > FRENET_CLEARANCE_MARGIN => c,
-                    _ => road.obstacle_clearance(&self.vehicle, &pose, obstacle),
-                };
+                let clearance = self.exact_clearance(road, zone, &pose);
                 min_clearance = min_clearance.min(clearance);
                 if clearance <= 0.0 {
                     failed |= reasons::COLLISION;
@@ -507,6 +724,271 @@ impl Checker {
         }
     }
 
+    /// Pass 1 on one candidate: its first failure, or its cost and clearance when it has none.
+    fn screen_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> Choice {
+        let traj = &candidate.trajectory;
+        let n = traj.len as usize;
+        if n == 0 || n > MAX_HORIZON {
+            return Choice::malformed(candidate.index);
+        }
+        match self.first_failure(tick, traj, n) {
+            0 => {
+                let (cost, min_clearance) = self.cost_and_clearance(tick, traj, n);
+                Choice {
+                    index: candidate.index,
+                    reasons: 0,
+                    cost,
+                    violation: 0.0,
+                    min_clearance,
+                }
+            }
+            reasons::MALFORMED => Choice::malformed(candidate.index),
+            failed => Choice {
+                index: candidate.index,
+                reasons: failed,
+                cost: f64::NAN,
+                violation: f64::NAN,
+                min_clearance: f64::NAN,
+            },
+        }
+    }
+
+    /// The first violation of a trajectory of `n` steps (1..=MAX_HORIZON), as one bit of [`reasons`], or 0.
+    /// Step by step from k = 0, and within step k: a non-finite state, `vx_k < 0`, a non-finite input,
+    /// `u_k` outside the actuator box, outside the friction polygon, the footprint off the road, touching
+    /// an obstacle. Each test is the one `assess_in` makes (with a cheaper bound in front where one
+    /// decides), so a candidate passes all of them exactly when the reference finds it feasible.
+    #[inline]
+    fn first_failure(&self, tick: &Tick<'_>, traj: &Trajectory, n: usize) -> u32 {
+        let road = &tick.scene.road;
+        let obstacles = &tick.obstacles[..tick.scene.obstacles().len()];
+        for k in 0..=n {
+            let xs = &traj.states[k];
+            if !xs.iter().all(|v| v.is_finite()) {
+                return reasons::MALFORMED;
+            }
+            if xs[idx::VX] < 0.0 {
+                return reasons::NEGATIVE_SPEED;
+            }
+            if k < n {
+                let us = &traj.inputs[k];
+                if !us.iter().all(|v| v.is_finite()) {
+                    return reasons::MALFORMED;
+                }
+                let verdict = self.input_verdict(tick, us[idx::FYF], us[idx::FX]);
+                if verdict != 0 {
+                    return verdict;
+                }
+            }
+            let pose = Pose {
+                s: xs[idx::S],
+                d: xs[idx::D],
+                dpsi: xs[idx::DPSI],
+            };
+            if !self.surely_on_road(tick, road, &pose) && self.exact_road_margin(road, &pose) < 0.0 {
+                return reasons::OFF_ROAD;
+            }
+            for zone in obstacles {
+                if (pose.s - zone.obstacle.s).abs() > zone.window || self.surely_clear(tick, zone, &pose) {
+                    continue;
+                }
+                if self.exact_clearance(road, zone, &pose) <= 0.0 {
+                    return reasons::COLLISION;
+                }
+            }
+        }
+        0
+    }
+
+    /// J and the smallest clearance of a trajectory found feasible, by the very operations of `assess_in`
+    /// in the same order, so both are its values bit for bit.
+    #[inline]
+    fn cost_and_clearance(&self, tick: &Tick<'_>, traj: &Trajectory, n: usize) -> (f64, f64) {
+        let scene = tick.scene;
+        let road = &scene.road;
+        let obstacles = &tick.obstacles[..scene.obstacles().len()];
+        let mut cost = 0.0;
+        let mut min_clearance = f64::INFINITY;
+        for k in 0..=n {
+            let x = State::from(traj.states[k]);
+            if !obstacles.is_empty() {
+                let pose = Pose {
+                    s: x[idx::S],
+                    d: x[idx::D],
+                    dpsi: x[idx::DPSI],
+                };
+                for zone in obstacles {
+                    if (pose.s - zone.obstacle.s).abs() > zone.window {
+                        continue;
+                    }
+                    min_clearance = min_clearance.min(self.exact_clearance(road, zone, &pose));
+                }
+            }
+            if k < n {
+                cost += self.weights.stage(&x, &Input::from(traj.inputs[k]), scene.s_ref);
+            } else {
+                cost += self.weights.terminal(&x, scene.s_ref);
+            }
+        }
+        (cost, min_clearance)
+    }
+
+    /// Pass 2 on one candidate: the violation measure of `assess_in`, bit for bit (the same terms added in
+    /// the same order; the terms a bound shows to be zero are not evaluated), without J or the reasons.
+    fn violation_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> f64 {
+        let traj = &candidate.trajectory;
+        let n = traj.len as usize;
+        if n == 0 || n > MAX_HORIZON {
+            return f64::INFINITY;
+        }
+        let road = &tick.scene.road;
+        let obstacles = &tick.obstacles[..tick.scene.obstacles().len()];
+        let tolerance = self.config.input_tolerance;
+        let (mut input_excess, mut road_excess, mut penetration, mut reverse) = (0.0, 0.0, 0.0, 0.0);
+        let mut failed = false;
+        for k in 0..=n {
+            let xs = &traj.states[k];
+            if !xs.iter().all(|v| v.is_finite()) {
+                return f64::INFINITY;
+            }
+            if xs[idx::VX] < 0.0 {
+                failed = true;
+                reverse -= xs[idx::VX];
+            }
+            let pose = Pose {
+                s: xs[idx::S],
+                d: xs[idx::D],
+                dpsi: xs[idx::DPSI],
+            };
+            if !self.surely_on_road(tick, road, &pose) {
+                let margin = self.exact_road_margin(road, &pose);
+                if margin < 0.0 {
+                    failed = true;
+                    road_excess -= margin;
+                }
+            }
+            for zone in obstacles {
+                if (pose.s - zone.obstacle.s).abs() > zone.window || self.surely_clear(tick, zone, &pose) {
+                    continue;
+                }
+                let clearance = self.exact_clearance(road, zone, &pose);
+                if clearance <= 0.0 {
+                    failed = true;
+                    penetration -= clearance;
+                }
+            }
+            if k < n {
+                let us = &traj.inputs[k];
+                if !us.iter().all(|v| v.is_finite()) {
+                    return f64::INFINITY;
+                }
+                let [friction, actuator] = self.input_excess(tick, &Input::from(*us));
+                failed |= friction > tolerance || actuator > tolerance;
+                input_excess += friction.max(0.0) + actuator.max(0.0);
+            }
+        }
+        if !failed {
+            return 0.0;
+        }
+        let w = &self.config.violation_weights;
+        w.input * input_excess / tick.force_unit
+            + w.road * road_excess
+            + w.collision * penetration
+            + w.speed * reverse
+    }
+
+    /// The reason `u = (fyf, fx)` (finite) is outside `U(mu)` beyond the tolerance, or 0: the verdict of
+    /// `input_excess`, with the rows that can reject it soonest first. The four box rows cost least; the
+    /// friction facets only matter outside the inner ellipse, and there, with `n` divisible by 4 (vertices
+    /// on both axes), the facet that `u` is farthest past is one of the `n/4` of `u`'s quadrant of the
+    /// `(Fyf, Fx)` plane, so those are tried before all of them.
+    #[inline]
+    fn input_verdict(&self, tick: &Tick<'_>, fyf: f64, fx: f64) -> u32 {
+        let set = tick.input_set;
+        let tolerance = self.config.input_tolerance;
+        let n = (set.friction_rows as usize).min(MAX_FRICTION_FACETS);
+        let actuator = largest_row_excess(
+            &set.normals[n..n + BOX_ROWS],
+            &set.offsets[n..n + BOX_ROWS],
+            fyf,
+            fx,
+        );
+        if actuator > tolerance {
+            return reasons::ACTUATOR;
+        }
+        let (a, b) = (fyf * tick.inv_semi_axis_fyf, fx * tick.inv_semi_axis_fx);
+        if a * a + b * b <= tick.inner_ellipse_level {
+            return 0;
+        }
+        if n % 4 == 0 {
+            // Facets 0..n/4 face Fyf > 0, Fx > 0, the next quarter Fyf < 0, Fx > 0, and so on.
+            let quadrant = match (fyf >= 0.0, fx >= 0.0) {
+                (true, true) => 0,
+                (false, true) => 1,
+                (false, false) => 2,
+                (true, false) => 3,
+            };
+            let rows = quadrant * n / 4..(quadrant + 1) * n / 4;
+            if largest_row_excess(&set.normals[rows.clone()], &set.offsets[rows], fyf, fx) > tolerance {
+                return reasons::FRICTION;
+            }
+        }
+        if largest_row_excess(&set.normals[..n], &set.offsets[..n], fyf, fx) > tolerance {
+            return reasons::FRICTION;
+        }
+        0
+    }
+
+    /// `Road::road_margin` at `pose`, m: the checker's formula where it is clearly away from zero, the
+    /// model's function near it (so the sign is always the model's).
+    #[inline]
+    fn exact_road_margin(&self, road: &Road, pose: &Pose) -> f64 {
+        match self.road_margin(road, pose) {
+            m if m.abs() > ROAD_MARGIN_TOLERANCE => m,
+            _ => road.road_margin(&self.vehicle, pose),
+        }
+    }
+
+    /// `Road::obstacle_clearance` at `pose`, m: the road-frame formula where it is clearly away from zero
+    /// and applies, the model's Cartesian function otherwise.
+    #[inline]
+    fn exact_clearance(&self, road: &Road, zone: &ObstacleZone, pose: &Pose) -> f64 {
+        match self.frenet_clearance(zone, pose) {
+            Some(c) if c.abs() > FRENET_CLEARANCE_MARGIN => c,
+            _ => road.obstacle_clearance(&self.vehicle, pose, &zone.obstacle),
+        }
+    }
+
+    /// How far from `d` (m) the road-frame offset of any point of the footprint at `pose` can be, or `None`
+    /// when the bound does not apply (see `Checker::surely_on_road`): the spread of the corners along the
+    /// normal through the centre of mass, plus the sagitta, plus 1e-9 m for rounding.
+    #[inline]
+    fn lateral_reach(&self, tick: &Tick<'_>, pose: &Pose) -> Option<f64> {
+        let fp = &self.footprint;
+        let spread = (fp.overhang * pose.dpsi.abs() + fp.half_width).min(fp.radius);
+        if tick.kappa_max * (pose.d.abs() + spread) > 0.5 {
+            return None;
+        }
+        Some(spread + tick.sagitta + 1e-9)
+    }
+
+    /// Whether the footprint at `pose` is certainly clear of the obstacle (the model's clearance above
+    /// `FRENET_CLEARANCE_MARGIN`), from the lateral offsets alone. On the obstacle's constant-curvature
+    /// piece, the offset from its arc (or line) `g(p)` is 1-Lipschitz in the plane (`1/kappa - |p - c|`
+    /// about the arc's centre `c`); every footprint point has `|g - d| <= lateral_reach`, every point of the
+    /// obstacle `|g - d_obs| <= radius`, so their distance is at least
+    /// `|d - d_obs| - lateral_reach - radius`. Cheaper than the road-frame clearance by the rotation, the
+    /// series and the box distance: most poses beside an obstacle are decided here.
+    #[inline]
+    fn surely_clear(&self, tick: &Tick<'_>, zone: &ObstacleZone, pose: &Pose) -> bool {
+        if !(pose.s >= zone.s_lo && pose.s < zone.s_hi) {
+            return false;
+        }
+        self.lateral_reach(tick, pose).is_some_and(|reach| {
+            (pose.d - zone.obstacle.d).abs() - reach - zone.obstacle.radius > FRENET_CLEARANCE_MARGIN
+        })
+    }
+
     /// Whether `Road::road_margin` is certainly >= 0, without evaluating it. A corner at `(lx, ly)` in the
     /// vehicle frame sits at `pn = d + lx sin dpsi + ly cos dpsi` along the normal through the centre of
     /// mass, so `|pn - d| <= overhang |dpsi| + width/2` (and at most the footprint radius). Its offset from
@@ -515,13 +997,8 @@ impl Checker {
     /// edges by more than that, no corner can be off the road.
     #[inline]
     fn surely_on_road(&self, tick: &Tick<'_>, road: &Road, pose: &Pose) -> bool {
-        let fp = &self.footprint;
-        let spread = (fp.overhang * pose.dpsi.abs() + fp.half_width).min(fp.radius);
-        if tick.kappa_max * (pose.d.abs() + spread) > 0.5 {
-            return false;
-        }
-        let half = spread + tick.sagitta + 1e-9;
-        pose.d - half > road.d_min && pose.d + half < road.d_max
+        self.lateral_reach(tick, pose)
+            .is_some_and(|half| pose.d - half > road.d_min && pose.d + half < road.d_max)
     }
 
     /// `Road::road_margin`, m: the same formula (`Road::footprint_corner_offsets`), with the heading's sine
