@@ -441,11 +441,11 @@ impl Checker {
     where
         I: IntoIterator<Item = &'b [Candidate]>,
     {
-        self.finish_with(batches, scene, input_set, selection, |tick, batch| {
+        self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
             batch
                 .par_iter()
                 .with_min_len(16)
-                .map(|c| LeastViolating::of(c, self.violation_in(tick, c)))
+                .fold(|| start, |best, c| self.least_violating(tick, best, c))
                 .reduce(LeastViolating::none, LeastViolating::less)
         })
     }
@@ -461,12 +461,27 @@ impl Checker {
     where
         I: IntoIterator<Item = &'b [Candidate]>,
     {
-        self.finish_with(batches, scene, input_set, selection, |tick, batch| {
+        self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
             batch
                 .iter()
-                .map(|c| LeastViolating::of(c, self.violation_in(tick, c)))
-                .fold(LeastViolating::none(), LeastViolating::less)
+                .fold(start, |best, c| self.least_violating(tick, best, c))
         })
+    }
+
+    /// The less violating of `best` and `candidate`, computing the candidate's measure only as far as it
+    /// can still win.
+    #[inline]
+    fn least_violating<'b>(
+        &self,
+        tick: &Tick<'_>,
+        best: LeastViolating<'b>,
+        candidate: &'b Candidate,
+    ) -> LeastViolating<'b> {
+        let bound = best.candidate.map(|_| (best.violation, best.index));
+        match self.violation_in(tick, candidate, bound) {
+            Some(v) => LeastViolating::less(best, LeastViolating::of(candidate, v)),
+            None => best,
+        }
     }
 
     fn finish_with<'b, I, F>(
@@ -479,7 +494,7 @@ impl Checker {
     ) -> Option<&'b Candidate>
     where
         I: IntoIterator<Item = &'b [Candidate]>,
-        F: Fn(&Tick<'_>, &'b [Candidate]) -> LeastViolating<'b>,
+        F: Fn(&Tick<'_>, &'b [Candidate], LeastViolating<'b>) -> LeastViolating<'b>,
     {
         if selection.has_feasible != 0 {
             let index = selection.best_feasible.index;
@@ -491,10 +506,10 @@ impl Checker {
             return None;
         }
         let tick = self.tick(scene, input_set);
+        // Each batch starts from the best of the ones before, so that the bound prunes from the start.
         let least = batches
             .into_iter()
-            .map(|batch| least_in(&tick, batch))
-            .fold(LeastViolating::none(), LeastViolating::less);
+            .fold(LeastViolating::none(), |best, batch| least_in(&tick, batch, best));
         let candidate = least.candidate?;
         // The full verdict of the one candidate kept: its cost, reasons and clearance as the reference
         // gives them (pass 2 computes only the measure, which is bit for bit the reference's).
@@ -513,7 +528,8 @@ impl Checker {
     /// Pass 2's violation measure of one candidate: [`Choice::violation`] of [`Checker::assess_full`], bit
     /// for bit, without its cost or reasons.
     pub fn violation_of(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> f64 {
-        self.violation_in(&self.tick(scene, input_set), candidate)
+        self.violation_in(&self.tick(scene, input_set), candidate, None)
+            .unwrap_or(f64::INFINITY)
     }
 
     /// The reference check (one full pass per candidate, every reason, the violation measure of every
@@ -835,12 +851,24 @@ impl Checker {
 
     /// Pass 2 on one candidate: the violation measure of `assess_in`, bit for bit (the same terms added in
     /// the same order; the terms a bound shows to be zero are not evaluated), without J or the reasons.
-    fn violation_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> f64 {
+    ///
+    /// With a `bound` (the violation and index of the least-violating candidate found so far), the
+    /// measure stops as soon as it is certain to rank after it, and is then `None`: every term is >= 0, the
+    /// four sums only grow, and rounding is monotonic, so the measure computed from the sums so far never
+    /// exceeds the final one.
+    fn violation_in(&self, tick: &Tick<'_>, candidate: &Candidate, bound: Option<(f64, u32)>) -> Option<f64> {
         let traj = &candidate.trajectory;
         let n = traj.len as usize;
         if n == 0 || n > MAX_HORIZON {
-            return f64::INFINITY;
+            return Some(f64::INFINITY);
         }
+        let w = &self.config.violation_weights;
+        let measure = |input_excess: f64, road_excess: f64, penetration: f64, reverse: f64| {
+            w.input * input_excess / tick.force_unit
+                + w.road * road_excess
+                + w.collision * penetration
+                + w.speed * reverse
+        };
         let road = &tick.scene.road;
         let obstacles = &tick.obstacles[..tick.scene.obstacles().len()];
         let tolerance = self.config.input_tolerance;
@@ -849,7 +877,7 @@ impl Checker {
         for k in 0..=n {
             let xs = &traj.states[k];
             if !xs.iter().all(|v| v.is_finite()) {
-                return f64::INFINITY;
+                return Some(f64::INFINITY);
             }
             if xs[idx::VX] < 0.0 {
                 failed = true;
@@ -880,21 +908,26 @@ impl Checker {
             if k < n {
                 let us = &traj.inputs[k];
                 if !us.iter().all(|v| v.is_finite()) {
-                    return f64::INFINITY;
+                    return Some(f64::INFINITY);
                 }
                 let [friction, actuator] = self.input_excess(tick, &Input::from(*us));
                 failed |= friction > tolerance || actuator > tolerance;
                 input_excess += friction.max(0.0) + actuator.max(0.0);
             }
+            if let Some((least, index)) = bound
+                && failed
+                && measure(input_excess, road_excess, penetration, reverse)
+                    .total_cmp(&least)
+                    .then(candidate.index.cmp(&index))
+                    .is_gt()
+            {
+                return None;
+            }
         }
         if !failed {
-            return 0.0;
+            return Some(0.0);
         }
-        let w = &self.config.violation_weights;
-        w.input * input_excess / tick.force_unit
-            + w.road * road_excess
-            + w.collision * penetration
-            + w.speed * reverse
+        Some(measure(input_excess, road_excess, penetration, reverse))
     }
 
     /// The reason `u = (fyf, fx)` (finite) is outside `U(mu)` beyond the tolerance, or 0: the verdict of
