@@ -827,18 +827,16 @@ impl Checker {
         let mut min_clearance = f64::INFINITY;
         for k in 0..=n {
             let x = State::from(traj.states[k]);
-            if !obstacles.is_empty() {
+            for zone in obstacles {
+                if (x[idx::S] - zone.obstacle.s).abs() > zone.window {
+                    continue;
+                }
                 let pose = Pose {
                     s: x[idx::S],
                     d: x[idx::D],
                     dpsi: x[idx::DPSI],
                 };
-                for zone in obstacles {
-                    if (pose.s - zone.obstacle.s).abs() > zone.window {
-                        continue;
-                    }
-                    min_clearance = min_clearance.min(self.exact_clearance(road, zone, &pose));
-                }
+                min_clearance = min_clearance.min(self.exact_clearance(road, zone, &pose));
             }
             if k < n {
                 cost += self.weights.stage(&x, &Input::from(traj.inputs[k]), scene.s_ref);
@@ -1128,7 +1126,7 @@ impl Checker {
 #[inline]
 fn sin_cos(a: f64) -> (f64, f64) {
     if a.abs() > 0.5 {
-        return a.sin_cos();
+        return library_sin_cos(a);
     }
     let a2 = a * a;
     let sin =
@@ -1138,6 +1136,15 @@ fn sin_cos(a: f64) -> (f64, f64) {
             * (1.0
                 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0 * (1.0 - a2 / 132.0)))));
     (sin, cos)
+}
+
+/// The library's `sin_cos`, out of line: inlined, the compiler hoisted the call out of the branch above
+/// (it may, the intrinsic being free of side effects) and made it on every pose, which cost more than the
+/// rest of the feasible candidates' cost loop.
+#[cold]
+#[inline(never)]
+fn library_sin_cos(a: f64) -> (f64, f64) {
+    a.sin_cos()
 }
 
 /// `max_i (n_i . u - h_i)` over the given rows, four at a time.

@@ -1,0 +1,118 @@
+//! One tick of sample + check on one thread, for instruction counts that do not depend on the load of
+//! the machine:
+//!
+//! ```text
+//! cargo build --release -p sampler --example profile_tick
+//! valgrind --tool=callgrind --toggle-collect='*profile_tick*work*' \
+//!     target/release/examples/profile_tick blocked 3
+//! ```
+//!
+//! The scene is the benchmark's (benches/benches/sample_check.rs): the wet R = 100 m curve at 15 m/s with
+//! the obstacle on the line 15 m ahead (`blocked`: no candidate is feasible) or 25 m ahead (`feasible`),
+//! trimmed by the controller model rather than the plant. Each of the `ticks` repetitions prepares,
+//! generates 1009 candidates and checks them three ways; the work of each is in its own function, so
+//! callgrind's inclusive counts give each part per tick.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::hint::black_box;
+
+use model::{Candidate, Input, InputPolytope, Scene, State, Trajectory};
+use sampler::{Checker, Sampler, Selection};
+
+use common::*;
+
+struct Setup {
+    sampler: Sampler,
+    checker: Checker,
+    scene: Scene,
+    set: InputPolytope,
+    x: State,
+    u: Input,
+    previous: Trajectory,
+    batch: Vec<Candidate>,
+}
+
+fn setup(obstacle_ds: f64) -> Setup {
+    let (x, u) = steady_cornering(15.0, 0.01, 0.0, WET);
+    let scene = scene(0.01, WET, &[obstacle_ahead(0.0, obstacle_ds, 0.0)], 0.0);
+    let set = input_set(WET);
+    let mut sampler = sampler();
+    let checker = checker();
+    // A first tick without a previous plan; its warm start plays the optimizer's previous plan after.
+    sampler.prepare(&x, &u, &scene, None).expect("a valid tick");
+    let first = generate_all(&sampler);
+    let mut selection = Selection::new();
+    checker.check_full(&first, &scene, &set, &mut selection);
+    let previous = selection.chosen_in(&first).expect("a warm start").trajectory;
+    let batch = vec![Candidate::zeroed(); first.len() + 1];
+    Setup {
+        sampler,
+        checker,
+        scene,
+        set,
+        x,
+        u,
+        previous,
+        batch,
+    }
+}
+
+#[inline(never)]
+fn work_generate(t: &mut Setup) {
+    t.sampler
+        .prepare(&t.x, &t.u, &t.scene, Some(&t.previous))
+        .expect("a valid tick");
+    t.sampler.generate(0, &mut t.batch).expect("in range");
+}
+
+#[inline(never)]
+fn work_fast(t: &Setup) -> Selection {
+    let mut selection = Selection::new();
+    // five batches, as the pipeline sends them
+    let batches: Vec<&[Candidate]> = t.batch.chunks(t.batch.len().div_ceil(5)).collect();
+    for batch in &batches {
+        t.checker.screen_serial(batch, &t.scene, &t.set, &mut selection);
+    }
+    t.checker
+        .finish_serial(batches.iter().copied(), &t.scene, &t.set, &mut selection);
+    selection
+}
+
+#[inline(never)]
+fn work_full(t: &Setup) -> Selection {
+    let mut selection = Selection::new();
+    t.checker
+        .check_full_serial(&t.batch, &t.scene, &t.set, &mut selection);
+    selection
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let scene = args.next().unwrap_or_else(|| "blocked".into());
+    let ticks: usize = args.next().and_then(|n| n.parse().ok()).unwrap_or(1);
+    let ds = match scene.as_str() {
+        "blocked" => 15.0,
+        "feasible" => 25.0,
+        other => match other.parse() {
+            Ok(ds) => ds,
+            Err(_) => {
+                eprintln!("usage: profile_tick blocked|feasible|DS_IN_M [ticks] (got {other})");
+                std::process::exit(2);
+            }
+        },
+    };
+    let mut t = setup(ds);
+    for _ in 0..ticks {
+        work_generate(&mut t);
+        let fast = black_box(work_fast(&t));
+        let full = black_box(work_full(&t));
+        assert_eq!(fast.chosen().map(|c| c.index), full.chosen().map(|c| c.index));
+    }
+    let mut full = Selection::new();
+    t.checker.check_full_serial(&t.batch, &t.scene, &t.set, &mut full);
+    let fast = work_fast(&t);
+    println!("{scene}: every reason {:?}", full.counts);
+    println!("{scene}: first failure {:?}", fast.counts);
+}
