@@ -8,6 +8,7 @@ use nalgebra::{Matrix6, Matrix6x2, Vector2, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, check};
+use crate::math;
 use crate::params::VehicleParams;
 use crate::tyre::{fiala_tan, fiala_tan_with_derivatives};
 
@@ -123,13 +124,20 @@ impl ControllerModel {
         (peak * peak - fxr * fxr).max(0.0).sqrt()
     }
 
-    /// Continuous-time dynamics `f_c(x, u)` on a road of local curvature `kappa` (1/m, > 0 left).
+    /// Continuous-time dynamics `f_c(x, u)` on a road of local curvature `kappa` (1/m, > 0 left). The
+    /// heading's sine and cosine are [`math::sin_cos`]'s, the same bits in every build and every lane.
     #[inline]
     pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
+        let (sin, cos) = math::sin_cos(x[idx::DPSI]);
+        self.derivative_at(x, u, mu, kappa, sin, cos)
+    }
+
+    /// [`ControllerModel::derivative`] given `(sin, cos)` of the heading `x[DPSI]`.
+    #[inline(always)]
+    fn derivative_at(&self, x: &State, u: &Input, mu: f64, kappa: f64, sin: f64, cos: f64) -> State {
         let p = &self.vehicle;
-        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
+        let (d, r, vx, vy) = (x[idx::D], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
         let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
-        let (sin, cos) = dpsi.sin_cos();
         let sdot = (vx * cos - vy * sin) / (1.0 - d * kappa);
         let fyr = self.rear_lateral_force(x, u, mu);
         State::new(
@@ -148,13 +156,31 @@ impl ControllerModel {
         x + self.ts * self.derivative(x, u, mu, kappa)
     }
 
+    /// [`ControllerModel::step`] of `L` independent states at once (the sampler's interleaved roll-outs):
+    /// lane `i` is `step(&x[i], &u[i], mu, kappa[i])` bit for bit, the same operations on the same
+    /// values, with the sines and cosines of all lanes taken together in vector instructions
+    /// ([`math::sin_cos_lanes`]).
+    #[inline]
+    pub fn step_lanes<const L: usize>(
+        &self,
+        x: &[State; L],
+        u: &[Input; L],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [State; L] {
+        let (sin, cos) = math::sin_cos_lanes::<L>(std::array::from_fn(|i| x[i][idx::DPSI]));
+        std::array::from_fn(|i| {
+            x[i] + self.ts * self.derivative_at(&x[i], &u[i], mu, kappa[i], sin[i], cos[i])
+        })
+    }
+
     /// The Euler step and its analytic Jacobians at `(x, u)`. The curvature is piecewise constant along the
     /// road, so its derivative with respect to `s` is zero wherever it is defined.
     pub fn linearize(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> Linearization {
         let p = &self.vehicle;
         let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
         let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
-        let (sin, cos) = dpsi.sin_cos();
+        let (sin, cos) = math::sin_cos(dpsi);
         let den = 1.0 - d * kappa;
         let along = vx * cos - vy * sin;
         let sdot = along / den;
@@ -332,6 +358,31 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 2000, "only {checked} points were away from kinks");
+    }
+
+    #[test]
+    fn the_step_of_lanes_is_the_scalar_step_bit_for_bit() {
+        let m = model();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let points: [(State, Input, f64, f64); 4] = std::array::from_fn(|_| random_point(&mut rng, &m));
+            // one friction value per call, as the sampler has; curvatures per lane
+            let mu = points[0].2;
+            let x = points.map(|p| p.0);
+            let u = points.map(|p| p.1);
+            let kappa = points.map(|p| p.3);
+            let lanes = m.step_lanes(&x, &u, mu, &kappa);
+            for i in 0..4 {
+                let scalar = m.step(&x[i], &u[i], mu, kappa[i]);
+                assert!(
+                    (0..6).all(|j| lanes[i][j].to_bits() == scalar[j].to_bits()),
+                    "lane {i}: {:?} vs {scalar:?}",
+                    lanes[i]
+                );
+            }
+            let two = m.step_lanes(&[x[0], x[1]], &[u[0], u[1]], mu, &[kappa[0], kappa[1]]);
+            assert_eq!([two[0], two[1]], [lanes[0], lanes[1]]);
+        }
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //!
 //! - [`params`]: vehicle parameters and the actuator box, with units and defaults from DESIGN section 2;
 //! - [`tyre`]: the Fiala brush tyre and its inverse;
+//! - [`math`]: the model's `sin_cos`, the same bits in every build and in every vector lane;
 //! - [`dynamics`]: the controller model (the paper's eq. 1), its Euler step and analytic Jacobians;
 //! - [`polytope`]: the adaptive input set U(mu) = {u : H u <= h};
 //! - [`road`]: the reference line, the footprint, off-road and obstacle tests;
@@ -14,6 +15,7 @@ pub mod cost;
 pub mod dynamics;
 pub mod error;
 pub mod ipc;
+pub mod math;
 pub mod msg;
 pub mod params;
 pub mod polytope;

@@ -326,8 +326,11 @@ impl Sampler {
                 inputs[lane] = Input::new(fyf, fx);
                 kappas[lane] = kappa;
             }
+            // The model steps of all lanes together (their sines and cosines in vector instructions), each
+            // bit for bit `model.step`; a lane whose brakes would reverse the car is re-stepped as `roll` does.
+            let next = self.model.step_lanes(&x, &inputs, self.mu, &kappas);
             for lane in 0..L {
-                let next = self.roll(&x[lane], &mut inputs[lane], kappas[lane]);
+                let next = self.unreverse(&x[lane], &mut inputs[lane], kappas[lane], next[lane]);
                 let traj = &mut group[lane].trajectory;
                 traj.inputs[k] = inputs[lane].into();
                 traj.states[k + 1] = next.into();
@@ -365,6 +368,12 @@ impl Sampler {
     #[inline]
     fn roll(&self, x: &State, u: &mut Input, kappa: f64) -> State {
         let next = self.model.step(x, u, self.mu, kappa);
+        self.unreverse(x, u, kappa, next)
+    }
+
+    /// The rule of [`Sampler::roll`] applied to `next = model.step(x, u, mu, kappa)`.
+    #[inline]
+    fn unreverse(&self, x: &State, u: &mut Input, kappa: f64, next: State) -> State {
         if next[idx::VX] < 0.0 && x[idx::VX] >= 0.0 && u[idx::FX] < 0.0 {
             u[idx::FX] = -(self.mass_per_step * x[idx::VX]) * (1.0 - 1e-9);
             return self.model.step(x, u, self.mu, kappa);
