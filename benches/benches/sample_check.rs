@@ -1,9 +1,19 @@
 //! Sample + check, one tick: prepare the sampler, generate every candidate (1008 sampled and the previous
-//! plan, N = 50) and check them all, serially and on the rayon pool, in the scene of the paper's first
-//! scenario: the R = 100 m curve at 15 m/s on the wet road (mu 0.55) with an obstacle 15 m ahead.
+//! plan, N = 50) and check them, serially and on the rayon pool, on the R = 100 m curve at 15 m/s on the
+//! wet road (mu 0.55), the paper's first scenario, in two scenes:
 //!
-//! Budget (DESIGN section 11): 1 ms median per tick on the 2-core machine. The parts are benchmarked too,
-//! to show where the time goes.
+//! - `tick_*` (the benchmark of issue 12, unchanged): the obstacle 15 m ahead on the line. No candidate is
+//!   feasible (1007 of 1009 collide), so the checker's second pass (the least-violating candidate) runs.
+//! - `tick_*_feasible`: the same curve with the obstacle 40 m ahead, where about a quarter of the
+//!   candidates are feasible (the counts are printed at the end).
+//!
+//! The check is the fast path as the runtime runs it: the tick's candidates in 4 batches
+//! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them. The
+//! reference full check (`check_full`) is measured beside it in the same run, so the two can be compared
+//! on a machine whose load moves between runs.
+//!
+//! Budgets (DESIGN section 11, issue 12): <= 0.5 ms median where candidates are feasible, <= 1 ms where
+//! none is, on the 2-core machine. The parts are benchmarked too, to show where the time goes.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -18,6 +28,8 @@ use sampler::{Checker, CheckerConfig, Sampler, SamplerConfig, Selection};
 const MU: f64 = 0.55;
 const CURVATURE: f64 = 0.01;
 const SPEED: f64 = 15.0;
+/// Batches per tick, as the runtime sends them.
+const BATCHES: usize = 4;
 
 struct Tick {
     sampler: Sampler,
@@ -30,13 +42,13 @@ struct Tick {
     batch: Vec<Candidate>,
 }
 
-fn setup() -> Tick {
+fn setup(obstacle_ds: f64) -> Tick {
     let vehicle = VehicleParams::default();
     let trim =
         plant::steady_cornering(&vehicle, SPEED, CURVATURE, MU).expect("the curve can be held at 15 m/s");
     let road = Road::new(&RoadConfig::constant_curvature(CURVATURE));
     let obstacle = Obstacle {
-        s: 15.0,
+        s: obstacle_ds,
         d: 0.0,
         radius: 1.0,
     };
@@ -52,7 +64,7 @@ fn setup() -> Tick {
     let n = sampler.candidate_count();
     sampler.generate(0, &mut batch[..n]).unwrap();
     let mut selection = Selection::new();
-    checker.check(&batch[..n], &scene, &polytope, &mut selection);
+    checker.check_full(&batch[..n], &scene, &polytope, &mut selection);
     let previous = selection.chosen_in(&batch[..n]).expect("a warm start").trajectory;
     Tick {
         sampler,
@@ -66,71 +78,112 @@ fn setup() -> Tick {
     }
 }
 
-fn sample_check(c: &mut Criterion) {
-    let mut t = setup();
+impl Tick {
+    fn prepare(&mut self) {
+        self.sampler
+            .prepare(&self.state, &self.last_input, &self.scene, Some(&self.previous))
+            .unwrap();
+    }
+
+    /// The fast path: screen the batches one after another, then finish over all of them.
+    fn check(&self, parallel: bool) -> Selection {
+        let mut selection = Selection::new();
+        let size = self.batch.len().div_ceil(BATCHES);
+        for batch in self.batch.chunks(size) {
+            if parallel {
+                self.checker
+                    .screen(batch, &self.scene, &self.polytope, &mut selection);
+            } else {
+                self.checker
+                    .screen_serial(batch, &self.scene, &self.polytope, &mut selection);
+            }
+        }
+        let batches = self.batch.chunks(size);
+        let chosen = if parallel {
+            self.checker
+                .finish(batches, &self.scene, &self.polytope, &mut selection)
+        } else {
+            self.checker
+                .finish_serial(batches, &self.scene, &self.polytope, &mut selection)
+        };
+        black_box(chosen);
+        selection
+    }
+
+    /// The reference full check.
+    fn check_full(&self, parallel: bool) -> Selection {
+        let mut selection = Selection::new();
+        if parallel {
+            self.checker
+                .check_full(&self.batch, &self.scene, &self.polytope, &mut selection);
+        } else {
+            self.checker
+                .check_full_serial(&self.batch, &self.scene, &self.polytope, &mut selection);
+        }
+        selection
+    }
+
+    fn generate(&mut self, parallel: bool) {
+        if parallel {
+            self.sampler.generate_parallel(0, &mut self.batch).unwrap();
+        } else {
+            self.sampler.generate(0, &mut self.batch).unwrap();
+        }
+    }
+}
+
+fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
+    let mut t = setup(obstacle_ds);
     let mut group = c.benchmark_group("sample_check");
-    group.bench_function("tick_serial", |b| {
-        b.iter(|| {
-            t.sampler
-                .prepare(&t.state, &t.last_input, &t.scene, Some(&t.previous))
-                .unwrap();
-            t.sampler.generate(0, &mut t.batch).unwrap();
-            let mut selection = Selection::new();
-            t.checker
-                .check_serial(&t.batch, &t.scene, &t.polytope, &mut selection);
-            black_box(selection)
-        })
-    });
-    group.bench_function("tick_parallel", |b| {
-        b.iter(|| {
-            t.sampler
-                .prepare(&t.state, &t.last_input, &t.scene, Some(&t.previous))
-                .unwrap();
-            t.sampler.generate_parallel(0, &mut t.batch).unwrap();
-            let mut selection = Selection::new();
-            t.checker.check(&t.batch, &t.scene, &t.polytope, &mut selection);
-            black_box(selection)
-        })
-    });
-    group.bench_function("prepare", |b| {
-        b.iter(|| {
-            t.sampler
-                .prepare(&t.state, &t.last_input, &t.scene, Some(&t.previous))
-                .unwrap()
-        })
-    });
-    t.sampler
-        .prepare(&t.state, &t.last_input, &t.scene, Some(&t.previous))
-        .unwrap();
-    group.bench_function("generate_serial", |b| {
-        b.iter(|| t.sampler.generate(0, &mut t.batch).unwrap())
-    });
-    group.bench_function("generate_parallel", |b| {
-        b.iter(|| t.sampler.generate_parallel(0, &mut t.batch).unwrap())
-    });
-    group.bench_function("check_serial", |b| {
-        b.iter(|| {
-            let mut selection = Selection::new();
-            t.checker
-                .check_serial(&t.batch, &t.scene, &t.polytope, &mut selection);
-            black_box(selection)
-        })
-    });
-    group.bench_function("check_parallel", |b| {
-        b.iter(|| {
-            let mut selection = Selection::new();
-            t.checker.check(&t.batch, &t.scene, &t.polytope, &mut selection);
-            black_box(selection)
-        })
-    });
+    for (mode, parallel) in [("serial", false), ("parallel", true)] {
+        group.bench_function(format!("tick_{mode}{suffix}"), |b| {
+            b.iter(|| {
+                t.prepare();
+                t.generate(parallel);
+                black_box(t.check(parallel))
+            })
+        });
+        group.bench_function(format!("tick_{mode}_full_check{suffix}"), |b| {
+            b.iter(|| {
+                t.prepare();
+                t.generate(parallel);
+                black_box(t.check_full(parallel))
+            })
+        });
+    }
+    group.bench_function(format!("prepare{suffix}"), |b| b.iter(|| t.prepare()));
+    t.prepare();
+    for (mode, parallel) in [("serial", false), ("parallel", true)] {
+        group.bench_function(format!("generate_{mode}{suffix}"), |b| {
+            b.iter(|| t.generate(parallel))
+        });
+        group.bench_function(format!("check_{mode}{suffix}"), |b| {
+            b.iter(|| black_box(t.check(parallel)))
+        });
+        group.bench_function(format!("check_full_{mode}{suffix}"), |b| {
+            b.iter(|| black_box(t.check_full(parallel)))
+        });
+    }
     group.finish();
-    let mut selection = Selection::new();
-    t.checker.check(&t.batch, &t.scene, &t.polytope, &mut selection);
-    eprintln!(
-        "candidates per tick: {}; counts: {:?}",
-        t.batch.len(),
-        selection.counts
+    let (fast, full) = (t.check(true), t.check_full(true));
+    assert_eq!(
+        fast.chosen().map(|c| c.index),
+        full.chosen().map(|c| c.index),
+        "the fast path and the full check choose the same candidate"
     );
+    eprintln!(
+        "scene{suffix}: obstacle {obstacle_ds} m ahead, {} candidates, {} feasible; \
+         first failures {:?}; every reason {:?}",
+        t.batch.len(),
+        fast.counts.feasible,
+        fast.counts,
+        full.counts
+    );
+}
+
+fn sample_check(c: &mut Criterion) {
+    scene(c, "", 15.0);
+    scene(c, "_feasible", 40.0);
 }
 
 criterion_group! {
