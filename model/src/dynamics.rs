@@ -105,7 +105,7 @@ impl ControllerModel {
     /// and `alpha_r = atan((vy - lr psidot) / max(vx, v_min))`, evaluated on `tan(alpha_r)` directly
     /// ([`fiala_tan`]): the same curve without two transcendental calls on the hot path of every roll-out.
     /// When `|Fxr|` exceeds `mu Fzr` the rear tyre has no lateral capacity left and the force is zero.
-    #[inline]
+    #[inline(always)]
     pub fn rear_lateral_force(&self, x: &State, u: &Input, mu: f64) -> f64 {
         let p = &self.vehicle;
         let tan_alpha_r = (x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min);
@@ -117,7 +117,7 @@ impl ControllerModel {
     }
 
     /// Lateral capacity left on the rear axle, N, after the longitudinal force `fx` (N) is split by static load.
-    #[inline]
+    #[inline(always)]
     pub fn rear_capacity(&self, fx: f64, mu: f64) -> f64 {
         let fxr = fx * self.rear_share;
         let peak = mu * self.fz_rear;
@@ -128,26 +128,44 @@ impl ControllerModel {
     /// heading's sine and cosine are [`math::sin_cos`]'s, the same bits in every build and every lane.
     #[inline]
     pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
-        let (sin, cos) = math::sin_cos(x[idx::DPSI]);
-        self.derivative_at(x, u, mu, kappa, sin, cos)
+        State::from(self.derivative_lanes(&[*x], &[*u], mu, &[kappa])[0])
     }
 
-    /// [`ControllerModel::derivative`] given `(sin, cos)` of the heading `x[DPSI]`.
+    /// `f_c` of `L` independent points, lane by lane the very operations of one point, laid out across the
+    /// lanes (one quantity of every lane after the other, without branches) so that the compiler computes
+    /// each quantity of all lanes in vector instructions. [`ControllerModel::derivative`] is its one-lane
+    /// case, so every lane is bit for bit the scalar result.
     #[inline(always)]
-    fn derivative_at(&self, x: &State, u: &Input, mu: f64, kappa: f64, sin: f64, cos: f64) -> State {
+    fn derivative_lanes<const L: usize>(
+        &self,
+        x: &[State; L],
+        u: &[Input; L],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [[f64; 6]; L] {
         let p = &self.vehicle;
-        let (d, r, vx, vy) = (x[idx::D], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
-        let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
-        let sdot = (vx * cos - vy * sin) / (1.0 - d * kappa);
-        let fyr = self.rear_lateral_force(x, u, mu);
-        State::new(
-            sdot,
-            vx * sin + vy * cos,
-            r - kappa * sdot,
-            (p.lf * fyf - p.lr * fyr) / p.yaw_inertia,
-            fx / p.mass,
-            (fyf + fyr) / p.mass - vx * r,
-        )
+        let lane = |j: usize| math::each::<L>(|i| x[i][j]);
+        let (d, dpsi, r, vx, vy) = (
+            lane(idx::D),
+            lane(idx::DPSI),
+            lane(idx::PSIDOT),
+            lane(idx::VX),
+            lane(idx::VY),
+        );
+        let fyf = math::each::<L>(|i| u[i][idx::FYF]);
+        let fx = math::each::<L>(|i| u[i][idx::FX]);
+        let (sin, cos) = math::sin_cos_lanes::<L>(dpsi);
+        let sdot = math::each::<L>(|i| (vx[i] * cos[i] - vy[i] * sin[i]) / (1.0 - d[i] * kappa[i]));
+        // the rear tyre: `rear_lateral_force`, step by step
+        let tan_alpha_r = math::each::<L>(|i| (vy[i] - p.lr * r[i]) / vx[i].max(p.v_min));
+        let capacity = math::each::<L>(|i| self.rear_capacity(fx[i], mu));
+        let fyr = math::each::<L>(|i| fiala_tan(tan_alpha_r[i], p.cornering_stiffness_rear, capacity[i]));
+        let ddot = math::each::<L>(|i| vx[i] * sin[i] + vy[i] * cos[i]);
+        let dpsidot = math::each::<L>(|i| r[i] - kappa[i] * sdot[i]);
+        let psiddot = math::each::<L>(|i| (p.lf * fyf[i] - p.lr * fyr[i]) / p.yaw_inertia);
+        let vxdot = math::each::<L>(|i| fx[i] / p.mass);
+        let vydot = math::each::<L>(|i| (fyf[i] + fyr[i]) / p.mass - vx[i] * r[i]);
+        std::array::from_fn(|i| [sdot[i], ddot[i], dpsidot[i], psiddot[i], vxdot[i], vydot[i]])
     }
 
     /// One forward-Euler step `x + Ts f_c(x, u)`.
@@ -158,8 +176,7 @@ impl ControllerModel {
 
     /// [`ControllerModel::step`] of `L` independent states at once (the sampler's interleaved roll-outs):
     /// lane `i` is `step(&x[i], &u[i], mu, kappa[i])` bit for bit, the same operations on the same
-    /// values, with the sines and cosines of all lanes taken together in vector instructions
-    /// ([`math::sin_cos_lanes`]).
+    /// values, each quantity of all lanes in vector instructions.
     #[inline]
     pub fn step_lanes<const L: usize>(
         &self,
@@ -168,10 +185,8 @@ impl ControllerModel {
         mu: f64,
         kappa: &[f64; L],
     ) -> [State; L] {
-        let (sin, cos) = math::sin_cos_lanes::<L>(std::array::from_fn(|i| x[i][idx::DPSI]));
-        std::array::from_fn(|i| {
-            x[i] + self.ts * self.derivative_at(&x[i], &u[i], mu, kappa[i], sin[i], cos[i])
-        })
+        let f = self.derivative_lanes(x, u, mu, kappa);
+        std::array::from_fn(|i| x[i] + self.ts * State::from(f[i]))
     }
 
     /// The Euler step and its analytic Jacobians at `(x, u)`. The curvature is piecewise constant along the

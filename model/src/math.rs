@@ -109,6 +109,17 @@ pub fn sin_cos_lanes<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
     (sin, cos)
 }
 
+/// `[f(0), .., f(L - 1)]` by a plain counted loop: with straight-line `f`, the compiler computes the lanes
+/// in vector instructions (more reliably than through `std::array::from_fn`).
+#[inline(always)]
+pub fn each<const L: usize>(f: impl Fn(usize) -> f64) -> [f64; L] {
+    let mut out = [0.0; L];
+    for (i, slot) in out.iter_mut().enumerate() {
+        *slot = f(i);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -46,16 +46,21 @@ pub fn fiala_with_derivatives(alpha: f64, c: f64, fmax: f64) -> (f64, f64, f64) 
 /// `|alpha| < alpha_sl` is `|t| < 3 Fmax / C`, `tan` being monotonic), without the `atan`/`tan` round trip.
 /// The controller model evaluates its rear tyre this way, where `tan(alpha_r)` is the ratio
 /// `(vy - lr psidot) / max(vx, v_min)` it already has.
-#[inline]
+///
+/// Written without branches (both branches are evaluated and one is selected, which gives the same value):
+/// the sampler steps several candidates side by side, and straight-line code lets the compiler put their
+/// lanes into vector instructions.
+#[inline(always)]
 pub fn fiala_tan(t: f64, c: f64, fmax: f64) -> f64 {
-    if fmax <= 0.0 {
-        return 0.0;
-    }
-    if t.abs() < 3.0 * fmax / c {
-        -c * t + c * c / (3.0 * fmax) * t.abs() * t - c * c * c / (27.0 * fmax * fmax) * t * t * t
+    let unsaturated =
+        -c * t + c * c / (3.0 * fmax) * t.abs() * t - c * c * c / (27.0 * fmax * fmax) * t * t * t;
+    let saturated = -fmax * t.signum();
+    let force = if t.abs() < 3.0 * fmax / c {
+        unsaturated
     } else {
-        -fmax * t.signum()
-    }
+        saturated
+    };
+    if fmax <= 0.0 { 0.0 } else { force }
 }
 
 /// [`fiala_tan`] and its partial derivatives `(Fy, dFy/dt, dFy/dFmax)`.

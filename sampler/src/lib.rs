@@ -46,39 +46,79 @@
 //!     keeps failed candidates finite.
 //! - **Dynamic consistency**: `x_0` is the measured state and `x_{k+1} = model.step(x_k, u_k, mu_t,
 //!   road.curvature_at(s_k))` is the stored next state, the very value the model returns, so the check is
-//!   exact (bit-identical), not approximate.
+//!   exact (bit-identical), not approximate. The four lanes of a group are stepped together by
+//!   `ControllerModel::step_lanes`, which is `step` bit for bit; the heading's sine and cosine come from
+//!   `model::math::sin_cos` (own code, plain IEEE multiplications and additions, the same bits on every CPU
+//!   and in every lane, <= 0.78 ulp), which the model uses everywhere, so the optimizer's linearisation and
+//!   every test that re-steps a candidate see the same function.
 //! - **Previous plan**: the optimizer's last solution shifted by one step (its last input repeated), re-rolled
 //!   from the measured state through the same model (with the same rule that brakes cannot reverse the car);
 //!   origin `PreviousPlan`, grid fields NaN.
 //!
 //! ## Checker
 //!
-//! [`Checker::check`] reads a batch in place, in parallel with rayon, and folds the result into a running
-//! [`Selection`]; the selection is identical for any batch split and for [`Checker::check_serial`]. A candidate
-//! is feasible when every `u_k` is in `U(mu_t)` up to `input_tolerance` (1e-6 N), every footprint pose
-//! `k = 0..N` has `road_margin >= 0` and `obstacle_clearance > 0` for every obstacle, and every `vx_k >= 0`.
-//! Feasible candidates rank by `J` (ties by index); the cheapest is the warm start.
+//! A candidate is feasible when every `u_k` is in `U(mu_t)` up to `input_tolerance` (1e-6 N), every footprint
+//! pose `k = 0..N` has `road_margin >= 0` and `obstacle_clearance > 0` for every obstacle, and every
+//! `vx_k >= 0`. Feasible candidates rank by `J` (ties by index); the cheapest is the warm start. When none is
+//! feasible, the least-violating one (smallest violation measure, ties by index) is.
 //!
-//! - **Counts** ([`CheckCounts`]) are by **every** failing reason (friction polygon, actuator box, off-road,
-//!   collision, negative `vx`, malformed), so a candidate can count under several; `total - feasible` is the
-//!   number pruned.
-//! - **Violation measure** (used only when nothing is feasible, to pick the least-violating candidate): the
-//!   sum over the horizon of the input excess past `U1` and past `U2` in units of the friction budget
-//!   `mu_t m g`, plus the footprint's distance past the road edge in m, plus its penetration into obstacles in m,
-//!   plus negative `vx` in m/s, each with a configurable weight (default 1, [`ViolationWeights`]). Summing
-//!   rather than taking the maximum prefers a brief small violation over a long one. It is computed in the
-//!   same single pass as feasibility, at no extra cost.
-//! - **Speed**: one pass per candidate and no early exit (every reason is counted and `J` is needed). The
-//!   model's exact tests run only where they can decide something: the friction facets only outside the
-//!   ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it); the road margin only when the
-//!   corners, bounded by heading and the road's sagitta, can reach an edge, and then by the model's own
-//!   corner formula with a series sine and cosine (the model's `road_margin` itself only within 1e-9 m of
-//!   an edge); and for obstacles, within a
-//!   per-tick s-window a road-frame formula (exact on a constant-curvature piece, equal to the model's
-//!   Cartesian `obstacle_clearance` to 1e-12 m) decides, with the model's function called only when it is
-//!   within 1 um of zero or the pose is on another piece. The verdict is always the model's.
-//! - [`Selection`] and [`CheckCounts`] are `#[repr(C)]` plain data (u32/f64, no padding, no `Vec`), ready to be
-//!   copied into a warm-start message.
+//! ### The fast path: two passes (what the runtime calls)
+//!
+//! 1. [`Checker::screen`] (rayon; [`Checker::screen_serial`] on the calling thread) on each batch as it
+//!    arrives, in place, folding into the tick's running [`Selection`]. Each candidate is scanned step by
+//!    step and **stops at its first violation**; within step `k` the tests run in this order: a non-finite
+//!    state (malformed), `vx_k < 0`, a non-finite input (malformed), `u_k` past the actuator box, past the
+//!    friction polygon, the footprint off the road, touching an obstacle (obstacles in scene order). A
+//!    candidate that passes everything gets its `J` and smallest clearance by the reference's operations in
+//!    the reference's order, so its [`Choice`] is the reference's bit for bit, and it is ranked.
+//! 2. [`Checker::finish`] ([`Checker::finish_serial`]) once at the end of the tick, with all the tick's
+//!    batches (`impl IntoIterator<Item = &[Candidate]>`, the batches still held in place). Only if nothing was
+//!    feasible, it computes the violation measure of every candidate (in parallel) and sets the
+//!    least-violating one with its full reference [`Choice`] (`assess_full`); it returns the chosen
+//!    candidate when it is in the batches. When something was feasible it computes nothing (it only looks
+//!    the chosen candidate up), so a caller that copied the best candidate out as batches went by
+//!    ([`Selection::chosen_in`] after each `screen`) may release every batch early and pass none.
+//!    Before `finish`, a tick with no feasible candidate has no choice ([`SelectionStatus::Empty`]).
+//!
+//! The feasible set, the chosen candidate (index and bits), its cost, clearance and verdict are exactly those
+//! of the reference, for any batch split, order, and serial or parallel checking (tests/fast_path.rs).
+//!
+//! - **Counts** ([`CheckCounts`]) of the fast path are **first-failure counts**: each pruned candidate counts
+//!   once, under the reason of its first violation in the scan order above (so the six reason counts add up
+//!   to `total - feasible`). `total` and `feasible` are the reference's. A candidate with a non-finite value
+//!   after an earlier violation counts under that violation, not as malformed; it is infeasible either way.
+//! - **Violation measure** (only when nothing is feasible): the sum over the horizon of the input excess
+//!   past `U1` and past `U2` in units of the friction budget `mu_t m g`, plus the footprint's distance past
+//!   the road edge in m, plus its penetration into obstacles in m, plus negative `vx` in m/s, each with a
+//!   configurable weight (default 1, [`ViolationWeights`]); infinite when malformed. Summing rather than
+//!   taking the maximum prefers a brief small violation over a long one. Pass 2 computes it bit for bit as
+//!   the reference does ([`Checker::violation_of`]), and stops a candidate as soon as its partial measure
+//!   ranks it after the best one found so far (exact: the terms are >= 0, the sums only grow, rounding is
+//!   monotonic).
+//! - **Cheap tests first**; an exact test runs only where the cheap one cannot decide, so the verdict is
+//!   always the model's: the actuator box (four rows) before the friction polygon; the friction facets only
+//!   outside the ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it), and there the `n/4`
+//!   facets of the input's quadrant first (with `n` divisible by 4 the facet it is farthest past is one of
+//!   them); the road margin only when the corners, bounded by heading and the road's sagitta, can reach an
+//!   edge, and then by the model's own corner formula with a series sine and cosine (the model's
+//!   `road_margin` itself within 1e-9 m of an edge); for obstacles, a per-tick s-window, then a lateral
+//!   bound (on the obstacle's constant-curvature piece the offset from its arc is 1-Lipschitz, so the
+//!   footprint, within `spread + sagitta` of `d`, is clear when `|d - d_obs|` exceeds that plus the radius
+//!   and 1 um), then a road-frame formula (exact on a constant-curvature piece, equal to the model's
+//!   Cartesian `obstacle_clearance` to 1e-12 m), with the model's function called only when that is within
+//!   1 um of zero or the pose is on another piece.
+//!
+//! ### The reference
+//!
+//! [`Checker::check_full`] ([`Checker::check_full_serial`], [`Checker::assess_full`] for one candidate):
+//! one full pass per candidate, every step, every reason, `J` and the violation measure of every candidate.
+//! Its counts are by **every** failing reason (a candidate can count under several). It is what the fast
+//! path is tested against, and what the runtime's equivalence test should compare with. `check`,
+//! `check_serial` and `assess` are its former names, kept so the runtime builds unchanged until it moves to
+//! `screen` + `finish`.
+//!
+//! [`Selection`] and [`CheckCounts`] are `#[repr(C)]` plain data (u32/f64, no padding, no `Vec`), ready to be
+//! copied into a warm-start message.
 //!
 //! ## Performance
 //!
