@@ -25,6 +25,10 @@
 //! (about 1.6e6 rad); beyond it the result is still deterministic but loses accuracy, and beyond about
 //! 7e15 rad it is meaningless (a heading no vehicle state has). A non-finite argument gives NaN.
 
+// The constants are written as fdlibm prints them (17+ digits), so that they can be compared with its
+// source; each parses to the double fdlibm gives in hex.
+#![allow(clippy::excessive_precision)]
+
 /// `2 / pi`.
 const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
 /// `1.5 * 2^52`: adding and subtracting it rounds a double below `2^51` in magnitude to the nearest
@@ -301,7 +305,7 @@ mod tests {
             f64::NAN,
             f64::INFINITY,
         ]);
-        while values.len() % 8 != 0 {
+        while !values.len().is_multiple_of(8) {
             values.push(0.25);
         }
         for chunk in values.chunks_exact(8) {

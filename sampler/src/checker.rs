@@ -951,7 +951,7 @@ impl Checker {
         if a * a + b * b <= tick.inner_ellipse_level {
             return 0;
         }
-        if n % 4 == 0 {
+        if n.is_multiple_of(4) {
             // Facets 0..n/4 face Fyf > 0, Fx > 0, the next quarter Fyf < 0, Fx > 0, and so on.
             let quadrant = match (fyf >= 0.0, fx >= 0.0) {
                 (true, true) => 0,
