@@ -1,6 +1,7 @@
 //! The state-space sampler of DESIGN section 5: terminal grid, lateral quintics, speed profiles and the
 //! roll-out of each reference through the controller model.
 
+use model::math::each;
 use model::{
     Candidate, CandidateOrigin, ConfigError, ControllerModel, Discretization, Input, MAX_HORIZON, Road,
     RoadConfig, Scene, State, Trajectory, VehicleParams, idx,
@@ -302,30 +303,26 @@ impl Sampler {
         let vx0 = self.x0[idx::VX];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
-            // The law of every lane first (plain arithmetic the compiler can interleave), then the model
-            // steps (library calls).
-            let mut inputs = [Input::zeros(); L];
-            let mut kappas = [0.0; L];
-            for lane in 0..L {
-                let xl = &x[lane];
-                let kappa = self.road.curvature_at(xl[idx::S]);
-                // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
-                let speed_target = (vx0 + accelerations[lane] * t_next).max(0.0);
-                let fx = self.mass_per_step * (speed_target - xl[idx::VX]);
+            // The curvature lookups (a search over the road's pieces) first, then the law of all lanes
+            // together, each quantity of every lane in turn (vector instructions).
+            let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[lane][idx::S]));
+            // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
+            let speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
+            let fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[lane][idx::VX]));
+            let reference: [LateralReference; L] = std::array::from_fn(|lane| {
                 let [free, unit] = references[lane][k];
                 let target = targets[lane];
-                let reference = LateralReference {
+                LateralReference {
                     d: free.d + target * unit.d,
                     d_dot: free.d_dot + target * unit.d_dot,
                     d_ddot_ahead: free.d_ddot_ahead + target * unit.d_ddot_ahead,
-                };
-                let capacity = self.model.rear_capacity(fx, self.mu);
-                let fyf = self
-                    .law
-                    .front_force(xl, speed_target, &reference, kappa, capacity);
-                inputs[lane] = Input::new(fyf, fx);
-                kappas[lane] = kappa;
-            }
+                }
+            });
+            let capacity = each::<L>(|lane| self.model.rear_capacity(fx[lane], self.mu));
+            let fyf = self
+                .law
+                .front_force_lanes(&x, &speed_target, &reference, &kappas, &capacity);
+            let mut inputs: [Input; L] = std::array::from_fn(|lane| Input::new(fyf[lane], fx[lane]));
             // The model steps of all lanes together (their sines and cosines in vector instructions), each
             // bit for bit `model.step`; a lane whose brakes would reverse the car is re-stepped as `roll` does.
             let next = self.model.step_lanes(&x, &inputs, self.mu, &kappas);

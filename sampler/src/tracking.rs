@@ -40,6 +40,7 @@
 //! approximations (small angles in `d'`, the rear tyre evaluated on `tan(alpha) = z / vc` directly, the
 //! next step's `Fx` taken equal to this one's) cost tracking accuracy, never consistency.
 
+use model::math::each;
 use model::{ControllerModel, Input, State, idx};
 use nalgebra::{Matrix4, Vector4};
 
@@ -119,7 +120,7 @@ impl TrackingLaw {
     /// Front lateral force `Fyf` (N) for state `x`, this step's longitudinal force `fx` (N), the speed the
     /// speed profile sets for the next step `vx_next` (m/s), the lateral reference of this step, the road
     /// curvature `kappa` (1/m) and the rear axle's lateral capacity under `fx` (`rear_capacity`, N). Limited
-    /// to `max_front_force`.
+    /// to `max_front_force`. The one-lane case of [`TrackingLaw::front_force_lanes`].
     #[inline]
     pub fn front_force(
         &self,
@@ -129,59 +130,94 @@ impl TrackingLaw {
         kappa: f64,
         rear_capacity: f64,
     ) -> f64 {
+        self.front_force_lanes(&[*x], &[vx_next], &[*reference], &[kappa], &[rear_capacity])[0]
+    }
+
+    /// [`TrackingLaw::front_force`] of `L` independent candidates, lane `i` from the `i`-th of each argument.
+    /// Each quantity is computed for all lanes in turn, in straight-line code (selects, no branches), so
+    /// that the compiler puts the lanes into vector instructions; every lane does the operations of a lone
+    /// candidate, so the result is bit for bit the one-lane result.
+    #[inline(always)]
+    pub fn front_force_lanes<const L: usize>(
+        &self,
+        x: &[State; L],
+        vx_next: &[f64; L],
+        reference: &[LateralReference; L],
+        kappa: &[f64; L],
+        rear_capacity: &[f64; L],
+    ) -> [f64; L] {
         let ts = self.ts;
         let cfg = &self.config;
-        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
-        let speed = vx.max(0.0);
+        let lane = |j: usize| each::<L>(|i| x[i][j]);
+        let (d, dpsi, r, vx, vy) = (
+            lane(idx::D),
+            lane(idx::DPSI),
+            lane(idx::PSIDOT),
+            lane(idx::VX),
+            lane(idx::VY),
+        );
+        let speed = each::<L>(|i| vx[i].max(0.0));
 
         // Free response of this step (Fyf = 0), with the rear force the model will use. Divisions are
         // few and shared: each step of a roll-out waits for the one before, so latency is what counts.
-        let rear = RearAxle::new(rear_capacity, self.c_rear);
-        let inv_vc0 = 1.0 / vx.max(self.v_min);
-        let z0 = vy - self.lr * r;
-        let (y0, _) = rear.force(z0 * inv_vc0);
-        let r1 = r - self.ts_lr_per_iz * y0;
-        let z1 = z0 + ts * (self.c2 * y0 - vx * r);
+        let rear = each_axle::<L>(|i| RearAxle::new(rear_capacity[i], self.c_rear));
+        let inv_vc0 = each::<L>(|i| 1.0 / vx[i].max(self.v_min));
+        let z0 = each::<L>(|i| vy[i] - self.lr * r[i]);
+        let (y0, _) = RearAxle::force_lanes(&rear, &each::<L>(|i| z0[i] * inv_vc0[i]));
+        let r1 = each::<L>(|i| r[i] - self.ts_lr_per_iz * y0[i]);
+        let z1 = each::<L>(|i| z0[i] + ts * (self.c2 * y0[i] - vx[i] * r[i]));
         // The next step's rear force and slope at the predicted slip (same Fx assumed).
-        let vc1 = vx_next.max(self.v_min);
-        let inv_vc1 = 1.0 / vc1;
-        let (y1, dy_dq) = rear.force(z1 * inv_vc1);
-        let slope = dy_dq * inv_vc1;
+        let vc1 = each::<L>(|i| vx_next[i].max(self.v_min));
+        let inv_vc1 = each::<L>(|i| 1.0 / vc1[i]);
+        let (y1, dy_dq) = RearAxle::force_lanes(&rear, &each::<L>(|i| z1[i] * inv_vc1[i]));
+        let slope = each::<L>(|i| dy_dq[i] * inv_vc1[i]);
 
         // Outer loop: the yaw rate that makes the lateral offset follow the reference.
-        let fade = (speed * self.inv_fade_speed).min(1.0);
-        let w = cfg.path_frequency * fade;
-        let (s, c) = small_angle_sin_cos(dpsi);
-        let d_dot = speed * s + vy * c;
+        let w = each::<L>(|i| cfg.path_frequency * (speed[i] * self.inv_fade_speed).min(1.0));
+        let s = each::<L>(|i| small_angle_sin_cos(dpsi[i]).0);
+        let c = each::<L>(|i| small_angle_sin_cos(dpsi[i]).1);
+        let d_dot = each::<L>(|i| speed[i] * s[i] + vy[i] * c[i]);
         // The lateral acceleration the path needs, less the part the speed change itself gives at this
         // heading (`d'' = vx' sin(dpsi) + vx cos(dpsi) dpsi' + ...`): braking while heading off the line
         // bends the path towards it without any yaw. Left to the yaw rate, that part made every candidate of
         // one tick of the dry-curve run (7 m/s, 0.22 rad, braking at the polygon's vertex) start with 9-16 kN
         // of front force (1-3 kN with it), and none was feasible.
-        let longitudinal_accel = (vx_next - vx) / ts;
-        let lateral_accel = reference.d_ddot_ahead - longitudinal_accel * s
-            + 2.0 * cfg.path_damping * w * (reference.d_dot - d_dot)
-            + w * w * (reference.d - d);
+        let longitudinal_accel = each::<L>(|i| (vx_next[i] - vx[i]) / ts);
+        let lateral_accel = each::<L>(|i| {
+            let reference = &reference[i];
+            reference.d_ddot_ahead - longitudinal_accel[i] * s[i]
+                + 2.0 * cfg.path_damping * w[i] * (reference.d_dot - d_dot[i])
+                + w[i] * w[i] * (reference.d - d[i])
+        });
         // 1 / max(speed, fade_speed), from the reciprocal already taken when it is the same number
-        let inv_v_eff = if speed >= cfg.fade_speed && speed >= self.v_min {
-            inv_vc0
-        } else {
-            self.inv_fade_speed
-        };
-        let yaw_rate_des = kappa * speed * (1.0 + kappa * d) + lateral_accel * speed * inv_v_eff * inv_v_eff;
-        let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des * self.inv_c2_c_rear;
-        let yaw_rate_target = r + cfg.yaw_rate_share * (yaw_rate_des - r);
+        let inv_v_eff = each::<L>(|i| {
+            if speed[i] >= cfg.fade_speed && speed[i] >= self.v_min {
+                inv_vc0[i]
+            } else {
+                self.inv_fade_speed
+            }
+        });
+        let yaw_rate_des = each::<L>(|i| {
+            kappa[i] * speed[i] * (1.0 + kappa[i] * d[i])
+                + lateral_accel[i] * speed[i] * inv_v_eff[i] * inv_v_eff[i]
+        });
+        let slip_des = each::<L>(|i| -vx_next[i].max(0.0) * vc1[i] * yaw_rate_des[i] * self.inv_c2_c_rear);
+        let yaw_rate_target = each::<L>(|i| r[i] + cfg.yaw_rate_share * (yaw_rate_des[i] - r[i]));
 
         // Two-step plan (F, G): yaw rate and rear slip two steps ahead are linear in (F, G),
         //   [beta - k S gamma,                 beta ] [F]   [r_t - r1 + k y1              ]
         //   [gamma (1 + Ts c2 S) - Ts v1 beta, gamma] [G] = [z* - z1 - Ts (c2 y1 - v1 r1)]
         // with k = Ts lr / Iz and S the rear slope; by Cramer's rule F = (gamma rhs_r - beta rhs_z) / det,
         // det = Ts v1 beta^2 - S gamma (k gamma + Ts c2 beta) > 0 (S <= 0).
-        let rhs_r = yaw_rate_target - r1 + self.ts_lr_per_iz * y1;
-        let rhs_z = slip_des - (z1 + ts * (self.c2 * y1 - vx_next * r1));
-        let det = (self.det_per_speed * vx_next - self.det_per_slope * slope).max(self.min_determinant);
-        let force = (self.gamma * rhs_r - self.beta * rhs_z) / det;
-        force.clamp(-cfg.max_front_force, cfg.max_front_force)
+        let rhs_r = each::<L>(|i| yaw_rate_target[i] - r1[i] + self.ts_lr_per_iz * y1[i]);
+        let rhs_z = each::<L>(|i| slip_des[i] - (z1[i] + ts * (self.c2 * y1[i] - vx_next[i] * r1[i])));
+        let det = each::<L>(|i| {
+            (self.det_per_speed * vx_next[i] - self.det_per_slope * slope[i]).max(self.min_determinant)
+        });
+        each::<L>(|i| {
+            let force = (self.gamma * rhs_r[i] - self.beta * rhs_z[i]) / det[i];
+            force.clamp(-cfg.max_front_force, cfg.max_front_force)
+        })
     }
 
     pub fn config(&self) -> &TrackingConfig {
@@ -199,7 +235,7 @@ struct RearAxle {
 }
 
 impl RearAxle {
-    #[inline]
+    #[inline(always)]
     fn new(capacity: f64, c_rear: f64) -> Self {
         let inv_q_sl = if capacity > 0.0 {
             c_rear / (3.0 * capacity)
@@ -213,25 +249,49 @@ impl RearAxle {
         }
     }
 
-    /// The force (N) and its slope with respect to `q` (N):
-    /// `-sign(q) Fmax (1 - (1 - |q|/q_sl)^3)` below `q_sl = 3 Fmax / C`, `-sign(q) Fmax` above.
-    #[inline]
+    /// The force (N) and its slope with respect to `q` (N) of each lane:
+    /// `-sign(q) Fmax (1 - (1 - |q|/q_sl)^3)` below `q_sl = 3 Fmax / C`, `-sign(q) Fmax` above. Without
+    /// branches (both values computed, one selected: the value a branch would give), so the lanes vectorise.
+    #[inline(always)]
+    fn force_lanes<const L: usize>(axles: &[RearAxle; L], q: &[f64; L]) -> ([f64; L], [f64; L]) {
+        let rest = each::<L>(|i| 1.0 - q[i].abs() * axles[i].inv_q_sl);
+        let force = each::<L>(|i| {
+            let axle = &axles[i];
+            let force = if rest[i] > 0.0 {
+                -q[i].signum() * axle.capacity * (1.0 - rest[i] * rest[i] * rest[i])
+            } else {
+                -q[i].signum() * axle.capacity
+            };
+            if axle.capacity <= 0.0 { 0.0 } else { force }
+        });
+        let slope = each::<L>(|i| {
+            let axle = &axles[i];
+            let slope = if rest[i] > 0.0 {
+                -axle.c_rear * rest[i] * rest[i]
+            } else {
+                0.0
+            };
+            if axle.capacity <= 0.0 { 0.0 } else { slope }
+        });
+        (force, slope)
+    }
+
+    /// One lane of [`RearAxle::force_lanes`].
+    #[cfg(test)]
     fn force(&self, q: f64) -> (f64, f64) {
-        if self.capacity <= 0.0 {
-            return (0.0, 0.0);
-        }
-        let rest = 1.0 - q.abs() * self.inv_q_sl;
-        if rest > 0.0 {
-            let force = -q.signum() * self.capacity * (1.0 - rest * rest * rest);
-            (force, -self.c_rear * rest * rest)
-        } else {
-            (-q.signum() * self.capacity, 0.0)
-        }
+        let (force, slope) = Self::force_lanes(&[*self], &[q]);
+        (force[0], slope[0])
     }
 }
 
+/// `[f(0), .., f(L - 1)]` for the rear axles of `L` lanes.
+#[inline(always)]
+fn each_axle<const L: usize>(f: impl Fn(usize) -> RearAxle) -> [RearAxle; L] {
+    std::array::from_fn(f)
+}
+
 /// `(sin, cos)` to third and second order: the law's kinematics are small-angle anyway.
-#[inline]
+#[inline(always)]
 fn small_angle_sin_cos(a: f64) -> (f64, f64) {
     let a2 = a * a;
     (a * (1.0 - a2 / 6.0), 1.0 - 0.5 * a2)
@@ -263,6 +323,134 @@ mod tests {
             .iter()
             .map(|z| z.norm())
             .fold(0.0, f64::max)
+    }
+
+    // The law as it was written before it was laid out across lanes (branches, one candidate at a time):
+    // the lane layout must not have changed a single bit of it.
+    fn branchy_force(axle: &RearAxle, q: f64) -> (f64, f64) {
+        if axle.capacity <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let rest = 1.0 - q.abs() * axle.inv_q_sl;
+        if rest > 0.0 {
+            let force = -q.signum() * axle.capacity * (1.0 - rest * rest * rest);
+            (force, -axle.c_rear * rest * rest)
+        } else {
+            (-q.signum() * axle.capacity, 0.0)
+        }
+    }
+
+    fn front_force_branchy(
+        law: &TrackingLaw,
+        x: &State,
+        vx_next: f64,
+        reference: &LateralReference,
+        kappa: f64,
+        rear_capacity: f64,
+    ) -> f64 {
+        let ts = law.ts;
+        let cfg = &law.config;
+        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
+        let speed = vx.max(0.0);
+
+        // Free response of this step (Fyf = 0), with the rear force the model will use. Divisions are
+        // few and shared: each step of a roll-out waits for the one before, so latency is what counts.
+        let rear = RearAxle::new(rear_capacity, law.c_rear);
+        let inv_vc0 = 1.0 / vx.max(law.v_min);
+        let z0 = vy - law.lr * r;
+        let (y0, _) = branchy_force(&rear, z0 * inv_vc0);
+        let r1 = r - law.ts_lr_per_iz * y0;
+        let z1 = z0 + ts * (law.c2 * y0 - vx * r);
+        // The next step's rear force and slope at the predicted slip (same Fx assumed).
+        let vc1 = vx_next.max(law.v_min);
+        let inv_vc1 = 1.0 / vc1;
+        let (y1, dy_dq) = branchy_force(&rear, z1 * inv_vc1);
+        let slope = dy_dq * inv_vc1;
+
+        // Outer loop: the yaw rate that makes the lateral offset follow the reference.
+        let fade = (speed * law.inv_fade_speed).min(1.0);
+        let w = cfg.path_frequency * fade;
+        let (s, c) = small_angle_sin_cos(dpsi);
+        let d_dot = speed * s + vy * c;
+        // The lateral acceleration the path needs, less the part the speed change itself gives at this
+        // heading (`d'' = vx' sin(dpsi) + vx cos(dpsi) dpsi' + ...`): braking while heading off the line
+        // bends the path towards it without any yaw. Left to the yaw rate, that part made every candidate of
+        // one tick of the dry-curve run (7 m/s, 0.22 rad, braking at the polygon's vertex) start with 9-16 kN
+        // of front force (1-3 kN with it), and none was feasible.
+        let longitudinal_accel = (vx_next - vx) / ts;
+        let lateral_accel = reference.d_ddot_ahead - longitudinal_accel * s
+            + 2.0 * cfg.path_damping * w * (reference.d_dot - d_dot)
+            + w * w * (reference.d - d);
+        // 1 / max(speed, fade_speed), from the reciprocal already taken when it is the same number
+        let inv_v_eff = if speed >= cfg.fade_speed && speed >= law.v_min {
+            inv_vc0
+        } else {
+            law.inv_fade_speed
+        };
+        let yaw_rate_des = kappa * speed * (1.0 + kappa * d) + lateral_accel * speed * inv_v_eff * inv_v_eff;
+        let slip_des = -vx_next.max(0.0) * vc1 * yaw_rate_des * law.inv_c2_c_rear;
+        let yaw_rate_target = r + cfg.yaw_rate_share * (yaw_rate_des - r);
+
+        // Two-step plan (F, G): yaw rate and rear slip two steps ahead are linear in (F, G),
+        //   [beta - k S gamma,                 beta ] [F]   [r_t - r1 + k y1              ]
+        //   [gamma (1 + Ts c2 S) - Ts v1 beta, gamma] [G] = [z* - z1 - Ts (c2 y1 - v1 r1)]
+        // with k = Ts lr / Iz and S the rear slope; by Cramer's rule F = (gamma rhs_r - beta rhs_z) / det,
+        // det = Ts v1 beta^2 - S gamma (k gamma + Ts c2 beta) > 0 (S <= 0).
+        let rhs_r = yaw_rate_target - r1 + law.ts_lr_per_iz * y1;
+        let rhs_z = slip_des - (z1 + ts * (law.c2 * y1 - vx_next * r1));
+        let det = (law.det_per_speed * vx_next - law.det_per_slope * slope).max(law.min_determinant);
+        let force = (law.gamma * rhs_r - law.beta * rhs_z) / det;
+        force.clamp(-cfg.max_front_force, cfg.max_front_force)
+    }
+
+    #[test]
+    fn the_law_across_lanes_is_the_law_of_one_candidate_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let m = model();
+        let law = TrackingLaw::new(&m, &TrackingConfig::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..5000 {
+            let mu = rng.random_range(0.3..1.0);
+            let args: [(State, f64, LateralReference, f64, f64); 4] = std::array::from_fn(|_| {
+                let vx = rng.random_range(-0.5..25.0);
+                let x = State::new(
+                    rng.random_range(0.0..50.0),
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-0.8..0.8),
+                    vx,
+                    rng.random_range(-3.0..3.0),
+                );
+                let vx_next = (vx + rng.random_range(-1.0..0.2)).max(0.0);
+                let reference = LateralReference {
+                    d: rng.random_range(-3.0..3.0),
+                    d_dot: rng.random_range(-3.0..3.0),
+                    d_ddot_ahead: rng.random_range(-5.0..5.0),
+                };
+                // sometimes no lateral capacity left at all
+                let fx = rng.random_range(-1.2..0.3) * mu * m.vehicle.weight();
+                (
+                    x,
+                    vx_next,
+                    reference,
+                    [0.0, 0.01, -0.025][rng.random_range(0..3)],
+                    m.rear_capacity(fx, mu),
+                )
+            });
+            let lanes = law.front_force_lanes(
+                &args.map(|a| a.0),
+                &args.map(|a| a.1),
+                &args.map(|a| a.2),
+                &args.map(|a| a.3),
+                &args.map(|a| a.4),
+            );
+            for (i, (x, vx_next, reference, kappa, capacity)) in args.iter().enumerate() {
+                let one = law.front_force(x, *vx_next, reference, *kappa, *capacity);
+                let before = front_force_branchy(&law, x, *vx_next, reference, *kappa, *capacity);
+                assert_eq!(lanes[i].to_bits(), one.to_bits(), "lane {i}");
+                assert_eq!(one.to_bits(), before.to_bits(), "{x:?}");
+            }
+        }
     }
 
     /// The premise of the law: the discrete lateral model is unstable at low speed and stable at speed.
