@@ -4,8 +4,8 @@
 use model::polytope::{BOX_ROWS, MAX_FRICTION_FACETS};
 use model::road::MAX_ROAD_SEGMENTS;
 use model::{
-    Candidate, ConfigError, CostWeights, Input, InputPolytope, MAX_HORIZON, Obstacle, Pose, Road, Scene,
-    State, Trajectory, VehicleParams, idx,
+    Candidate, CandidateOrigin, ConfigError, CostWeights, Input, InputPolytope, MAX_HORIZON, Obstacle, Pose,
+    Road, Scene, State, Trajectory, VehicleParams, idx,
 };
 use rayon::prelude::*;
 
@@ -440,6 +440,7 @@ impl Checker {
     ) -> Option<&'b Candidate>
     where
         I: IntoIterator<Item = &'b [Candidate]>,
+        I::IntoIter: Clone,
     {
         self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
             batch
@@ -460,6 +461,7 @@ impl Checker {
     ) -> Option<&'b Candidate>
     where
         I: IntoIterator<Item = &'b [Candidate]>,
+        I::IntoIter: Clone,
     {
         self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
             batch
@@ -494,6 +496,7 @@ impl Checker {
     ) -> Option<&'b Candidate>
     where
         I: IntoIterator<Item = &'b [Candidate]>,
+        I::IntoIter: Clone,
         F: Fn(&Tick<'_>, &'b [Candidate], LeastViolating<'b>) -> LeastViolating<'b>,
     {
         if selection.has_feasible != 0 {
@@ -506,10 +509,21 @@ impl Checker {
             return None;
         }
         let tick = self.tick(scene, input_set);
+        let batches = batches.into_iter();
+        // The bound prunes best when it is good from the start: the optimizer's previous plan is usually
+        // the least violating candidate, or close to it, so its measure is taken first.
+        let seed = batches
+            .clone()
+            .find_map(|batch| {
+                batch
+                    .iter()
+                    .find(|c| c.origin == CandidateOrigin::PreviousPlan as u32)
+            })
+            .map_or(LeastViolating::none(), |c| {
+                LeastViolating::of(c, self.violation_in(&tick, c, None).unwrap_or(f64::INFINITY))
+            });
         // Each batch starts from the best of the ones before, so that the bound prunes from the start.
-        let least = batches
-            .into_iter()
-            .fold(LeastViolating::none(), |best, batch| least_in(&tick, batch, best));
+        let least = batches.fold(seed, |best, batch| least_in(&tick, batch, best));
         let candidate = least.candidate?;
         // The full verdict of the one candidate kept: its cost, reasons and clearance as the reference
         // gives them (pass 2 computes only the measure, which is bit for bit the reference's).
