@@ -794,7 +794,7 @@ impl Checker {
         let obstacles = &tick.obstacles[..tick.scene.obstacles().len()];
         for k in 0..=n {
             let xs = &traj.states[k];
-            if !xs.iter().all(|v| v.is_finite()) {
+            if !all_finite(xs) {
                 return reasons::MALFORMED;
             }
             if xs[idx::VX] < 0.0 {
@@ -802,7 +802,7 @@ impl Checker {
             }
             if k < n {
                 let us = &traj.inputs[k];
-                if !us.iter().all(|v| v.is_finite()) {
+                if !all_finite(us) {
                     return reasons::MALFORMED;
                 }
                 let verdict = self.input_verdict(tick, us[idx::FYF], us[idx::FX]);
@@ -815,11 +815,12 @@ impl Checker {
                 d: xs[idx::D],
                 dpsi: xs[idx::DPSI],
             };
-            if !self.surely_on_road(tick, road, &pose) && self.exact_road_margin(road, &pose) < 0.0 {
+            let reach = self.lateral_reach(tick, &pose);
+            if !inside_band(reach, road, &pose) && self.exact_road_margin(road, &pose) < 0.0 {
                 return reasons::OFF_ROAD;
             }
             for zone in obstacles {
-                if (pose.s - zone.obstacle.s).abs() > zone.window || self.surely_clear(tick, zone, &pose) {
+                if (pose.s - zone.obstacle.s).abs() > zone.window || surely_clear(reach, zone, &pose) {
                     continue;
                 }
                 if self.exact_clearance(road, zone, &pose) <= 0.0 {
@@ -900,7 +901,8 @@ impl Checker {
                 d: xs[idx::D],
                 dpsi: xs[idx::DPSI],
             };
-            if !self.surely_on_road(tick, road, &pose) {
+            let reach = self.lateral_reach(tick, &pose);
+            if !inside_band(reach, road, &pose) {
                 let margin = self.exact_road_margin(road, &pose);
                 if margin < 0.0 {
                     failed = true;
@@ -908,7 +910,7 @@ impl Checker {
                 }
             }
             for zone in obstacles {
-                if (pose.s - zone.obstacle.s).abs() > zone.window || self.surely_clear(tick, zone, &pose) {
+                if (pose.s - zone.obstacle.s).abs() > zone.window || surely_clear(reach, zone, &pose) {
                     continue;
                 }
                 let clearance = self.exact_clearance(road, zone, &pose);
@@ -1017,33 +1019,16 @@ impl Checker {
         Some(spread + tick.sagitta + 1e-9)
     }
 
-    /// Whether the footprint at `pose` is certainly clear of the obstacle (the model's clearance above
-    /// `FRENET_CLEARANCE_MARGIN`), from the lateral offsets alone. On the obstacle's constant-curvature
-    /// piece, the offset from its arc (or line) `g(p)` is 1-Lipschitz in the plane (`1/kappa - |p - c|`
-    /// about the arc's centre `c`); every footprint point has `|g - d| <= lateral_reach`, every point of the
-    /// obstacle `|g - d_obs| <= radius`, so their distance is at least
-    /// `|d - d_obs| - lateral_reach - radius`. Cheaper than the road-frame clearance by the rotation, the
-    /// series and the box distance: most poses beside an obstacle are decided here.
-    #[inline]
-    fn surely_clear(&self, tick: &Tick<'_>, zone: &ObstacleZone, pose: &Pose) -> bool {
-        if !(pose.s >= zone.s_lo && pose.s < zone.s_hi) {
-            return false;
-        }
-        self.lateral_reach(tick, pose).is_some_and(|reach| {
-            (pose.d - zone.obstacle.d).abs() - reach - zone.obstacle.radius > FRENET_CLEARANCE_MARGIN
-        })
-    }
-
-    /// Whether `Road::road_margin` is certainly >= 0, without evaluating it. A corner at `(lx, ly)` in the
-    /// vehicle frame sits at `pn = d + lx sin dpsi + ly cos dpsi` along the normal through the centre of
-    /// mass, so `|pn - d| <= overhang |dpsi| + width/2` (and at most the footprint radius). Its offset from
-    /// the line differs from `pn` by less than the sagitta `|kappa| pt^2 / (2 (1 - |kappa| |pn|))` with
-    /// `|pt|` <= radius, which is at most `kappa_max radius^2` while `kappa_max |pn| <= 1/2`. Inside both
-    /// edges by more than that, no corner can be off the road.
+    /// Whether `Road::road_margin` is certainly >= 0, without evaluating it: [`inside_band`] with the
+    /// footprint's [`Checker::lateral_reach`]. A corner at `(lx, ly)` in the vehicle frame sits at
+    /// `pn = d + lx sin dpsi + ly cos dpsi` along the normal through the centre of mass, so
+    /// `|pn - d| <= overhang |dpsi| + width/2` (and at most the footprint radius). Its offset from the line
+    /// differs from `pn` by less than the sagitta `|kappa| pt^2 / (2 (1 - |kappa| |pn|))` with `|pt|` <=
+    /// radius, which is at most `kappa_max radius^2` while `kappa_max |pn| <= 1/2`. Inside both edges by
+    /// more than that, no corner can be off the road.
     #[inline]
     fn surely_on_road(&self, tick: &Tick<'_>, road: &Road, pose: &Pose) -> bool {
-        self.lateral_reach(tick, pose)
-            .is_some_and(|half| pose.d - half > road.d_min && pose.d + half < road.d_max)
+        inside_band(self.lateral_reach(tick, pose), road, pose)
     }
 
     /// `Road::road_margin`, m: the same formula (`Road::footprint_corner_offsets`), with the heading's sine
@@ -1150,6 +1135,37 @@ fn sin_cos(a: f64) -> (f64, f64) {
             * (1.0
                 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0 * (1.0 - a2 / 132.0)))));
     (sin, cos)
+}
+
+/// Whether the footprint at `pose`, every point of it within `reach` (m, [`Checker::lateral_reach`]) of
+/// `d` in road-frame offset, is certainly inside the drivable band.
+#[inline]
+fn inside_band(reach: Option<f64>, road: &Road, pose: &Pose) -> bool {
+    reach.is_some_and(|half| pose.d - half > road.d_min && pose.d + half < road.d_max)
+}
+
+/// Whether the footprint at `pose` is certainly clear of the obstacle (the model's clearance above
+/// `FRENET_CLEARANCE_MARGIN`), from the lateral offsets alone. On the obstacle's constant-curvature piece,
+/// the offset from its arc (or line) `g(p)` is 1-Lipschitz in the plane (`1/kappa - |p - c|` about the arc's
+/// centre `c`); every footprint point has `|g - d| <= reach` ([`Checker::lateral_reach`]), every point of the
+/// obstacle `|g - d_obs| <= radius`, so their distance is at least `|d - d_obs| - reach - radius`. Cheaper
+/// than the road-frame clearance by the rotation, the series and the box distance: most poses beside an
+/// obstacle are decided here.
+#[inline]
+fn surely_clear(reach: Option<f64>, zone: &ObstacleZone, pose: &Pose) -> bool {
+    if !(pose.s >= zone.s_lo && pose.s < zone.s_hi) {
+        return false;
+    }
+    reach.is_some_and(|reach| {
+        (pose.d - zone.obstacle.d).abs() - reach - zone.obstacle.radius > FRENET_CLEARANCE_MARGIN
+    })
+}
+
+/// Whether every value is finite, without a branch per value: `v - v` is 0 for a finite `v` and NaN for
+/// an infinite or NaN one, and a sum of zeros is 0.
+#[inline]
+fn all_finite<const N: usize>(values: &[f64; N]) -> bool {
+    values.iter().fold(0.0, |sum, v| sum + (v - v)) == 0.0
 }
 
 /// The library's `sin_cos`, out of line: inlined, the compiler hoisted the call out of the branch above
