@@ -1163,6 +1163,8 @@ fn surely_clear(reach: Option<f64>, zone: &ObstacleZone, pose: &Pose) -> bool {
 
 /// Whether every value is finite, without a branch per value: `v - v` is 0 for a finite `v` and NaN for
 /// an infinite or NaN one, and a sum of zeros is 0.
+// `v - v` is the point, not a slip.
+#[allow(clippy::eq_op)]
 #[inline]
 fn all_finite<const N: usize>(values: &[f64; N]) -> bool {
     values.iter().fold(0.0, |sum, v| sum + (v - v)) == 0.0
