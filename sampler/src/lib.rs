@@ -122,16 +122,65 @@
 //!
 //! ## Performance
 //!
-//! `cargo bench -p benches --bench sample_check` (1009 candidates, N = 50, R = 100 m curve at 15 m/s, wet,
-//! obstacle 15 m ahead), 2-core machine, quiet, 2026-12-12 21:15 UTC: a tick (prepare + generate + check)
-//! takes 2.44 ms median on the rayon pool (generate 1.36 ms, check 1.31 ms) and 5.0 ms serially, against a
-//! budget of 1 ms (docs/PERFORMANCE.md); with the tracking law's braking term at 23:15 UTC, on a VM that was
-//! slower at waking processes then, 2.81 ms on the pool and 4.16 ms serially. Where it goes, serially: the
-//! 50 400 `ControllerModel::step` calls took 1.15 ms on their own before the model evaluated its rear tyre on
-//! `tan(alpha)` (no `atan`/`tan` round trip; about 17 ns instead of 31 ns per step since; the consistency
-//! requirement forbids anything but that exact function), the tracking law and bookkeeping about as much
-//! again, and the checker about 2 ms (51 000 poses). Candidates are rolled out four at a time so the
-//! processor overlaps their dependency chains.
+//! Measured 2026-12-15 (19:50-20:40 UTC) on the 2-core machine while two other engineers compiled (load
+//! average 2.5-5), so wall-clock figures are noisy and the parallel ones barely beat the serial ones (the
+//! second core was mostly taken): variants are compared within one criterion run, or by instruction
+//! counts, which do not depend on the load. The lead re-measures on a quiet machine.
+//!
+//! **Instruction counts per tick**, one thread, `valgrind --tool=callgrind
+//! target/release/examples/profile_tick blocked|40 2` (`cargo build --release -p sampler --example
+//! profile_tick`; the benchmark's scene, trimmed by the controller model; inclusive counts of the example's
+//! `work_*` functions divided by the two ticks):
+//!
+//! | per tick (1009 candidates, N = 50) | before (6f8e2ed) | now |
+//! |---|---|---|
+//! | generate | 29.2 M | 21.3 M |
+//! | full check (`check_full`), obstacle 15 m ahead, nothing feasible | 24.6 M | 17.5 M |
+//! | fast path (`screen` x 5 batches + `finish`), same scene | - | 8.4 M |
+//! | full check, obstacle 40 m ahead, 251 feasible | 24.2 M | 16.8 M |
+//! | fast path, same scene | - | 10.1 M |
+//!
+//! Generate: the library `sin_cos` (about 90 instructions per call on this machine's glibc) replaced by
+//! `model::math::sin_cos` in four lanes (51 per value, two lanes per SSE2 instruction): 29.2 -> 27.4 M;
+//! the model's derivative and the tracking law laid out across the lanes (each quantity of all four lanes
+//! in turn, branch-free): -> 21.3 M. The full check lost 7 M because the compiler had hoisted the library
+//! `sin_cos` out of its branch in the checker's series and called it on every pose; it is out of line now.
+//!
+//! **criterion** (`cargo bench -p benches --bench sample_check`; medians; 20:25 UTC, load average 3.4):
+//!
+//! | | serial | rayon pool |
+//! |---|---|---|
+//! | `tick` (15 m, nothing feasible; before: 4.40 / 2.89 ms at 19:53, load 1.3) | 2.19 ms | 1.59 ms |
+//! | `tick_*_full_check` (the same tick with the reference check) | 3.04 ms | 1.88 ms |
+//! | `tick_*_feasible` (40 m, 251 of 1009 feasible) | 2.37 ms | 2.32 ms |
+//! | `generate` (before: 2.98 / 1.46 ms) | 1.62 ms | 2.36 ms (second core busy) |
+//! | `check` (fast path) / `check_full`, 15 m | 0.50 / 1.96 ms | 0.79 / 1.81 ms |
+//! | `check` / `check_full`, 40 m | 0.57 / 1.44 ms | 0.71 / 1.08 ms |
+//!
+//! Against the budgets (0.5 ms where candidates are feasible, 1.0 ms where none is, on the pool): missed.
+//! With both cores free the pool roughly halves the serial figures (2.20 ms against 3.95 ms before), which
+//! would put the feasible tick near 1.2-1.3 ms and the no-feasible one near 1.1-1.2 ms: the roll-out is
+//! three quarters of it. Where a lane-step (one candidate, one step) of the roll-out goes, about 420
+//! instructions: the tracking law about 115, `sin_cos` 51, the rest of the model step about 100 (eight
+//! divisions, three of them in the rear tyre), and the remaining 150 or so the sampler's bookkeeping
+//! (curvature lookup, reference, stores into the candidate, the no-reverse rule). The build targets baseline x86-64 (SSE2: two doubles per
+//! vector instruction); there is no runtime dispatch to AVX by design, so the lanes give at most a factor
+//! two on the arithmetic. Eight lanes instead of four measured the same.
+//!
+//! **`sin_cos`: own code against the `wide` crate** (a scratch program, 2^16 values of `|a| <= 0.8` in lanes
+//! of four, instruction counts under callgrind; wall clock per value under load in brackets): own 56
+//! instructions per value (8.8 ns), `wide::f64x4::sin_cos` 82 (10.5-11.3 ns), the C library one value at
+//! a time 118 (10.9 ns). Kept: the own function, for being cheaper, for its accuracy (within 1 ulp of the
+//! C library where `wide` is within 2, 0.78 ulp of the true value) and because `wide` is not the same
+//! function on every CPU: its `mul_add` is a fused multiply-add where the target has one (aarch64, or x86
+//! built with FMA) and a multiply and an add elsewhere, so the same source gives other bits there.
+//!
+//! **Closed loop**: `saarti montecarlo --runs-per-cell 10` (120 runs) before and after the model's own
+//! `sin_cos`: the table is identical; 108 of the 120 rows of runs.csv differ in some value, all but six only
+//! in the last digits (the new function differs from glibc's in the last bit for about 6 % of arguments,
+//! and the QP's iterations carry that on); in six runs `j_cl`, the stop distance or a clearance moved by
+//! 1e-6 to 2e-2 relative, and one run (straight-20, wet, saa-rti, draw 8) counts one infeasible tick fewer
+//! (0 instead of 1). Laying the law and the model out across lanes changed no bit of any run.
 
 pub mod checker;
 pub mod config;
