@@ -88,6 +88,23 @@ fn work_full(t: &Setup) -> Selection {
     selection
 }
 
+/// FNV-1a over the bits of every state and input of the candidates: equal hashes from two builds (say,
+/// another target CPU) show that they rolled out the same candidates to the last bit.
+fn hash(candidates: &[Candidate]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for c in candidates {
+        let t = &c.trajectory;
+        let n = t.len as usize;
+        let values = t.states[..=n].iter().flatten().chain(t.inputs[..n].iter().flatten());
+        for v in values {
+            for byte in v.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
 fn main() {
     let mut args = std::env::args().skip(1);
     let scene = args.next().unwrap_or_else(|| "blocked".into());
@@ -114,5 +131,6 @@ fn main() {
     t.checker.check_full_serial(&t.batch, &t.scene, &t.set, &mut full);
     let fast = work_fast(&t);
     println!("{scene}: every reason {:?}", full.counts);
+    println!("{scene}: hash of every candidate's bits {:016x}", hash(&t.batch));
     println!("{scene}: first failure {:?}", fast.counts);
 }
