@@ -17,6 +17,7 @@
 mod common;
 
 use std::hint::black_box;
+use std::time::Instant;
 
 use model::{Candidate, Input, InputPolytope, Scene, State, Trajectory};
 use sampler::{Checker, Sampler, Selection};
@@ -95,7 +96,10 @@ fn hash(candidates: &[Candidate]) -> u64 {
     for c in candidates {
         let t = &c.trajectory;
         let n = t.len as usize;
-        let values = t.states[..=n].iter().flatten().chain(t.inputs[..n].iter().flatten());
+        let values = t.states[..=n]
+            .iter()
+            .flatten()
+            .chain(t.inputs[..n].iter().flatten());
         for v in values {
             for byte in v.to_bits().to_le_bytes() {
                 h = (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
@@ -121,11 +125,29 @@ fn main() {
         },
     };
     let mut t = setup(ds);
+    // Wall-clock medians of each part, one thread (the instruction counts are callgrind's).
+    let mut times = [Vec::new(), Vec::new(), Vec::new()];
     for _ in 0..ticks {
+        let start = Instant::now();
         work_generate(&mut t);
+        let generated = Instant::now();
         let fast = black_box(work_fast(&t));
+        let screened = Instant::now();
         let full = black_box(work_full(&t));
+        let checked = Instant::now();
         assert_eq!(fast.chosen().map(|c| c.index), full.chosen().map(|c| c.index));
+        times[0].push(generated - start);
+        times[1].push(screened - generated);
+        times[2].push(checked - screened);
+    }
+    for (name, mut samples) in ["generate", "fast check", "full check"].into_iter().zip(times) {
+        samples.sort_unstable();
+        if let Some(median) = samples.get(samples.len() / 2) {
+            println!(
+                "{scene}: {name} median {:.3} ms over {ticks} ticks",
+                median.as_secs_f64() * 1e3
+            );
+        }
     }
     let mut full = Selection::new();
     t.checker.check_full_serial(&t.batch, &t.scene, &t.set, &mut full);
