@@ -128,44 +128,53 @@ impl ControllerModel {
     /// heading's sine and cosine are [`math::sin_cos`]'s, the same bits in every build and every lane.
     #[inline]
     pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
-        State::from(self.derivative_lanes(&[*x], &[*u], mu, &[kappa])[0])
+        let f = self.derivative_soa(&x.data.0[0].map(|v| [v]), &u.data.0[0].map(|v| [v]), mu, &[kappa]);
+        State::from(f.map(|v| v[0]))
     }
 
-    /// `f_c` of `L` independent points, lane by lane the very operations of one point, laid out across the
-    /// lanes (one quantity of every lane after the other, without branches) so that the compiler computes
-    /// each quantity of all lanes in vector instructions. [`ControllerModel::derivative`] is its one-lane
-    /// case, so every lane is bit for bit the scalar result.
+    /// `f_c` of `L` independent points given component by component (`x[j][i]` is component `j` of lane
+    /// `i`), lane by lane the very operations of one point, each quantity of all lanes in turn and without
+    /// branches, so that the compiler computes the lanes in vector instructions.
+    /// [`ControllerModel::derivative`] is its one-lane case, so every lane is bit for bit the scalar result.
     #[inline(always)]
-    fn derivative_lanes<const L: usize>(
+    fn derivative_soa<const L: usize>(
         &self,
-        x: &[State; L],
-        u: &[Input; L],
+        x: &[[f64; L]; 6],
+        u: &[[f64; L]; 2],
         mu: f64,
         kappa: &[f64; L],
-    ) -> [[f64; 6]; L] {
+    ) -> [[f64; L]; 6] {
         let p = &self.vehicle;
-        let lane = |j: usize| math::each::<L>(|i| x[i][j]);
         let (d, dpsi, r, vx, vy) = (
-            lane(idx::D),
-            lane(idx::DPSI),
-            lane(idx::PSIDOT),
-            lane(idx::VX),
-            lane(idx::VY),
+            &x[idx::D],
+            &x[idx::DPSI],
+            &x[idx::PSIDOT],
+            &x[idx::VX],
+            &x[idx::VY],
         );
-        let fyf = math::each::<L>(|i| u[i][idx::FYF]);
-        let fx = math::each::<L>(|i| u[i][idx::FX]);
-        let (sin, cos) = math::sin_cos_lanes::<L>(dpsi);
+        let (fyf, fx) = (&u[idx::FYF], &u[idx::FX]);
+        let (sin, cos) = math::sin_cos_lanes::<L>(*dpsi);
         let sdot = math::each::<L>(|i| (vx[i] * cos[i] - vy[i] * sin[i]) / (1.0 - d[i] * kappa[i]));
         // the rear tyre: `rear_lateral_force`, step by step
         let tan_alpha_r = math::each::<L>(|i| (vy[i] - p.lr * r[i]) / vx[i].max(p.v_min));
         let capacity = math::each::<L>(|i| self.rear_capacity(fx[i], mu));
         let fyr = math::each::<L>(|i| fiala_tan(tan_alpha_r[i], p.cornering_stiffness_rear, capacity[i]));
-        let ddot = math::each::<L>(|i| vx[i] * sin[i] + vy[i] * cos[i]);
-        let dpsidot = math::each::<L>(|i| r[i] - kappa[i] * sdot[i]);
-        let psiddot = math::each::<L>(|i| (p.lf * fyf[i] - p.lr * fyr[i]) / p.yaw_inertia);
-        let vxdot = math::each::<L>(|i| fx[i] / p.mass);
-        let vydot = math::each::<L>(|i| (fyf[i] + fyr[i]) / p.mass - vx[i] * r[i]);
-        std::array::from_fn(|i| [sdot[i], ddot[i], dpsidot[i], psiddot[i], vxdot[i], vydot[i]])
+        [
+            sdot,
+            math::each::<L>(|i| vx[i] * sin[i] + vy[i] * cos[i]),
+            math::each::<L>(|i| r[i] - kappa[i] * sdot[i]),
+            math::each::<L>(|i| (p.lf * fyf[i] - p.lr * fyr[i]) / p.yaw_inertia),
+            math::each::<L>(|i| fx[i] / p.mass),
+            math::each::<L>(|i| (fyf[i] + fyr[i]) / p.mass - vx[i] * r[i]),
+        ]
+    }
+
+    /// The longitudinal speed after one step from speed `vx` (m/s) under the longitudinal force `fx` (N):
+    /// `vx + Ts Fx / m`, bit for bit the `VX` component of [`ControllerModel::step`] (which does not depend
+    /// on the rest of the state), so a caller can tell what the step will do before taking it.
+    #[inline(always)]
+    pub fn speed_after(&self, vx: f64, fx: f64) -> f64 {
+        vx + self.ts * (fx / self.vehicle.mass)
     }
 
     /// One forward-Euler step `x + Ts f_c(x, u)`.
@@ -176,7 +185,8 @@ impl ControllerModel {
 
     /// [`ControllerModel::step`] of `L` independent states at once (the sampler's interleaved roll-outs):
     /// lane `i` is `step(&x[i], &u[i], mu, kappa[i])` bit for bit, the same operations on the same
-    /// values, each quantity of all lanes in vector instructions.
+    /// values, each quantity of all lanes in vector instructions. See [`ControllerModel::step_soa`] for the
+    /// states given component by component, which saves the regrouping.
     #[inline]
     pub fn step_lanes<const L: usize>(
         &self,
@@ -185,8 +195,25 @@ impl ControllerModel {
         mu: f64,
         kappa: &[f64; L],
     ) -> [State; L] {
-        let f = self.derivative_lanes(x, u, mu, kappa);
-        std::array::from_fn(|i| x[i] + self.ts * State::from(f[i]))
+        let xs: [[f64; L]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| x[i][j]));
+        let us: [[f64; L]; 2] = std::array::from_fn(|j| std::array::from_fn(|i| u[i][j]));
+        let next = self.step_soa(&xs, &us, mu, kappa);
+        std::array::from_fn(|i| State::from_fn(|j, _| next[j][i]))
+    }
+
+    /// [`ControllerModel::step`] of `L` independent states given component by component: `x[j][i]` is
+    /// component `j` (`idx::S` ...) of lane `i`, likewise `u` and the result. Lane `i` is bit for bit
+    /// `step` of that lane (`x_j + Ts f_j`, the same operations as the scalar step).
+    #[inline]
+    pub fn step_soa<const L: usize>(
+        &self,
+        x: &[[f64; L]; 6],
+        u: &[[f64; L]; 2],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [[f64; L]; 6] {
+        let f = self.derivative_soa(x, u, mu, kappa);
+        std::array::from_fn(|j| math::each::<L>(|i| x[j][i] + self.ts * f[j][i]))
     }
 
     /// The Euler step and its analytic Jacobians at `(x, u)`. The curvature is piecewise constant along the
@@ -394,6 +421,10 @@ mod tests {
                     "lane {i}: {:?} vs {scalar:?}",
                     lanes[i]
                 );
+            }
+            for i in 0..4 {
+                let vx = m.speed_after(x[i][idx::VX], u[i][idx::FX]);
+                assert_eq!(vx.to_bits(), lanes[i][idx::VX].to_bits());
             }
             let two = m.step_lanes(&[x[0], x[1]], &[u[0], u[1]], mu, &[kappa[0], kappa[1]]);
             assert_eq!([two[0], two[1]], [lanes[0], lanes[1]]);

@@ -299,16 +299,18 @@ impl Sampler {
             candidate.trajectory.len = n as u32;
             candidate.trajectory.states[0] = self.x0.into();
         }
-        let mut x = [self.x0; L];
+        // The lanes' states component by component (`x[j][lane]`), so that each quantity of the law and
+        // the model is one vector operation over the lanes, with no regrouping from step to step.
+        let mut x: [[f64; L]; 6] = std::array::from_fn(|j| [self.x0[j]; L]);
         let vx0 = self.x0[idx::VX];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
             // The curvature lookups (a search over the road's pieces) first, then the law of all lanes
             // together, each quantity of every lane in turn (vector instructions).
-            let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[lane][idx::S]));
+            let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[idx::S][lane]));
             // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
             let speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
-            let fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[lane][idx::VX]));
+            let fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
             let reference: [LateralReference; L] = std::array::from_fn(|lane| {
                 let [free, unit] = references[lane][k];
                 let target = targets[lane];
@@ -322,17 +324,26 @@ impl Sampler {
             let fyf = self
                 .law
                 .front_force_lanes(&x, &speed_target, &reference, &kappas, &capacity);
-            let mut inputs: [Input; L] = std::array::from_fn(|lane| Input::new(fyf[lane], fx[lane]));
-            // The model steps of all lanes together (their sines and cosines in vector instructions), each
-            // bit for bit `model.step`; a lane whose brakes would reverse the car is re-stepped as `roll` does.
-            let next = self.model.step_lanes(&x, &inputs, self.mu, &kappas);
-            for lane in 0..L {
-                let next = self.unreverse(&x[lane], &mut inputs[lane], kappas[lane], next[lane]);
-                let traj = &mut group[lane].trajectory;
-                traj.inputs[k] = inputs[lane].into();
-                traj.states[k + 1] = next.into();
-                x[lane] = next;
+            // Brakes cannot drive the car backwards (`Sampler::roll`): the model's own speed update
+            // (`ControllerModel::speed_after`, bit for bit the step's) says which lanes would reverse, and
+            // their braking force is reduced before the step rather than the step taken twice.
+            let fx_applied = each::<L>(|lane| {
+                let vx = x[idx::VX][lane];
+                if reverses(vx, fx[lane], self.model.speed_after(vx, fx[lane])) {
+                    self.stopping_force(vx)
+                } else {
+                    fx[lane]
+                }
+            });
+            let u = [fyf, fx_applied];
+            // The model steps of all lanes together, each bit for bit `model.step`.
+            let next = self.model.step_soa(&x, &u, self.mu, &kappas);
+            for (lane, candidate) in group.iter_mut().enumerate() {
+                let traj = &mut candidate.trajectory;
+                traj.inputs[k] = [u[idx::FYF][lane], u[idx::FX][lane]];
+                traj.states[k + 1] = std::array::from_fn(|j| next[j][lane]);
             }
+            x = next;
         }
     }
 
@@ -371,12 +382,31 @@ impl Sampler {
     /// The rule of [`Sampler::roll`] applied to `next = model.step(x, u, mu, kappa)`.
     #[inline]
     fn unreverse(&self, x: &State, u: &mut Input, kappa: f64, next: State) -> State {
-        if next[idx::VX] < 0.0 && x[idx::VX] >= 0.0 && u[idx::FX] < 0.0 {
-            u[idx::FX] = -(self.mass_per_step * x[idx::VX]) * (1.0 - 1e-9);
-            return self.model.step(x, u, self.mu, kappa);
+        if reverses(x[idx::VX], u[idx::FX], next[idx::VX]) {
+            return self.stop_without_reversing(x, u, kappa);
         }
         next
     }
+
+    /// The braking force reduced so that `vx` drops to 1e-9 of its value, and the model's step with it.
+    #[inline]
+    fn stop_without_reversing(&self, x: &State, u: &mut Input, kappa: f64) -> State {
+        u[idx::FX] = self.stopping_force(x[idx::VX]);
+        self.model.step(x, u, self.mu, kappa)
+    }
+
+    /// The braking force, N, that takes the speed `vx` (m/s) down to 1e-9 of itself in one step.
+    #[inline(always)]
+    fn stopping_force(&self, vx: f64) -> f64 {
+        -(self.mass_per_step * vx) * (1.0 - 1e-9)
+    }
+}
+
+/// Whether a step from speed `vx` (m/s) with the longitudinal force `fx` (N) to speed `vx_next` is brakes
+/// driving the car backwards (see `Sampler::roll`).
+#[inline(always)]
+fn reverses(vx: f64, fx: f64, vx_next: f64) -> bool {
+    vx_next < 0.0 && vx >= 0.0 && fx < 0.0
 }
 
 /// `d, d'` of a quintic at time `t` and `d''` one step `ts` later (s), see [`LateralReference`].

@@ -130,17 +130,19 @@ impl TrackingLaw {
         kappa: f64,
         rear_capacity: f64,
     ) -> f64 {
-        self.front_force_lanes(&[*x], &[vx_next], &[*reference], &[kappa], &[rear_capacity])[0]
+        let x = x.data.0[0].map(|v| [v]);
+        self.front_force_lanes(&x, &[vx_next], &[*reference], &[kappa], &[rear_capacity])[0]
     }
 
-    /// [`TrackingLaw::front_force`] of `L` independent candidates, lane `i` from the `i`-th of each argument.
+    /// [`TrackingLaw::front_force`] of `L` independent candidates, lane `i` from the `i`-th of each argument
+    /// (the states component by component: `x[j][i]` is component `j` of lane `i`).
     /// Each quantity is computed for all lanes in turn, in straight-line code (selects, no branches), so
     /// that the compiler puts the lanes into vector instructions; every lane does the operations of a lone
     /// candidate, so the result is bit for bit the one-lane result.
     #[inline(always)]
     pub fn front_force_lanes<const L: usize>(
         &self,
-        x: &[State; L],
+        x: &[[f64; L]; 6],
         vx_next: &[f64; L],
         reference: &[LateralReference; L],
         kappa: &[f64; L],
@@ -148,13 +150,12 @@ impl TrackingLaw {
     ) -> [f64; L] {
         let ts = self.ts;
         let cfg = &self.config;
-        let lane = |j: usize| each::<L>(|i| x[i][j]);
         let (d, dpsi, r, vx, vy) = (
-            lane(idx::D),
-            lane(idx::DPSI),
-            lane(idx::PSIDOT),
-            lane(idx::VX),
-            lane(idx::VY),
+            &x[idx::D],
+            &x[idx::DPSI],
+            &x[idx::PSIDOT],
+            &x[idx::VX],
+            &x[idx::VY],
         );
         let speed = each::<L>(|i| vx[i].max(0.0));
 
@@ -437,8 +438,9 @@ mod tests {
                     m.rear_capacity(fx, mu),
                 )
             });
+            let states = args.map(|a| a.0);
             let lanes = law.front_force_lanes(
-                &args.map(|a| a.0),
+                &std::array::from_fn(|j| std::array::from_fn(|i| states[i][j])),
                 &args.map(|a| a.1),
                 &args.map(|a| a.2),
                 &args.map(|a| a.3),
