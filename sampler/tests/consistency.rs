@@ -242,3 +242,27 @@ fn braking_to_a_stop_never_reverses_the_car() {
         }
     }
 }
+
+/// The vectorised roll-out (candidates in groups of four lanes: `ControllerModel::step_soa`, the law and
+/// `model::math::sin_cos` four at a time) against the scalar path (each candidate generated alone, one
+/// lane): the same bits, on straight and curved roads, wet and dry, from perturbed states, candidates
+/// braking to a stop (the no-reverse rule) included.
+#[test]
+fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut sampler = sampler();
+    let mut stopped = 0;
+    for _ in 0..6 {
+        let (x, u, mu, kappa) = random_tick(&mut rng);
+        let scene = scene(kappa, mu, &[], 0.0);
+        sampler.prepare(&x, &u, &scene, None).unwrap();
+        let grouped = generate_all(&sampler);
+        for (i, group_made) in grouped.iter().enumerate() {
+            let mut alone = [Candidate::zeroed()];
+            sampler.generate(i, &mut alone).unwrap();
+            assert!(same_bits(&alone[0], group_made), "candidate {i}");
+            stopped += usize::from(group_made.trajectory.states[50][idx::VX] < 1e-6);
+        }
+    }
+    assert!(stopped > 100, "only {stopped} candidates came to a stop");
+}
