@@ -134,19 +134,33 @@
 //!
 //! | per tick (1009 candidates, N = 50) | before (6f8e2ed) | now |
 //! |---|---|---|
-//! | generate | 29.2 M | 21.3 M |
-//! | full check (`check_full`), obstacle 15 m ahead, nothing feasible | 24.6 M | 17.5 M |
-//! | fast path (`screen` x 5 batches + `finish`), same scene | - | 8.4 M |
-//! | full check, obstacle 40 m ahead, 251 feasible | 24.2 M | 16.8 M |
-//! | fast path, same scene | - | 10.1 M |
+//! | generate | 29.2 M | 20.8 M |
+//! | full check (`check_full`), obstacle 15 m ahead, nothing feasible | 24.6 M | 16.9 M |
+//! | fast path (`screen` x 5 batches + `finish`), same scene | - | 8.2 M |
+//! | full check, obstacle 40 m ahead, 251 feasible | 24.2 M | 16.1 M |
+//! | fast path, same scene | - | 9.9 M |
 //!
 //! Generate: the library `sin_cos` (about 90 instructions per call on this machine's glibc) replaced by
 //! `model::math::sin_cos` in four lanes (51 per value, two lanes per SSE2 instruction): 29.2 -> 27.4 M;
 //! the model's derivative and the tracking law laid out across the lanes (each quantity of all four lanes
-//! in turn, branch-free): -> 21.3 M. The full check lost 7 M because the compiler had hoisted the library
-//! `sin_cos` out of its branch in the checker's series and called it on every pose; it is out of line now.
+//! in turn, branch-free): -> 21.3 M; the lanes' states kept component by component from step to step and
+//! the no-reverse rule applied before the one model step: -> 20.8 M. The full check lost 7 M because the
+//! compiler had hoisted the library `sin_cos` out of its branch in the checker's series and called it on
+//! every pose; it is out of line now.
 //!
-//! **criterion** (`cargo bench -p benches --bench sample_check`; medians; 20:25 UTC, load average 3.4):
+//! Wall clock of the parts on one thread (`target/release/examples/profile_tick blocked 300`, medians,
+//! 20:40-20:50 UTC): generate 1.58-1.65 ms, fast check 0.42-0.49 ms, full check 1.17-1.38 ms. The same
+//! roll-out with one lane (no interleaving) takes 3.06 ms, with eight lanes the same as with four; a build
+//! for `-C target-cpu=x86-64-v3` (AVX2, FMA available) executes 30 % fewer instructions (generate 15.1 M)
+//! in the same time and rolls out the same bits (equal candidate hashes, see the example); five fewer
+//! divisions per step (an experiment, not kept: it would change the model's last bits) saved 4 %. So the
+//! roll-out is bound neither by the instruction count nor by the dependency chains of one lane; what is
+//! left is spread over the law, the model and the bookkeeping, and this machine gives no hardware counters
+//! to say more.
+//!
+//! **criterion** (`cargo bench -p benches --bench sample_check`; medians; commit 518e42c, 20:25 UTC, load
+//! average 3.4; the final code ran at 20:52 under load 3.3-3.8 with the serial figures within 10 % of these
+//! and the parallel ones above the serial ones, the second core being taken):
 //!
 //! | | serial | rayon pool |
 //! |---|---|---|
@@ -159,13 +173,12 @@
 //!
 //! Against the budgets (0.5 ms where candidates are feasible, 1.0 ms where none is, on the pool): missed.
 //! With both cores free the pool roughly halves the serial figures (2.20 ms against 3.95 ms before), which
-//! would put the feasible tick near 1.2-1.3 ms and the no-feasible one near 1.1-1.2 ms: the roll-out is
-//! three quarters of it. Where a lane-step (one candidate, one step) of the roll-out goes, about 420
-//! instructions: the tracking law about 115, `sin_cos` 51, the rest of the model step about 100 (eight
-//! divisions, three of them in the rear tyre), and the remaining 150 or so the sampler's bookkeeping
-//! (curvature lookup, reference, stores into the candidate, the no-reverse rule). The build targets baseline x86-64 (SSE2: two doubles per
-//! vector instruction); there is no runtime dispatch to AVX by design, so the lanes give at most a factor
-//! two on the arithmetic. Eight lanes instead of four measured the same.
+//! would put both ticks near 1.0-1.2 ms: the roll-out is three quarters of it. Where a lane-step (one
+//! candidate, one step) of the roll-out goes, about 410 instructions: the tracking law about 115,
+//! `sin_cos` 51, the rest of the model step about 100 (eight divisions, three of them in the rear tyre),
+//! and the remaining 150 or so the sampler's bookkeeping (curvature lookup, reference, stores into the
+//! candidate, the no-reverse rule). The build targets baseline x86-64 (SSE2: two doubles per vector
+//! instruction); there is no runtime dispatch to AVX by design.
 //!
 //! **`sin_cos`: own code against the `wide` crate** (a scratch program, 2^16 values of `|a| <= 0.8` in lanes
 //! of four, instruction counts under callgrind; wall clock per value under load in brackets): own 56
