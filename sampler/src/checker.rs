@@ -11,7 +11,9 @@ use rayon::prelude::*;
 
 use crate::config::CheckerConfig;
 
-/// Bits of [`Choice::reasons`]: why a candidate was pruned. A candidate carries every reason it fails.
+/// Bits of [`Choice::reasons`]: why a candidate was pruned. In the reference's verdict
+/// ([`Checker::assess_full`]) a candidate carries every reason it fails; in the fast path's
+/// ([`Checker::screen_one`]) only the reason of its first violation.
 pub mod reasons {
     /// Some `u_k` lies outside the friction polygon U1(mu_t).
     pub const FRICTION: u32 = 1 << 0;
@@ -66,6 +68,10 @@ pub struct Choice {
     /// `obstacle_clearance`, to 1e-12 m); taken over the poses within reach of an obstacle (a per-tick
     /// s-window that contains every pose `Road::obstacle_in_reach` accepts), `INFINITY` when none is, or
     /// there is no obstacle. `-INFINITY` for a malformed candidate.
+    ///
+    /// In a verdict of pass 1 ([`Checker::screen_one`]) on an infeasible, well-formed candidate, `cost`,
+    /// `violation` and `min_clearance` are NaN: pass 1 stops at the first violation and computes none of
+    /// them (such a verdict is counted, never ranked).
     pub min_clearance: f64,
 }
 
@@ -122,11 +128,15 @@ pub enum SelectionStatus {
     LeastViolating,
 }
 
-/// The running result of a tick, accumulated over batches with [`Checker::check`] or [`Selection::merge`].
-/// Plain `#[repr(C)]` data with no padding, so it can be copied into a shared-memory message.
+/// The running result of a tick, accumulated over batches with [`Checker::screen`] (then
+/// [`Checker::finish`]) or [`Checker::check_full`], or by [`Selection::merge`]. Plain `#[repr(C)]` data with
+/// no padding, so it can be copied into a shared-memory message.
 ///
 /// The result is the same for any split into batches and any checking order: counts are sums, and each of
-/// the two kept candidates is the minimum of a total order with the index as the last key.
+/// the two kept candidates is the minimum of a total order with the index as the last key. Filled by the
+/// fast path, the counts are first-failure counts and `least_violating` is set only by `finish`, only when
+/// nothing is feasible; filled by the reference, the counts are by every reason and `least_violating` is
+/// the least-violating infeasible candidate whether or not one is feasible.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Selection {

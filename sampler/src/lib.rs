@@ -188,12 +188,16 @@
 //! function on every CPU: its `mul_add` is a fused multiply-add where the target has one (aarch64, or x86
 //! built with FMA) and a multiply and an add elsewhere, so the same source gives other bits there.
 //!
-//! **Closed loop**: `saarti montecarlo --runs-per-cell 10` (120 runs) before and after the model's own
-//! `sin_cos`: the table is identical; 108 of the 120 rows of runs.csv differ in some value, all but six only
-//! in the last digits (the new function differs from glibc's in the last bit for about 6 % of arguments,
-//! and the QP's iterations carry that on); in six runs `j_cl`, the stop distance or a clearance moved by
-//! 1e-6 to 2e-2 relative, and one run (straight-20, wet, saa-rti, draw 8) counts one infeasible tick fewer
-//! (0 instead of 1). Laying the law and the model out across lanes changed no bit of any run.
+//! **Closed loop**: `saarti montecarlo --runs-per-cell 10` (120 runs; the runtime still calls the full
+//! check) before and after the model's own `sin_cos`: the table is identical; 108 of the 120 rows of
+//! runs.csv differ in some value, most only in the last digits (the new function differs from glibc's in
+//! the last bit for about 6 % of arguments, and the optimizer's linearisation and QP iterations carry that
+//! on); five runs, all on the wet road where the plans run at the friction limit, moved by more than 1e-6
+//! relative: curve-15 non-adaptive draws 2 and 3 (`j_cl` 271.73 -> 271.54 in draw 3), curve-15 saa-rti
+//! draw 1 (smallest clearance 0.4163 -> 0.4127 m, stop 1.8 mm later), straight-20 saa-rti draw 8 (stop
+//! 4.7 mm later, one infeasible tick fewer: 0 instead of 1), tight-10 non-adaptive draw 6 (`j_cl` 2.8238 ->
+//! 2.8223). No accident, collision, off-road, stop or tick count changed. Laying the law and the model
+//! out across lanes (everything after the `sin_cos` change) changed no bit of any run.
 
 pub mod checker;
 pub mod config;
