@@ -5,9 +5,12 @@
 #[cfg(feature = "zero-copy")]
 use crate::zero_copy::ZeroCopySend;
 
-/// How many candidates the checker checked and why it pruned them, by every reason: a candidate that both
-/// leaves the friction polygon and hits an obstacle adds one to `friction` and one to `collision`, so the
-/// reason counts can add up to more than `total - feasible`.
+/// How many candidates the checker checked and why it pruned them. The checker's fast path (`Checker::screen`)
+/// gives first-failure counts: each pruned candidate counts once, under the reason of its first violation,
+/// scanning step by step from k = 0 and within a step: non-finite state (malformed), `vx < 0`, non-finite
+/// input (malformed), outside the actuator box, outside the friction polygon, off the road, touching an
+/// obstacle (in scene order); so the reason counts add up to `total - feasible`. The reference full check
+/// (`Checker::check_full`) counts a candidate under every reason it fails.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "zero-copy", derive(ZeroCopySend))]

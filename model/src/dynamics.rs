@@ -8,6 +8,7 @@ use nalgebra::{Matrix6, Matrix6x2, Vector2, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, check};
+use crate::math;
 use crate::params::VehicleParams;
 use crate::tyre::{fiala_tan, fiala_tan_with_derivatives};
 
@@ -104,7 +105,7 @@ impl ControllerModel {
     /// and `alpha_r = atan((vy - lr psidot) / max(vx, v_min))`, evaluated on `tan(alpha_r)` directly
     /// ([`fiala_tan`]): the same curve without two transcendental calls on the hot path of every roll-out.
     /// When `|Fxr|` exceeds `mu Fzr` the rear tyre has no lateral capacity left and the force is zero.
-    #[inline]
+    #[inline(always)]
     pub fn rear_lateral_force(&self, x: &State, u: &Input, mu: f64) -> f64 {
         let p = &self.vehicle;
         let tan_alpha_r = (x[idx::VY] - p.lr * x[idx::PSIDOT]) / x[idx::VX].max(p.v_min);
@@ -116,30 +117,64 @@ impl ControllerModel {
     }
 
     /// Lateral capacity left on the rear axle, N, after the longitudinal force `fx` (N) is split by static load.
-    #[inline]
+    #[inline(always)]
     pub fn rear_capacity(&self, fx: f64, mu: f64) -> f64 {
         let fxr = fx * self.rear_share;
         let peak = mu * self.fz_rear;
         (peak * peak - fxr * fxr).max(0.0).sqrt()
     }
 
-    /// Continuous-time dynamics `f_c(x, u)` on a road of local curvature `kappa` (1/m, > 0 left).
+    /// Continuous-time dynamics `f_c(x, u)` on a road of local curvature `kappa` (1/m, > 0 left). The
+    /// heading's sine and cosine are [`math::sin_cos`]'s, the same bits in every build and every lane.
     #[inline]
     pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
+        let f = self.derivative_soa(&x.data.0[0].map(|v| [v]), &u.data.0[0].map(|v| [v]), mu, &[kappa]);
+        State::from(f.map(|v| v[0]))
+    }
+
+    /// `f_c` of `L` independent points given component by component (`x[j][i]` is component `j` of lane
+    /// `i`), lane by lane the very operations of one point, each quantity of all lanes in turn and without
+    /// branches, so that the compiler computes the lanes in vector instructions.
+    /// [`ControllerModel::derivative`] is its one-lane case, so every lane is bit for bit the scalar result.
+    #[inline(always)]
+    fn derivative_soa<const L: usize>(
+        &self,
+        x: &[[f64; L]; 6],
+        u: &[[f64; L]; 2],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [[f64; L]; 6] {
         let p = &self.vehicle;
-        let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
-        let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
-        let (sin, cos) = dpsi.sin_cos();
-        let sdot = (vx * cos - vy * sin) / (1.0 - d * kappa);
-        let fyr = self.rear_lateral_force(x, u, mu);
-        State::new(
+        let (d, dpsi, r, vx, vy) = (
+            &x[idx::D],
+            &x[idx::DPSI],
+            &x[idx::PSIDOT],
+            &x[idx::VX],
+            &x[idx::VY],
+        );
+        let (fyf, fx) = (&u[idx::FYF], &u[idx::FX]);
+        let (sin, cos) = math::sin_cos_lanes::<L>(*dpsi);
+        let sdot = math::each::<L>(|i| (vx[i] * cos[i] - vy[i] * sin[i]) / (1.0 - d[i] * kappa[i]));
+        // the rear tyre: `rear_lateral_force`, step by step
+        let tan_alpha_r = math::each::<L>(|i| (vy[i] - p.lr * r[i]) / vx[i].max(p.v_min));
+        let capacity = math::each::<L>(|i| self.rear_capacity(fx[i], mu));
+        let fyr = math::each::<L>(|i| fiala_tan(tan_alpha_r[i], p.cornering_stiffness_rear, capacity[i]));
+        [
             sdot,
-            vx * sin + vy * cos,
-            r - kappa * sdot,
-            (p.lf * fyf - p.lr * fyr) / p.yaw_inertia,
-            fx / p.mass,
-            (fyf + fyr) / p.mass - vx * r,
-        )
+            math::each::<L>(|i| vx[i] * sin[i] + vy[i] * cos[i]),
+            math::each::<L>(|i| r[i] - kappa[i] * sdot[i]),
+            math::each::<L>(|i| (p.lf * fyf[i] - p.lr * fyr[i]) / p.yaw_inertia),
+            math::each::<L>(|i| fx[i] / p.mass),
+            math::each::<L>(|i| (fyf[i] + fyr[i]) / p.mass - vx[i] * r[i]),
+        ]
+    }
+
+    /// The longitudinal speed after one step from speed `vx` (m/s) under the longitudinal force `fx` (N):
+    /// `vx + Ts Fx / m`, bit for bit the `VX` component of [`ControllerModel::step`] (which does not depend
+    /// on the rest of the state), so a caller can tell what the step will do before taking it.
+    #[inline(always)]
+    pub fn speed_after(&self, vx: f64, fx: f64) -> f64 {
+        vx + self.ts * (fx / self.vehicle.mass)
     }
 
     /// One forward-Euler step `x + Ts f_c(x, u)`.
@@ -148,13 +183,46 @@ impl ControllerModel {
         x + self.ts * self.derivative(x, u, mu, kappa)
     }
 
+    /// [`ControllerModel::step`] of `L` independent states at once (the sampler's interleaved roll-outs):
+    /// lane `i` is `step(&x[i], &u[i], mu, kappa[i])` bit for bit, the same operations on the same
+    /// values, each quantity of all lanes in vector instructions. See [`ControllerModel::step_soa`] for the
+    /// states given component by component, which saves the regrouping.
+    #[inline]
+    pub fn step_lanes<const L: usize>(
+        &self,
+        x: &[State; L],
+        u: &[Input; L],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [State; L] {
+        let xs: [[f64; L]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| x[i][j]));
+        let us: [[f64; L]; 2] = std::array::from_fn(|j| std::array::from_fn(|i| u[i][j]));
+        let next = self.step_soa(&xs, &us, mu, kappa);
+        std::array::from_fn(|i| State::from_fn(|j, _| next[j][i]))
+    }
+
+    /// [`ControllerModel::step`] of `L` independent states given component by component: `x[j][i]` is
+    /// component `j` (`idx::S` ...) of lane `i`, likewise `u` and the result. Lane `i` is bit for bit
+    /// `step` of that lane (`x_j + Ts f_j`, the same operations as the scalar step).
+    #[inline]
+    pub fn step_soa<const L: usize>(
+        &self,
+        x: &[[f64; L]; 6],
+        u: &[[f64; L]; 2],
+        mu: f64,
+        kappa: &[f64; L],
+    ) -> [[f64; L]; 6] {
+        let f = self.derivative_soa(x, u, mu, kappa);
+        std::array::from_fn(|j| math::each::<L>(|i| x[j][i] + self.ts * f[j][i]))
+    }
+
     /// The Euler step and its analytic Jacobians at `(x, u)`. The curvature is piecewise constant along the
     /// road, so its derivative with respect to `s` is zero wherever it is defined.
     pub fn linearize(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> Linearization {
         let p = &self.vehicle;
         let (d, dpsi, r, vx, vy) = (x[idx::D], x[idx::DPSI], x[idx::PSIDOT], x[idx::VX], x[idx::VY]);
         let (fyf, fx) = (u[idx::FYF], u[idx::FX]);
-        let (sin, cos) = dpsi.sin_cos();
+        let (sin, cos) = math::sin_cos(dpsi);
         let den = 1.0 - d * kappa;
         let along = vx * cos - vy * sin;
         let sdot = along / den;
@@ -332,6 +400,35 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 2000, "only {checked} points were away from kinks");
+    }
+
+    #[test]
+    fn the_step_of_lanes_is_the_scalar_step_bit_for_bit() {
+        let m = model();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let points: [(State, Input, f64, f64); 4] = std::array::from_fn(|_| random_point(&mut rng, &m));
+            // one friction value per call, as the sampler has; curvatures per lane
+            let mu = points[0].2;
+            let x = points.map(|p| p.0);
+            let u = points.map(|p| p.1);
+            let kappa = points.map(|p| p.3);
+            let lanes = m.step_lanes(&x, &u, mu, &kappa);
+            for i in 0..4 {
+                let scalar = m.step(&x[i], &u[i], mu, kappa[i]);
+                assert!(
+                    (0..6).all(|j| lanes[i][j].to_bits() == scalar[j].to_bits()),
+                    "lane {i}: {:?} vs {scalar:?}",
+                    lanes[i]
+                );
+            }
+            for i in 0..4 {
+                let vx = m.speed_after(x[i][idx::VX], u[i][idx::FX]);
+                assert_eq!(vx.to_bits(), lanes[i][idx::VX].to_bits());
+            }
+            let two = m.step_lanes(&[x[0], x[1]], &[u[0], u[1]], mu, &[kappa[0], kappa[1]]);
+            assert_eq!([two[0], two[1]], [lanes[0], lanes[1]]);
+        }
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //!
 //! - [`params`]: vehicle parameters and the actuator box, with units and defaults from DESIGN section 2;
 //! - [`tyre`]: the Fiala brush tyre and its inverse;
+//! - [`math`]: the model's `sin_cos`, the same bits in every build and in every vector lane;
 //! - [`dynamics`]: the controller model (the paper's eq. 1), its Euler step and analytic Jacobians;
 //! - [`polytope`]: the adaptive input set U(mu) = {u : H u <= h};
 //! - [`road`]: the reference line, the footprint, off-road and obstacle tests;
@@ -16,6 +17,7 @@ pub mod cost;
 pub mod counts;
 pub mod dynamics;
 pub mod error;
+pub mod math;
 pub mod params;
 pub mod polytope;
 pub mod road;

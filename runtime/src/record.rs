@@ -33,7 +33,9 @@ pub struct TickRecord {
     pub steer: f64,
     /// Body sideslip at the start of the tick, rad.
     pub sideslip: f64,
-    /// Candidates: total, feasible, pruned by reason (a candidate counts under every reason it fails).
+    /// Candidates: total, feasible, pruned by the reason of their first violation (scanning from k = 0;
+    /// within a step: negative speed, actuator box, friction polygon, road, obstacles; the reasons add up to
+    /// `candidates - feasible`; see `model::CheckCounts`).
     pub candidates: u32,
     pub feasible: u32,
     pub pruned_friction: u32,

@@ -81,6 +81,33 @@ impl Default for MonteCarloConfig {
     }
 }
 
+/// Largest obstacle radius accepted, m (the paper's is 1 m; anything wider than the road is a typo).
+pub const MAX_OBSTACLE_RADIUS: f64 = 10.0;
+
+/// Arc length after which the road has turned through a full circle (infinite if it never does): beyond it
+/// the road's Cartesian line passes near its start again.
+pub fn first_lap_length(road: &RoadConfig) -> f64 {
+    let mut s = 0.0;
+    let mut turned = 0.0;
+    let full = 2.0 * core::f64::consts::PI;
+    let count = road.segments.len();
+    for (i, piece) in road.segments.iter().enumerate() {
+        let k = piece.curvature.abs();
+        // the last piece extends without end
+        let length = if i + 1 == count {
+            f64::INFINITY
+        } else {
+            piece.length
+        };
+        if k > 0.0 && turned + k * length >= full {
+            return s + (full - turned) / k;
+        }
+        turned += k * length;
+        s += length;
+    }
+    f64::INFINITY
+}
+
 /// Everything a run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -194,13 +221,27 @@ impl Scenario {
             return Ok(Self::preset(preset));
         }
         let path = Path::new(name_or_path);
-        if !path.exists() {
-            return Err(ScenarioError::Unknown(name_or_path.to_string()));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+        let read_error = |message: String| ScenarioError::Read {
             path: name_or_path.to_string(),
-            message: e.to_string(),
-        })?;
+            message,
+        };
+        let looks_like_a_file = name_or_path.ends_with(".toml") || name_or_path.contains('/');
+        let meta = match std::fs::metadata(path) {
+            Ok(meta) => meta,
+            Err(e) if looks_like_a_file => return Err(read_error(e.to_string())),
+            Err(_) => return Err(ScenarioError::Unknown(name_or_path.to_string())),
+        };
+        // a named pipe, a device or a folder would block or make no sense: only regular files
+        if !meta.is_file() {
+            return Err(read_error("not a regular file".into()));
+        }
+        if meta.len() > MAX_SCENARIO_BYTES {
+            return Err(read_error(format!(
+                "{} bytes; a scenario file is at most {MAX_SCENARIO_BYTES} bytes",
+                meta.len()
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| read_error(e.to_string()))?;
         Self::from_toml(&text).map_err(|e| e.in_file(name_or_path))
     }
 
@@ -208,7 +249,7 @@ impl Scenario {
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
         let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             file: None,
-            message: e.to_string(),
+            message: parse_message(&e),
         })?;
         scenario.validate()?;
         Ok(scenario)
@@ -252,10 +293,33 @@ impl Scenario {
                 ),
             ));
         }
+        let first_lap = first_lap_length(&self.road);
         for (i, o) in self.obstacles.iter().enumerate() {
             check::non_negative(&format!("obstacles[{i}].ds"), o.ds)?;
             check::finite(&format!("obstacles[{i}].d"), o.d)?;
-            check::positive(&format!("obstacles[{i}].radius"), o.radius)?;
+            check::in_range(
+                &format!("obstacles[{i}].radius"),
+                o.radius,
+                1e-3,
+                MAX_OBSTACLE_RADIUS,
+            )?;
+            // the obstacle's centre on the road band (one beside the road is no obstacle to it)
+            check::in_range(
+                &format!("obstacles[{i}].d"),
+                o.d,
+                self.road.d_min,
+                self.road.d_max,
+            )?;
+            if o.ds >= first_lap {
+                return Err(ConfigError::new(
+                    format!("obstacles[{i}].ds"),
+                    format!(
+                        "{} m is beyond the road's first lap ({first_lap:.1} m): the road comes back round and the \
+                         obstacle would be next to the start (keep obstacles within the first lap)",
+                        o.ds
+                    ),
+                ));
+            }
         }
         self.discretization
             .validate()
@@ -287,6 +351,32 @@ impl Scenario {
         check::friction("montecarlo.mu_dry", mc.mu_dry)?;
         Ok(())
     }
+}
+
+/// Largest scenario file read, bytes (a scenario is a few kB; this keeps a wrong path from filling memory).
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// Longest excerpt of a TOML parse error kept, characters: the parser quotes the offending line, which may be
+/// megabytes long.
+const MAX_PARSE_MESSAGE: usize = 400;
+
+/// A TOML parse error with its quoted lines cut to [`MAX_PARSE_MESSAGE`] characters each.
+fn parse_message(e: &toml::de::Error) -> String {
+    let text = e.to_string();
+    text.lines()
+        .map(|line| {
+            if line.chars().count() > MAX_PARSE_MESSAGE {
+                let cut: String = line.chars().take(MAX_PARSE_MESSAGE).collect();
+                format!(
+                    "{cut}... ({} more characters)",
+                    line.chars().count() - MAX_PARSE_MESSAGE
+                )
+            } else {
+                line.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// Why a scenario could not be used.

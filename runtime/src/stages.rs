@@ -478,8 +478,25 @@ impl CheckerStage {
         self.seen
     }
 
-    /// Complete the tick's warm start (written by the steps). Fails when no candidate was checked.
-    pub fn finish(&self, out: &mut WarmStartMsg) -> Result<(), StageError> {
+    /// Complete the tick's warm start. When no candidate of the tick was feasible, the least-violating one is
+    /// found here, in a second pass over the tick's `batches` (which must then be all of them; when some
+    /// candidate was feasible they are not read). Fails when no candidate was checked.
+    pub fn finish<'b, I>(
+        &mut self,
+        batches: I,
+        scene: &SceneMsg,
+        out: &mut WarmStartMsg,
+    ) -> Result<(), StageError>
+    where
+        I: IntoIterator<Item = &'b [Candidate]>,
+        I::IntoIter: Clone,
+    {
+        if let Some(candidate) =
+            self.checker
+                .finish(batches, &scene.scene, &scene.input_set, &mut self.selection)
+        {
+            out.candidate = *candidate;
+        }
         let choice = self
             .selection
             .chosen()
@@ -503,9 +520,11 @@ impl Stage for CheckerStage {
     type Input<'a> = CheckerBatch<'a>;
     type Output = WarmStartMsg;
 
+    /// The first pass over a batch: each candidate stops at its first violation; a feasible one is ranked
+    /// by J and, when it is the best so far, copied into the warm start.
     fn step(&mut self, batch: CheckerBatch<'_>, best: &mut WarmStartMsg) -> Result<(), StageError> {
         let before = self.selection.chosen().map(|c| c.index);
-        self.checker.check(
+        self.checker.screen(
             batch.candidates,
             &batch.scene.scene,
             &batch.scene.input_set,

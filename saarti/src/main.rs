@@ -381,6 +381,9 @@ fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
     let table = tabulate(&rows, args.runs_per_cell, args.seed);
     if let Some(dir) = &args.out {
         write_study(dir, &rows, &table)?;
+        let base_toml = toml::to_string(&base).map_err(|e| Failure::usage(format!("--base: {e}")))?;
+        let part = shard.map_or((1, 1), |s| (s.index, s.count));
+        studies::manifest::Manifest::new(&base_toml, args.seed, args.runs_per_cell, part).write(dir)?;
     }
     print_table(&table, args.json)
 }
@@ -388,6 +391,8 @@ fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
 fn merge(args: MergeArgs) -> Result<(), Failure> {
     use studies::montecarlo::{read_rows, tabulate, write_study};
     let dirs: Vec<&std::path::Path> = args.dirs.iter().map(|d| d.as_path()).collect();
+    // shards of one study only: the same seed, draws, base scenario and program
+    studies::manifest::check_shards(&dirs, args.seed, args.runs_per_cell)?;
     let rows = read_rows(&dirs)?;
     // the merged table is the full study's only when the shards hold every draw of it exactly once
     if let Some(r) = rows.iter().find(|r| r.draw >= args.runs_per_cell) {

@@ -4,6 +4,7 @@
 //! in-process closed loop of the runtime; nothing here knows a transport.
 
 pub mod experiments;
+pub mod manifest;
 pub mod montecarlo;
 pub mod output;
 pub mod render;

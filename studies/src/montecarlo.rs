@@ -516,11 +516,14 @@ pub fn read_rows(dirs: &[&Path]) -> Result<Vec<RunRow>, StudyError> {
             path: path.display().to_string(),
             message: format!("cannot read it: {e}"),
         })?;
-        for row in reader.deserialize::<RunRow>() {
-            rows.push(row.map_err(|e| StudyError::Shard {
+        for (i, row) in reader.deserialize::<RunRow>().enumerate() {
+            let row = row.map_err(|e| StudyError::Shard {
                 path: path.display().to_string(),
                 message: e.to_string(),
-            })?);
+            })?;
+            // line 1 is the header
+            crate::manifest::check_row(&row, &path, i + 2)?;
+            rows.push(row);
         }
     }
     let order = |r: &RunRow| {

@@ -23,6 +23,9 @@ pub struct CheckerNode<L: Link> {
     scene: Slot<L, SceneMsg>,
     /// Batches received and not yet checked (their scene is not in yet), held in place.
     pending: Vec<Received<HeldBatchOf<L>>>,
+    /// The current tick's batches already checked, held in place until the tick is finished: when none of
+    /// its candidates is feasible, the second pass reads them all again.
+    checked: Vec<HeldBatchOf<L>>,
     /// The tick being checked, with what was measured so far.
     current: Option<(u64, Measured)>,
     /// The best candidate so far of the current tick.
@@ -38,6 +41,7 @@ impl<L: Link> CheckerNode<L> {
             stage,
             scene: Slot::new(),
             pending: Vec::with_capacity(MAX_BATCHES_PER_TICK),
+            checked: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             current: None,
             best: <WarmStartMsg as msg::Payload>::zeroed(),
             refusals: Refusals::default(),
@@ -109,6 +113,7 @@ impl<L: Link> Node<L> for CheckerNode<L> {
             // a new tick, or the same tick sent again from its first batch (a restarted sampler)
             if self.current.as_ref().is_none_or(|(t, _)| *t != tick) || header.batch == 0 {
                 self.stage.begin(tick);
+                self.checked.clear();
                 let mut measured = Measured::new();
                 measured.hop(Topic::Scene, self.scene.hop_ns());
                 self.current = Some((tick, measured));
@@ -131,6 +136,7 @@ impl<L: Link> Node<L> for CheckerNode<L> {
                 measured.batch_hops_ns[n] = batch.hop_ns;
             }
             measured.batches += 1;
+            self.checked.push(batch.message);
             if measured.batches < header.batch_count {
                 continue;
             }
@@ -142,7 +148,9 @@ impl<L: Link> Node<L> for CheckerNode<L> {
                 });
             }
             let finish = Instant::now();
-            self.stage.finish(&mut self.best)?;
+            let checked = self.checked.iter().map(|b| &b[..]);
+            self.stage.finish(checked, scene, &mut self.best)?;
+            self.checked.clear();
             measured.refused = self.refusals.count();
             if self.corrupt_at == Some(tick) {
                 ports
