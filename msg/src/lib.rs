@@ -22,6 +22,7 @@
 //! | `optimizer/plan` | [`PlanMsg`] | optimizer -> plant, sampler, recorder |
 //! | `telemetry` | [`TelemetryMsg`] | every stage -> recorder |
 
+pub mod bytes;
 mod candidates;
 mod header;
 mod plan;
