@@ -16,6 +16,8 @@ pub struct RunOutcome {
     pub timings: Vec<TickTiming>,
     /// The plan of every tick (the optimizer's X*), for pictures and analysis.
     pub plans: Vec<model::Trajectory>,
+    /// The control messages as the stages published them (for recordings that replay bit for bit).
+    pub messages: crate::node::Messages,
 }
 
 impl RunOutcome {
@@ -61,6 +63,7 @@ impl RunOutcome {
             records: recording.records,
             timings: recording.timings,
             plans: recording.plans,
+            messages: recording.messages,
         })
     }
 

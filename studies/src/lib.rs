@@ -1,12 +1,17 @@
 //! The studies around the runtime: what a run leaves under `--out` ([`output`]), the Monte Carlo study of
 //! the paper's Table II ([`montecarlo`]), the SAA-RTI vs SSS-MPC comparison and the local-minima experiment
-//! ([`experiments`]), their statistics ([`stats`]) and pictures ([`render`], [`svg`]). Every run here is an
-//! in-process closed loop of the runtime; nothing here knows a transport.
+//! ([`experiments`]), their statistics ([`stats`]) and pictures ([`render`], [`svg`]), the MCAP recording of
+//! a run ([`recording`]), its replay ([`replay`]) and the recorder beside a live pipeline ([`live`]). Every
+//! run of a study is an in-process closed loop of the runtime; only [`live`] reads iceoryx2 services
+//! (through the runtime's link), to record a pipeline it did not start.
 
 pub mod experiments;
+pub mod live;
 pub mod montecarlo;
 pub mod output;
+pub mod recording;
 pub mod render;
+pub mod replay;
 pub mod stats;
 pub mod svg;
 

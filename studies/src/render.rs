@@ -16,7 +16,11 @@ pub struct PathLayer<'a> {
 }
 
 /// The four corners of the footprint at a pose, Cartesian, m.
-fn footprint_polygon(road: &Road, vehicle: &VehicleParams, pose: (f64, f64, f64)) -> Vec<(f64, f64)> {
+pub(crate) fn footprint_polygon(
+    road: &Road,
+    vehicle: &VehicleParams,
+    pose: (f64, f64, f64),
+) -> Vec<(f64, f64)> {
     let (x, y, heading_ref) = road.to_cartesian(pose.0, pose.1);
     let h = heading_ref + pose.2;
     let (sin, cos) = h.sin_cos();

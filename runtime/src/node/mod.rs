@@ -22,7 +22,7 @@ pub use checker::{CheckerNode, CheckerPorts};
 pub use optimizer::{OptimizerNode, OptimizerPorts};
 pub use plant::{LOCKSTEP_STALL, PlantNode, PlantPorts};
 pub use publisher::{PublisherNode, PublisherPorts};
-pub use recorder::{Recorder, RecorderPorts, Recording};
+pub use recorder::{Messages, Recorder, RecorderPorts, Recording};
 pub use sampler::{SamplerNode, SamplerPorts};
 
 pub use protocol::{Node, NodeError, Poll};

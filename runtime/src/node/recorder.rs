@@ -4,6 +4,9 @@
 //! the scene, the checker's warm start, the optimizer's plan; and each tick's [`TickTiming`] from the
 //! stages' telemetry. No control message carries anything for it.
 //!
+//! It also keeps every state, scene, warm start and plan as it arrived ([`Messages`]): the stages' inputs
+//! and outputs exactly, for recordings a replay can check bit for bit.
+//!
 //! Completeness: a tick's record is complete when the plant's state after it is in. The recorder drains the
 //! state service first and the others after, so every message a stage published before that state is
 //! already queued; in lockstep the tick's plan therefore always precedes its outcome, and a missing one
@@ -43,6 +46,30 @@ pub struct Recording {
     /// The last state of the run.
     pub final_state: Option<PlantStateMsg>,
     pub end: Option<RunEnd>,
+    /// The messages themselves, as the stages published them.
+    pub messages: Messages,
+}
+
+/// Every message of the control services the recorder read, in the order it read them (by tick on each
+/// service): the plant's states (the final one included), the scenes, the warm starts and the plans. They
+/// are copies of the payloads, bit for bit, so a replay can feed the stages exactly what they were given.
+#[derive(Debug, Clone, Default)]
+pub struct Messages {
+    pub states: Vec<PlantStateMsg>,
+    pub scenes: Vec<SceneMsg>,
+    pub warm_starts: Vec<WarmStartMsg>,
+    pub plans: Vec<PlanMsg>,
+}
+
+impl Messages {
+    fn with_capacity(ticks: usize) -> Self {
+        Self {
+            states: Vec::with_capacity(ticks + 1),
+            scenes: Vec::with_capacity(ticks + 1),
+            warm_starts: Vec::with_capacity(ticks),
+            plans: Vec::with_capacity(ticks),
+        }
+    }
 }
 
 /// The parts of a tick the recorder keeps until the tick's outcome is in.
@@ -125,6 +152,7 @@ impl<L: Link> Recorder<L> {
                 hops_us: std::array::from_fn(|_| Vec::with_capacity(ticks * 2)),
                 final_state: None,
                 end: None,
+                messages: Messages::with_capacity(ticks),
             },
             done: false,
             _link: core::marker::PhantomData,
@@ -270,13 +298,21 @@ impl<L: Link> Node<L> for Recorder<L> {
     type Ports = RecorderPorts<L>;
     const NAME: &'static str = "recorder";
 
+    /// The plan's reader is opened last: a recorder beside a live pipeline is one of the observers the
+    /// optimizer waits for (`--observers`), so once the plan has that reader, every other reader of the
+    /// recorder is in place before the first tick.
     fn open(&self, link: &L) -> Result<RecorderPorts<L>, LinkError> {
+        let states = link.deep_inlet()?;
+        let scenes = link.deep_inlet()?;
+        let warm_starts = link.deep_inlet()?;
+        let telemetry = link.deep_inlet()?;
+        let plans = link.deep_inlet()?;
         Ok(RecorderPorts {
-            states: link.deep_inlet()?,
-            scenes: link.deep_inlet()?,
-            warm_starts: link.deep_inlet()?,
-            plans: link.deep_inlet()?,
-            telemetry: link.deep_inlet()?,
+            states,
+            scenes,
+            warm_starts,
+            plans,
+            telemetry,
         })
     }
 
@@ -286,15 +322,19 @@ impl<L: Link> Node<L> for Recorder<L> {
         }
         // The states first: whatever a stage published before a state is queued by the time it is read.
         let mut busy = false;
+        let kept = &mut self.recording.messages;
         while let Some(r) = ports.states.try_receive()? {
             self.states.push_back(*r.message);
+            kept.states.push(*r.message);
             busy = true;
         }
         while let Some(r) = ports.scenes.try_receive()? {
             self.scenes.push((r.message.header.tick, r.message.scene.mu));
+            kept.scenes.push(*r.message);
         }
         while let Some(r) = ports.warm_starts.try_receive()? {
             let w = &*r.message;
+            kept.warm_starts.push(*w);
             self.warms.push(WarmSummary {
                 tick: w.header.tick,
                 index: w.candidate.index,
@@ -306,6 +346,7 @@ impl<L: Link> Node<L> for Recorder<L> {
         }
         while let Some(r) = ports.plans.try_receive()? {
             self.plans.push(*r.message);
+            kept.plans.push(*r.message);
         }
         while let Some(r) = ports.telemetry.try_receive()? {
             self.telemetry(&r.message);
