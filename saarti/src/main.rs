@@ -43,6 +43,64 @@ enum Command {
     Shm(ShmArgs),
     /// Print a scenario (a preset or a file) with every number, as TOML to start a scenario file from.
     Scenario(ScenarioArgs),
+    /// Record a live pipeline (another process's `run --mode ipc`) into an MCAP file, as an iceoryx2 reader.
+    Record(RecordArgs),
+    /// Run the planner again on a recording's states and scenes; check every tick's plan bit for bit.
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct RecordArgs {
+    /// iceoryx2 namespace of the pipeline to record.
+    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
+    namespace: Namespace,
+    /// The MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// The pipeline's scenario: the same flags as its `saarti run` (the recorder checks the road, the
+    /// obstacles and the friction against what the pipeline publishes).
+    #[command(flatten)]
+    scenario: ScenarioFlags,
+    #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
+    strategy: Strategy,
+    #[arg(long, default_value = "lockstep", value_parser = enum_parser::<Clock>(Clock::NAMES))]
+    clock: Clock,
+    /// Longest wait for the pipeline's services and for its first writer, s.
+    #[arg(long, default_value_t = 60)]
+    timeout: u64,
+}
+
+#[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// A recording (`run.mcap` of `saarti run --out`, or a file of `saarti record`).
+    file: PathBuf,
+    /// Print the result as one JSON object on the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Whether `saarti run --out` also writes `run.mcap`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum OnOff {
+    On,
+    Off,
+}
+
+/// The flags that choose and shape a run's scenario (`run` and `record`).
+#[derive(clap::Args, Debug)]
+struct ScenarioFlags {
+    /// A named initial condition (straight-20, curve-15, tight-10) or a TOML scenario file.
+    #[arg(long, default_value = "curve-15")]
+    scenario: String,
+    /// True road friction, uniform along the road (wet 0.55, dry 0.95); overrides the scenario's map.
+    #[arg(long)]
+    mu_act: Option<f64>,
+    /// Distance of the obstacle ahead of the start, m (replaces the scenario's obstacles by one).
+    #[arg(long)]
+    obstacle_ds: Option<f64>,
+    /// Lateral offset of that obstacle, m (positive left).
+    #[arg(long)]
+    obstacle_d: Option<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -99,9 +157,13 @@ struct MonteCarloArgs {
     /// Worker threads (0: all cores).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
-    /// Run only slice K of N of the draws (1-based), e.g. 2/4; combine the outputs with `saarti merge`.
+    /// Run only slice K of N of the draws (1-based), e.g. 2/4, or `auto`: K from the scheduler
+    /// (SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX) and N from --shards; combine with `saarti merge`.
     #[arg(long)]
     shard: Option<String>,
+    /// N of `--shard auto`: the number of tasks of the array job.
+    #[arg(long)]
+    shards: Option<usize>,
     /// A TOML scenario whose weights, vehicle and Monte Carlo ranges replace the defaults (the initial
     /// conditions, roads and obstacles are the study's).
     #[arg(long)]
@@ -146,20 +208,10 @@ fn namespace_parser(text: &str) -> Result<Namespace, String> {
 
 #[derive(clap::Args, Debug)]
 struct RunArgs {
-    /// A named initial condition (straight-20, curve-15, tight-10) or a TOML scenario file.
-    #[arg(long, default_value = "curve-15")]
-    scenario: String,
-    /// True road friction, uniform along the road (wet 0.55, dry 0.95); overrides the scenario's map.
-    #[arg(long)]
-    mu_act: Option<f64>,
+    #[command(flatten)]
+    scenario: ScenarioFlags,
     #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
     strategy: Strategy,
-    /// Distance of the obstacle ahead of the start, m (replaces the scenario's obstacles by one).
-    #[arg(long)]
-    obstacle_ds: Option<f64>,
-    /// Lateral offset of that obstacle, m (positive left).
-    #[arg(long)]
-    obstacle_d: Option<f64>,
     #[arg(long, default_value = "inproc", value_parser = enum_parser::<Mode>(Mode::NAMES))]
     mode: Mode,
     #[arg(long, default_value = "lockstep", value_parser = enum_parser::<Clock>(Clock::NAMES))]
@@ -173,9 +225,12 @@ struct RunArgs {
     /// Wait for this many extra readers of optimizer/plan (e.g. the Python example) before starting (ipc mode).
     #[arg(long, default_value_t = 0)]
     observers: usize,
-    /// Write the per-tick records, timings, the summary and a picture of the run into this folder.
+    /// Write the per-tick records, timings, the summary, a picture and the MCAP recording into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Whether --out also writes run.mcap (the recording for Foxglove and `saarti replay`).
+    #[arg(long, value_enum, default_value = "on")]
+    mcap: OnOff,
     /// Print the summary as one JSON object on the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -197,6 +252,15 @@ enum Failure {
     Study(#[from] studies::StudyError),
     #[error(transparent)]
     Output(#[from] studies::output::OutputError),
+    #[error("record: {0}")]
+    Live(#[from] studies::live::LiveError),
+    #[error("replay: {0}")]
+    Recording(#[from] studies::recording::read::ReadError),
+    #[error("replay: {0}")]
+    Replay(#[from] studies::replay::ReplayError),
+    /// A replay that ran and found a tick whose plan differs: exit code 1.
+    #[error("replay: {0}")]
+    Differs(String),
     #[error("cannot encode the result as JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -209,6 +273,8 @@ impl Failure {
     fn code(&self) -> u8 {
         match self {
             Failure::Usage(_) | Failure::Scenario(_) | Failure::Config(_) => 2,
+            Failure::Recording(_) | Failure::Replay(_) => 2,
+            Failure::Live(e) if e.is_bad_input() => 2,
             Failure::Study(e) if e.is_bad_input() => 2,
             // a scenario whose numbers pass validation but describe no steady cornering is still bad input
             Failure::Run(e) if e.is_bad_scenario() => 2,
@@ -228,6 +294,8 @@ fn main() -> ExitCode {
         Command::LocalMinima(args) => local_minima(args),
         Command::Shm(args) => shm(args),
         Command::Scenario(args) => scenario(args),
+        Command::Record(args) => record(args),
+        Command::Replay(args) => replay(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -238,8 +306,8 @@ fn main() -> ExitCode {
     }
 }
 
-/// Turn raw flags into a validated scenario and options.
-fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
+/// The scenario the flags describe, validated.
+fn scenario_of(args: &ScenarioFlags) -> Result<Scenario, Failure> {
     use model::error::check;
     let mut scenario = Scenario::load(&args.scenario)?;
     if let Some(mu) = args.mu_act {
@@ -261,6 +329,12 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         scenario.obstacles = vec![runtime::scenario::ObstacleSpec { ds, d, radius }];
     }
     scenario.validate()?;
+    Ok(scenario)
+}
+
+/// Turn raw flags into a validated scenario and options.
+fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
+    let scenario = scenario_of(&args.scenario)?;
     // the plan service keeps spare reader slots beyond the plant, the sampler and the recorder
     let free_slots = msg::Topic::Plan.qos().max_subscribers - 3;
     if args.observers > free_slots {
@@ -285,7 +359,10 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     let outcome = runtime::run(&scenario, &options)?;
     if let Some(dir) = &args.out {
         studies::output::write_run(dir, &scenario, &options, &outcome)?;
-        tracing::info!(dir = %dir.display(), "wrote records, timings, summary and picture");
+        if args.mcap == OnOff::On {
+            studies::output::write_run_mcap(dir, &scenario, &options, &outcome)?;
+        }
+        tracing::info!(dir = %dir.display(), "wrote records, timings, summary, picture and recording");
     }
     let summary = &outcome.summary;
     println!("{}", summary.human());
@@ -315,7 +392,16 @@ fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
     if args.runs_per_cell == 0 {
         return Err(Failure::usage("--runs-per-cell must be at least 1"));
     }
-    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let shard = match (args.shard.as_deref(), args.shards) {
+        (Some("auto"), Some(n)) => Some(Shard::from_scheduler(n, |name| std::env::var(name).ok())?),
+        (Some("auto"), None) => return Err(Failure::usage("--shard auto needs --shards N")),
+        (_, Some(_)) => return Err(Failure::usage("--shards goes with --shard auto")),
+        (Some(text), None) => Some(Shard::parse(text)?),
+        (None, None) => None,
+    };
+    if let Some(s) = shard {
+        tracing::info!(shard = s.index, of = s.count, "Monte Carlo shard");
+    }
     let base = base_scenario(args.base.as_deref())?;
     let specs = table_specs(&base, args.runs_per_cell, args.seed, shard);
     tracing::info!(runs = specs.len(), jobs = args.jobs, "Monte Carlo study");
@@ -419,4 +505,82 @@ fn scenario(args: ScenarioArgs) -> Result<(), Failure> {
         toml::to_string(&scenario).map_err(|e| Failure::usage(format!("cannot print the scenario: {e}")))?;
     print!("{text}");
     Ok(())
+}
+
+fn record(args: RecordArgs) -> Result<(), Failure> {
+    let scenario = scenario_of(&args.scenario)?;
+    let timeout = std::time::Duration::from_secs(args.timeout);
+    tracing::info!(namespace = %args.namespace, "waiting for the pipeline's services");
+    let recording = studies::live::record_live(&scenario, &args.namespace, timeout)?;
+    let info = studies::recording::RunInfo {
+        strategy: args.strategy,
+        mode: Mode::Ipc,
+        clock: args.clock,
+        namespace: args.namespace.to_string(),
+        source: "saarti record".into(),
+    };
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        studies::output::ensure_dir(dir)?;
+    }
+    studies::output::write_atomically(&args.out, |tmp| {
+        studies::recording::write_mcap(
+            tmp,
+            &studies::recording::RunData {
+                scenario: &scenario,
+                info: &info,
+                records: &recording.records,
+                timings: &recording.timings,
+                messages: &recording.messages,
+            },
+        )
+    })?;
+    println!(
+        "recorded {} ticks of namespace {} into {}",
+        recording.records.len(),
+        args.namespace,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn replay(args: ReplayArgs) -> Result<(), Failure> {
+    let recorded = studies::recording::read::read_recording(&args.file)?;
+    let report = studies::replay::replay(&recorded)?;
+    let file = args.file.display();
+    match &report.first_difference {
+        None => println!(
+            "{file}: {} ticks replayed, every warm start and plan reproduced bit for bit{}",
+            report.checked,
+            if report.unchecked.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " ({} realtime ticks after a late plan left unchecked: {:?})",
+                    report.unchecked.len(),
+                    report.unchecked
+                )
+            }
+        ),
+        Some(d) => println!("{file}: tick {} differs: {}", d.tick, d.what),
+    }
+    if args.json {
+        let value = serde_json::json!({
+            "file": args.file.display().to_string(),
+            "checked": report.checked,
+            "unchecked": report.unchecked,
+            "reproduced": report.first_difference.is_none(),
+            "first_difference": report.first_difference.as_ref().map(|d| serde_json::json!({
+                "tick": d.tick,
+                "what": d.what,
+            })),
+        });
+        println!("{}", serde_json::to_string(&value)?);
+    }
+    match report.first_difference {
+        None => Ok(()),
+        Some(d) => Err(Failure::Differs(format!(
+            "tick {} of {file} is not reproduced: {}",
+            d.tick, d.what
+        ))),
+    }
 }

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::StudyError;
-use crate::output::{OutputError, ensure_dir, write_csv, write_text};
+use crate::output::{OutputError, ensure_dir, write_atomically, write_csv, write_text};
 use crate::stats::{Estimate, mcnemar_exact, mean_ci, proportion_ci};
 use runtime::scenario::{ObstacleSpec, Preset, Scenario};
 use runtime::{RunOptions, Strategy};
@@ -228,6 +228,62 @@ impl Shard {
             )));
         }
         Ok(Self { index: k, count: n })
+    }
+
+    /// The shard of this task of a scheduler's array job, one of `count`: K from `SLURM_ARRAY_TASK_ID`
+    /// (`K = id - SLURM_ARRAY_TASK_MIN + 1`, the minimum taken as 0 when unset) or, when that is unset, from
+    /// `JOB_COMPLETION_INDEX` of a Kubernetes Indexed Job (0-based: `K = index + 1`). `var` reads the
+    /// environment (`std::env::var(..).ok()`). An error when neither is set, a value is not a whole number,
+    /// or K falls outside `1..=count`.
+    pub fn from_scheduler(count: usize, var: impl Fn(&str) -> Option<String>) -> Result<Self, StudyError> {
+        let bad = |message: String| StudyError::BadInput(format!("--shard auto: {message}"));
+        if count == 0 {
+            return Err(bad("--shards must be at least 1".into()));
+        }
+        let number = |name: &str, text: &str| -> Result<u64, StudyError> {
+            text.trim()
+                .parse::<u64>()
+                .map_err(|_| bad(format!("{name}={text:?} is not a whole number")))
+        };
+        let (k, origin) = if let Some(id) = var("SLURM_ARRAY_TASK_ID") {
+            let id_n = number("SLURM_ARRAY_TASK_ID", &id)?;
+            let min = var("SLURM_ARRAY_TASK_MIN");
+            let min_n = min
+                .as_deref()
+                .map(|m| number("SLURM_ARRAY_TASK_MIN", m))
+                .transpose()?
+                .unwrap_or(0);
+            if id_n < min_n {
+                return Err(bad(format!(
+                    "SLURM_ARRAY_TASK_ID={id_n} is below SLURM_ARRAY_TASK_MIN={min_n}"
+                )));
+            }
+            let origin = format!(
+                "SLURM_ARRAY_TASK_ID={id_n} (SLURM_ARRAY_TASK_MIN={})",
+                min.map_or("unset, taken as 0".to_string(), |_| min_n.to_string())
+            );
+            (id_n - min_n + 1, origin)
+        } else if let Some(index) = var("JOB_COMPLETION_INDEX") {
+            let n = number("JOB_COMPLETION_INDEX", &index)?;
+            (n.saturating_add(1), format!("JOB_COMPLETION_INDEX={n}"))
+        } else {
+            return Err(bad(
+                "neither SLURM_ARRAY_TASK_ID (a Slurm array job) nor JOB_COMPLETION_INDEX (a Kubernetes \
+                 Indexed Job) is set; outside a scheduler give the shard as --shard K/N"
+                    .into(),
+            ));
+        };
+        if k == 0 || k > count as u64 {
+            return Err(bad(format!(
+                "{origin} gives shard {k}, outside 1..={count} (--shards {count}): the array must have \
+                 {count} tasks, e.g. --array=0-{} or completions: {count}",
+                count - 1
+            )));
+        }
+        Ok(Self {
+            index: k as usize,
+            count,
+        })
     }
 
     pub fn draws(&self, runs: usize) -> std::ops::Range<usize> {
@@ -494,16 +550,18 @@ impl Table {
     }
 }
 
-/// Write `runs.csv`, `summary.json` and `table.txt` into `dir`.
+/// Write `runs.csv`, `summary.json` and `table.txt` into `dir`. Each file is written whole and renamed into
+/// place, and its content depends only on the rows, so a shard run again (a retried task of an array job)
+/// rewrites the same files byte for byte.
 pub fn write_study(dir: &Path, rows: &[RunRow], table: &Table) -> Result<(), OutputError> {
     ensure_dir(dir)?;
-    write_csv(&dir.join("runs.csv"), rows)?;
+    write_atomically(&dir.join("runs.csv"), |tmp| write_csv(tmp, rows))?;
     let json = serde_json::to_string_pretty(table).map_err(|e| OutputError::Write {
         path: dir.join("summary.json").display().to_string(),
         message: e.to_string(),
     })?;
-    write_text(&dir.join("summary.json"), &(json + "\n"))?;
-    write_text(&dir.join("table.txt"), &table.render())
+    write_atomically(&dir.join("summary.json"), |tmp| write_text(tmp, &(json + "\n")))?;
+    write_atomically(&dir.join("table.txt"), |tmp| write_text(tmp, &table.render()))
 }
 
 /// Read the rows of one or more study folders (shards) and put them in the study's order; a draw that
@@ -550,6 +608,49 @@ pub fn read_rows(dirs: &[&Path]) -> Result<Vec<RunRow>, StudyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |name| vars.iter().find(|(k, _)| *k == name).map(|(_, v)| v.to_string())
+    }
+
+    #[test]
+    fn the_scheduler_names_the_shard() {
+        let shard = |vars: &[(&str, &str)]| Shard::from_scheduler(4, env(vars));
+        // Slurm: K = id - min + 1, min 0 when unset
+        assert_eq!(shard(&[("SLURM_ARRAY_TASK_ID", "0")]).unwrap().index, 1);
+        assert_eq!(shard(&[("SLURM_ARRAY_TASK_ID", "3")]).unwrap().index, 4);
+        let one_based = [("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_MIN", "1")];
+        assert_eq!(shard(&one_based).unwrap().index, 4);
+        // Kubernetes Indexed Jobs count from 0
+        assert_eq!(shard(&[("JOB_COMPLETION_INDEX", "2")]).unwrap().index, 3);
+        // Slurm's variable wins when both are set
+        let both = [("JOB_COMPLETION_INDEX", "0"), ("SLURM_ARRAY_TASK_ID", "1")];
+        assert_eq!(shard(&both).unwrap().index, 2);
+        assert_eq!(shard(&both).unwrap().count, 4);
+        for (vars, needle) in [
+            (&[][..], "neither SLURM_ARRAY_TASK_ID"),
+            (
+                &[("SLURM_ARRAY_TASK_ID", "4")][..],
+                "gives shard 5, outside 1..=4",
+            ),
+            (
+                &[("JOB_COMPLETION_INDEX", "4")][..],
+                "JOB_COMPLETION_INDEX=4 gives shard 5",
+            ),
+            (&[("SLURM_ARRAY_TASK_ID", "x")][..], "is not a whole number"),
+            (
+                &[("SLURM_ARRAY_TASK_ID", "0"), ("SLURM_ARRAY_TASK_MIN", "1")][..],
+                "below",
+            ),
+        ] {
+            let e = shard(vars).unwrap_err();
+            assert!(
+                e.is_bad_input() && e.to_string().contains(needle),
+                "{vars:?}: {e}"
+            );
+        }
+        assert!(Shard::from_scheduler(0, env(&[("JOB_COMPLETION_INDEX", "0")])).is_err());
+    }
 
     #[test]
     fn shards_cover_the_draws_exactly_once() {

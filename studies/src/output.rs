@@ -1,5 +1,6 @@
 //! Files a run leaves under `--out DIR`: `records.csv` (one row per tick, deterministic), `timing.csv` (wall
-//! clock per tick), `summary.json` (the `--json` object) and `run.svg` (the picture).
+//! clock per tick), `summary.json` (the `--json` object), `run.svg` (the picture) and `run.mcap` (the
+//! recording, [`crate::recording`]).
 
 use std::path::Path;
 
@@ -31,6 +32,25 @@ pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<(), Out
 
 pub fn write_text(path: &Path, text: &str) -> Result<(), OutputError> {
     std::fs::write(path, text).map_err(|e| write_err(path, e))
+}
+
+/// Write `path` through a temporary file beside it that is then renamed over it, so a reader, or a task
+/// that is retried after being killed mid-write, never finds half a file.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), OutputError>,
+) -> Result<(), OutputError> {
+    let name = path
+        .file_name()
+        .map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    write(&tmp).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        write_err(path, e)
+    })
 }
 
 pub fn ensure_dir(dir: &Path) -> Result<(), OutputError> {
@@ -81,4 +101,28 @@ pub fn write_run(
         mu_assumed,
     );
     write_text(&dir.join("run.svg"), &picture)
+}
+
+/// The MCAP recording of a run, `dir/run.mcap` (written after the run, from what the recorder kept).
+pub fn write_run_mcap(
+    dir: &Path,
+    scenario: &Scenario,
+    options: &RunOptions,
+    outcome: &RunOutcome,
+) -> Result<(), OutputError> {
+    ensure_dir(dir)?;
+    let info = crate::recording::RunInfo::of_run(options);
+    let path = dir.join("run.mcap");
+    write_atomically(&path, |tmp| {
+        crate::recording::write_mcap(
+            tmp,
+            &crate::recording::RunData {
+                scenario,
+                info: &info,
+                records: &outcome.records,
+                timings: &outcome.timings,
+                messages: &outcome.messages,
+            },
+        )
+    })
 }

@@ -24,7 +24,9 @@ pub mod topic {
     pub const CANDIDATES: &str = "/saarti/candidates";
     /// Per tick: the stages' compute times and the cycle.
     pub const TIMING: &str = "/saarti/timing";
-    /// Per tick: `foxglove.SceneUpdate` of the road, obstacles, footprint, path, warm start and plan.
+    /// Once, at log time 0: `foxglove.SceneUpdate` of the road's edges and centre line.
+    pub const ROAD: &str = "/saarti/road";
+    /// Per tick: `foxglove.SceneUpdate` of the obstacles, footprint, path driven, warm start and plan.
     pub const SCENE: &str = "/saarti/scene";
     /// Raw payloads (`#[repr(C)]` bytes as in shared memory), one channel per service.
     pub const RAW_STATE: &str = "/saarti/raw/plant/state";

@@ -2,7 +2,7 @@
 //!
 //! A file holds, per tick, JSON channels with JSON schemas for people and viewers ([`channels`]: the state
 //! and the delivered forces, the command and mu_t, the warm start, the plan, the candidate counts, the
-//! stage timings, and a `foxglove.SceneUpdate` of the road, obstacles, footprint, warm start and plan,
+//! stage timings, and `foxglove.SceneUpdate`s of the road, obstacles, footprint, warm start and plan,
 //! [`scene`]), and, for replay, lossless channels: the scenario as TOML and the raw payload bytes of every
 //! state, scene, warm start and plan the recorder read (`#[repr(C)]` as in shared memory, [`msg::bytes`]).
 //!
@@ -300,6 +300,7 @@ fn write_all<W: Write + Seek>(out: &mut Out<W>, run: &RunData<'_>) -> Result<(),
         TimingMessage::SCHEMA_NAME,
         &TimingMessage::schema(),
     )?;
+    out.json_channel(topic::ROAD, scene::SCHEMA_NAME, &scene::scene_update_schema())?;
     out.json_channel(topic::SCENE, scene::SCHEMA_NAME, &scene::scene_update_schema())?;
     out.raw_channel::<PlantStateMsg>(topic::RAW_STATE)?;
     out.raw_channel::<SceneMsg>(topic::RAW_SCENE)?;
@@ -368,6 +369,13 @@ fn write_all<W: Write + Seek>(out: &mut Out<W>, run: &RunData<'_>) -> Result<(),
         .fold(plan_s_max.max(obstacle_s_max), f64::max)
         .max(s_lo + 20.0)
         + 15.0;
+
+    out.json(
+        topic::ROAD,
+        0,
+        first_publish,
+        &scene::road_update(&road, (s_lo, s_hi)),
+    )?;
 
     let mut raw = RawQueue::new(messages);
     for (i, r) in run.records.iter().enumerate() {
@@ -502,7 +510,6 @@ fn write_all<W: Write + Seek>(out: &mut Out<W>, run: &RunData<'_>) -> Result<(),
                 .unwrap_or_default(),
             plan: plan.map(|p| positions(&p.trajectory)).unwrap_or_default(),
             obstacles: &obstacles,
-            road_span: (s_lo, s_hi),
             label: format!(
                 "tick {t}  t = {:.1} s  vx = {:.1} m/s  mu_t = {:.2}",
                 r.time, r.vx, r.mu_t

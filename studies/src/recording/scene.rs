@@ -1,6 +1,6 @@
-//! The 3D view of a tick as a `foxglove.SceneUpdate` (Foxglove's 3D panel draws it): the road's edges and
-//! centre line, the obstacles, the vehicle's footprint, the path driven so far, the warm start and the plan,
-//! all in the road's Cartesian frame (`frame_id` [`FRAME`]: x along the road's start, y to the left, z up,
+//! The 3D view of a run as `foxglove.SceneUpdate`s (Foxglove's 3D panel draws them): the road's edges and
+//! centre line once, and per tick the obstacles, the vehicle's footprint, the path driven so far, the warm
+//! start and the plan, all in the road's Cartesian frame (`frame_id` [`FRAME`]: x along the road's start, y to the left, z up,
 //! m), as `model::Road::to_cartesian` maps the road frame.
 //!
 //! The messages follow Foxglove's published message definition (`foxglove.SceneUpdate` and the types it
@@ -252,41 +252,49 @@ pub struct TickView<'a> {
     pub warm_start: Vec<(f64, f64)>,
     pub plan: Vec<(f64, f64)>,
     pub obstacles: &'a [Obstacle],
-    /// Arc lengths the road is drawn over, m.
-    pub road_span: (f64, f64),
     pub label: String,
 }
 
-/// The scene of one tick.
+/// The road: its edges and its dashed centre line over the arc lengths `span`, m. It does not change during
+/// a run, so it is one message at the start on a topic of its own (a viewer that seeks finds it as the
+/// newest message of its topic).
+pub fn road_update(road: &Road, span: (f64, f64)) -> SceneUpdate {
+    let at = |s: f64, d: f64| {
+        let (x, y, _) = road.to_cartesian(s, d);
+        Vector3 { x, y, z: 0.0 }
+    };
+    let mut entity = SceneEntity::new("road", Time::from_ns(0), 0);
+    entity.metadata.clear();
+    let (s_lo, s_hi) = span;
+    let samples = ((s_hi - s_lo) / 0.5).ceil().clamp(2.0, 4000.0) as usize;
+    let along = |d: f64| -> Vec<Vector3> {
+        (0..=samples)
+            .map(|i| at(s_lo + (s_hi - s_lo) * i as f64 / samples as f64, d))
+            .collect()
+    };
+    entity
+        .lines
+        .push(line(LineType::Strip, along(road.d_min), 0.12, ROAD_EDGE));
+    entity
+        .lines
+        .push(line(LineType::Strip, along(road.d_max), 0.12, ROAD_EDGE));
+    // the centre line dashed: every other piece of a line list
+    let dashes: Vec<Vector3> = along(0.0).windows(2).step_by(4).flatten().copied().collect();
+    entity.lines.push(line(LineType::List, dashes, 0.06, CENTRE_LINE));
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![entity],
+    }
+}
+
+/// The scene of one tick: the obstacles, the vehicle, the path driven, the warm start and the plan.
 pub fn scene_update(road: &Road, vehicle: &VehicleParams, view: &TickView<'_>) -> SceneUpdate {
     let stamp = Time::from_ns(view.time_ns);
     let at = |s: f64, d: f64, z: f64| {
         let (x, y, _) = road.to_cartesian(s, d);
         Vector3 { x, y, z }
     };
-    let mut entities = Vec::with_capacity(6 + view.obstacles.len());
-
-    let mut road_entity = SceneEntity::new("road", stamp, view.tick);
-    let (s_lo, s_hi) = view.road_span;
-    let samples = (((s_hi - s_lo) / 0.5).ceil() as usize).clamp(2, 2000);
-    let along = |d: f64| -> Vec<Vector3> {
-        (0..=samples)
-            .map(|i| at(s_lo + (s_hi - s_lo) * i as f64 / samples as f64, d, 0.0))
-            .collect()
-    };
-    road_entity
-        .lines
-        .push(line(LineType::Strip, along(road.d_min), 0.12, ROAD_EDGE));
-    road_entity
-        .lines
-        .push(line(LineType::Strip, along(road.d_max), 0.12, ROAD_EDGE));
-    // the centre line dashed: every other piece of a line list
-    let centre = along(0.0);
-    let dashes: Vec<Vector3> = centre.windows(2).step_by(4).flatten().copied().collect();
-    road_entity
-        .lines
-        .push(line(LineType::List, dashes, 0.06, CENTRE_LINE));
-    entities.push(road_entity);
+    let mut entities = Vec::with_capacity(5 + view.obstacles.len());
 
     for (i, o) in view.obstacles.iter().enumerate() {
         let mut e = SceneEntity::new(&format!("obstacle/{i}"), stamp, view.tick);
@@ -533,13 +541,15 @@ mod tests {
             warm_start: vec![(1.5, 0.1), (3.0, 0.2)],
             plan: vec![(1.5, 0.1), (3.1, 0.3)],
             obstacles: &obstacles,
-            road_span: (-10.0, 40.0),
             label: "tick 1".into(),
         };
         let update = serde_json::to_value(scene_update(&road, &vehicle, &view)).unwrap();
+        let road_update = serde_json::to_value(road_update(&road, (-10.0, 40.0))).unwrap();
         let schema = scene_update_schema();
         let entity_fields = schema["properties"]["entities"]["items"]["required"].clone();
-        let entities = update["entities"].as_array().unwrap();
+        let mut entities = road_update["entities"].as_array().unwrap().clone();
+        entities.extend(update["entities"].as_array().unwrap().iter().cloned());
+        // the road; the obstacle, the vehicle, the path driven, the warm start, the plan
         assert_eq!(entities.len(), 6);
         for entity in entities {
             let mut written: Vec<&String> = entity.as_object().unwrap().keys().collect();
