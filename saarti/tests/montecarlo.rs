@@ -147,3 +147,167 @@ fn bad_study_flags_are_usage_errors() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("runs.csv"));
 }
+
+/// `saarti montecarlo` with the environment of a scheduler's task (and nothing of the runner's own).
+fn scheduled(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_saarti"));
+    command.args(args);
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_MIN",
+        "JOB_COMPLETION_INDEX",
+    ] {
+        command.env_remove(var);
+    }
+    command.envs(env.iter().copied()).output().expect("saarti runs")
+}
+
+const STUDY_FILES: [&str; 3] = ["runs.csv", "summary.json", "table.txt"];
+
+fn same_files(a: &Path, b: &Path) {
+    for name in STUDY_FILES {
+        let (x, y) = (
+            std::fs::read(a.join(name)).unwrap(),
+            std::fs::read(b.join(name)).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{} and {} differ",
+            a.join(name).display(),
+            b.join(name).display()
+        );
+    }
+}
+
+#[test]
+fn shards_from_slurm_and_kubernetes_merge_into_the_single_process_table_byte_for_byte() {
+    let study = [
+        "montecarlo",
+        "--runs-per-cell",
+        "2",
+        "--seed",
+        "11",
+        "--jobs",
+        "2",
+    ];
+    let single = dir("auto-single");
+    let mut args = study.to_vec();
+    args.extend(["--out", p(&single)]);
+    saarti(&args);
+
+    // Slurm numbers an array from SLURM_ARRAY_TASK_MIN (here 1..2); Kubernetes Indexed Jobs from 0
+    let schedulers: [(&str, [Vec<(&str, &str)>; 2]); 2] = [
+        (
+            "slurm",
+            [
+                vec![("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_MIN", "1")],
+                vec![("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "1")],
+            ],
+        ),
+        (
+            "k8s",
+            [
+                vec![("JOB_COMPLETION_INDEX", "0")],
+                vec![("JOB_COMPLETION_INDEX", "1")],
+            ],
+        ),
+    ];
+    for (name, tasks) in &schedulers {
+        let shards: Vec<PathBuf> = (1..=2).map(|k| dir(&format!("auto-{name}-{k}"))).collect();
+        for (task, out) in tasks.iter().zip(&shards) {
+            let mut args = study.to_vec();
+            args.extend(["--shard", "auto", "--shards", "2", "--out", p(out)]);
+            let run = scheduled(&args, task);
+            assert!(
+                run.status.success(),
+                "{name} {task:?}: {}",
+                String::from_utf8_lossy(&run.stderr)
+            );
+        }
+        let merged = dir(&format!("auto-{name}-merged"));
+        let merge = scheduled(
+            &[
+                "merge",
+                p(&shards[0]),
+                p(&shards[1]),
+                "--runs-per-cell",
+                "2",
+                "--seed",
+                "11",
+                "--out",
+                p(&merged),
+            ],
+            &[],
+        );
+        assert!(
+            merge.status.success(),
+            "{}",
+            String::from_utf8_lossy(&merge.stderr)
+        );
+        same_files(&merged, &single);
+
+        // a retried task rewrites its files with the same bytes
+        let before: Vec<Vec<u8>> = STUDY_FILES
+            .iter()
+            .map(|f| std::fs::read(shards[0].join(f)).unwrap())
+            .collect();
+        let mut args = study.to_vec();
+        args.extend(["--shard", "auto", "--shards", "2", "--out", p(&shards[0])]);
+        let retry = scheduled(&args, &tasks[0]);
+        assert!(retry.status.success());
+        for (f, old) in STUDY_FILES.iter().zip(before) {
+            assert!(
+                std::fs::read(shards[0].join(f)).unwrap() == old,
+                "{name}: retried {f} differs"
+            );
+        }
+        let leftovers: Vec<_> = std::fs::read_dir(&shards[0])
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .filter(|n| !STUDY_FILES.contains(&n.as_str()))
+            .collect();
+        assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    }
+}
+
+#[test]
+fn shard_auto_without_a_scheduler_or_outside_the_array_is_a_usage_error() {
+    let base = [
+        "montecarlo",
+        "--runs-per-cell",
+        "1",
+        "--shard",
+        "auto",
+        "--shards",
+        "4",
+    ];
+    for (env, needle) in [
+        (vec![], "neither SLURM_ARRAY_TASK_ID"),
+        (
+            vec![("SLURM_ARRAY_TASK_ID", "4")],
+            "SLURM_ARRAY_TASK_ID=4 (SLURM_ARRAY_TASK_MIN=unset, taken as 0) gives shard 5, outside 1..=4",
+        ),
+        (
+            vec![("JOB_COMPLETION_INDEX", "9")],
+            "JOB_COMPLETION_INDEX=9 gives shard 10",
+        ),
+        (vec![("JOB_COMPLETION_INDEX", "-1")], "is not a whole number"),
+    ] {
+        let out = scheduled(&base, &env);
+        assert_eq!(out.status.code(), Some(2), "{env:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(needle), "{env:?}: {stderr}");
+    }
+    for args in [
+        vec!["montecarlo", "--shard", "auto"],
+        vec!["montecarlo", "--shard", "1/2", "--shards", "2"],
+        vec!["montecarlo", "--shards", "2"],
+    ] {
+        let out = scheduled(&args, &[("JOB_COMPLETION_INDEX", "0")]);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--shard"),
+            "{args:?}"
+        );
+    }
+}
