@@ -360,7 +360,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     if let Some(dir) = &args.out {
         studies::output::write_run(dir, &scenario, &options, &outcome)?;
         if args.mcap == OnOff::On {
-            studies::output::write_run_mcap(dir, &scenario, &options, &outcome)?;
+            studies::recording::write_run_mcap(dir, &scenario, &options, &outcome)?;
         }
         tracing::info!(dir = %dir.display(), "wrote records, timings, summary, picture and recording");
     }

@@ -162,6 +162,9 @@ fn scheduled(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     command.envs(env.iter().copied()).output().expect("saarti runs")
 }
 
+/// The environment variables of one task.
+type TaskEnv = Vec<(&'static str, &'static str)>;
+
 const STUDY_FILES: [&str; 3] = ["runs.csv", "summary.json", "table.txt"];
 
 fn same_files(a: &Path, b: &Path) {
@@ -196,7 +199,7 @@ fn shards_from_slurm_and_kubernetes_merge_into_the_single_process_table_byte_for
     saarti(&args);
 
     // Slurm numbers an array from SLURM_ARRAY_TASK_MIN (here 1..2); Kubernetes Indexed Jobs from 0
-    let schedulers: [(&str, [Vec<(&str, &str)>; 2]); 2] = [
+    let schedulers: [(&str, [TaskEnv; 2]); 2] = [
         (
             "slurm",
             [

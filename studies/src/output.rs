@@ -1,6 +1,6 @@
 //! Files a run leaves under `--out DIR`: `records.csv` (one row per tick, deterministic), `timing.csv` (wall
-//! clock per tick), `summary.json` (the `--json` object), `run.svg` (the picture) and `run.mcap` (the
-//! recording, [`crate::recording`]).
+//! clock per tick), `summary.json` (the `--json` object), `run.svg` (the picture); `run.mcap` (the
+//! recording) is [`crate::recording::write_run_mcap`]'s.
 
 use std::path::Path;
 
@@ -101,28 +101,4 @@ pub fn write_run(
         mu_assumed,
     );
     write_text(&dir.join("run.svg"), &picture)
-}
-
-/// The MCAP recording of a run, `dir/run.mcap` (written after the run, from what the recorder kept).
-pub fn write_run_mcap(
-    dir: &Path,
-    scenario: &Scenario,
-    options: &RunOptions,
-    outcome: &RunOutcome,
-) -> Result<(), OutputError> {
-    ensure_dir(dir)?;
-    let info = crate::recording::RunInfo::of_run(options);
-    let path = dir.join("run.mcap");
-    write_atomically(&path, |tmp| {
-        crate::recording::write_mcap(
-            tmp,
-            &crate::recording::RunData {
-                scenario,
-                info: &info,
-                records: &outcome.records,
-                timings: &outcome.timings,
-                messages: &outcome.messages,
-            },
-        )
-    })
 }

@@ -67,6 +67,31 @@ pub struct RunData<'a> {
     pub messages: &'a Messages,
 }
 
+/// The MCAP recording of a run, `dir/run.mcap` (written after the run, from what the recorder kept; whole,
+/// then renamed into place).
+pub fn write_run_mcap(
+    dir: &Path,
+    scenario: &Scenario,
+    options: &RunOptions,
+    outcome: &runtime::RunOutcome,
+) -> Result<(), OutputError> {
+    crate::output::ensure_dir(dir)?;
+    let info = RunInfo::of_run(options);
+    let path = dir.join("run.mcap");
+    crate::output::write_atomically(&path, |tmp| {
+        write_mcap(
+            tmp,
+            &RunData {
+                scenario,
+                info: &info,
+                records: &outcome.records,
+                timings: &outcome.timings,
+                messages: &outcome.messages,
+            },
+        )
+    })
+}
+
 /// Nanoseconds of `seconds` of simulated time (log times).
 fn sim_ns(seconds: f64) -> u64 {
     if seconds.is_finite() && seconds > 0.0 {

@@ -551,7 +551,7 @@ mod tests {
         entities.extend(update["entities"].as_array().unwrap().iter().cloned());
         // the road; the obstacle, the vehicle, the path driven, the warm start, the plan
         assert_eq!(entities.len(), 6);
-        for entity in entities {
+        for entity in &entities {
             let mut written: Vec<&String> = entity.as_object().unwrap().keys().collect();
             written.sort();
             let mut wanted: Vec<&str> = entity_fields
