@@ -217,6 +217,12 @@ impl<W: Write + Seek> Out<W> {
     }
 }
 
+/// The message of `tick` on a service (each service's messages are in tick order, one per tick).
+fn of_tick<T: msg::Payload>(messages: &[T], tick: u64) -> Option<&T> {
+    let i = messages.partition_point(|m| m.header().tick < tick);
+    messages.get(i).filter(|m| m.header().tick == tick)
+}
+
 /// The positions `(s, d)` of a trajectory's first `len + 1` states.
 fn positions(t: &model::Trajectory) -> Vec<(f64, f64)> {
     let n = (t.len as usize).min(model::MAX_HORIZON);
@@ -372,7 +378,6 @@ fn write_all<W: Write + Seek>(out: &mut Out<W>, run: &RunData<'_>) -> Result<(),
     let ts = scenario.discretization.ts;
     let times: BTreeMap<u64, f64> = messages.states.iter().map(|s| (s.header.tick, s.time)).collect();
     let time_of = |tick: u64| sim_ns(times.get(&tick).copied().unwrap_or(tick as f64 * ts));
-    let by_tick = |tick: u64| move |m: &&PlanMsg| m.header.tick == tick;
 
     let road = model::Road::new(&scenario.road);
     let driven: Vec<(f64, f64, f64)> = run.records.iter().map(|r| (r.s, r.d, r.dpsi)).collect();
@@ -408,11 +413,11 @@ fn write_all<W: Write + Seek>(out: &mut Out<W>, run: &RunData<'_>) -> Result<(),
         let log = time_of(t);
         // the raw messages of the tick first (and of any tick before it not yet written)
         raw.write_through(out, t, &time_of, &wall)?;
-        let state = messages.states.iter().find(|s| s.header.tick == t);
-        let outcome = messages.states.iter().find(|s| s.header.tick == t + 1);
-        let scene_msg = messages.scenes.iter().find(|s| s.header.tick == t);
-        let warm = messages.warm_starts.iter().find(|w| w.header.tick == t);
-        let plan = messages.plans.iter().find(by_tick(t));
+        let state = of_tick(&messages.states, t);
+        let outcome = of_tick(&messages.states, t + 1);
+        let scene_msg = of_tick(&messages.scenes, t);
+        let warm = of_tick(&messages.warm_starts, t);
+        let plan = of_tick(&messages.plans, t);
         let state_publish = state.map_or(0, |s| wall.of(s.header.publish_time_ns));
         let outcome_publish = outcome.map_or(state_publish, |s| wall.of(s.header.publish_time_ns));
         let warm_publish = warm.map_or(state_publish, |w| wall.of(w.header.publish_time_ns));
