@@ -62,7 +62,15 @@ pub struct Messages {
 }
 
 impl Messages {
+    /// Ticks the vectors have room for from the start (a run of the paper's scenarios lasts under 100).
+    pub const INITIAL_TICKS: usize = 256;
+}
+
+impl Messages {
+    /// Room for `ticks` ticks, at most [`Messages::INITIAL_TICKS`] (about 11 kB a tick; a run that lasts
+    /// longer grows the vectors).
     fn with_capacity(ticks: usize) -> Self {
+        let ticks = ticks.min(Self::INITIAL_TICKS);
         Self {
             states: Vec::with_capacity(ticks + 1),
             scenes: Vec::with_capacity(ticks + 1),
