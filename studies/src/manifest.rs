@@ -1,13 +1,12 @@
 //! What a Monte Carlo output folder (a shard, or a whole study) was made from, in `manifest.json` beside its
-//! runs.csv: `saarti merge` combines shards only when their manifests agree, and refuses rows with values a
-//! study never writes (non-finite numbers in a run without an error), naming the file and the line.
+//! runs.csv: `saarti merge` combines shards only when their manifests agree (and `read_rows` refuses rows a
+//! study never writes, naming the file and the line).
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::StudyError;
-use crate::montecarlo::RunRow;
 use crate::output::{OutputError, write_text};
 
 /// The manifest of one study folder.
@@ -114,30 +113,6 @@ pub fn check_shards(dirs: &[&Path], seed: u64, runs_per_cell: usize) -> Result<(
         }
     }
     Ok(())
-}
-
-/// A row a study writes has finite numbers unless the run failed (its error says why).
-pub fn check_row(row: &RunRow, path: &Path, line: usize) -> Result<(), StudyError> {
-    if !row.error.is_empty() {
-        return Ok(());
-    }
-    let numbers = [
-        ("mu_act", row.mu_act),
-        ("obstacle_ds", row.obstacle_ds),
-        ("obstacle_d", row.obstacle_d),
-        ("j_cl", row.j_cl),
-        ("j_cl_slack", row.j_cl_slack),
-        ("stop_distance_m", row.stop_distance_m),
-        ("min_clearance_m", row.min_clearance_m),
-        ("min_plan_clearance_m", row.min_plan_clearance_m),
-    ];
-    match numbers.iter().find(|(_, v)| !v.is_finite()) {
-        None => Ok(()),
-        Some((name, v)) => Err(StudyError::Shard {
-            path: format!("{}:{line}", path.display()),
-            message: format!("{name} is {v} in a run without an error"),
-        }),
-    }
 }
 
 #[cfg(test)]

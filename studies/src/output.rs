@@ -1,5 +1,6 @@
 //! Files a run leaves under `--out DIR`: `records.csv` (one row per tick, deterministic), `timing.csv` (wall
-//! clock per tick), `summary.json` (the `--json` object) and `run.svg` (the picture).
+//! clock per tick), `summary.json` (the `--json` object), `run.svg` (the picture); `run.mcap` (the
+//! recording) is [`crate::recording::write_run_mcap`]'s.
 
 use std::path::Path;
 
@@ -31,6 +32,25 @@ pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<(), Out
 
 pub fn write_text(path: &Path, text: &str) -> Result<(), OutputError> {
     std::fs::write(path, text).map_err(|e| write_err(path, e))
+}
+
+/// Write `path` through a temporary file beside it that is then renamed over it, so a reader, or a task
+/// that is retried after being killed mid-write, never finds half a file.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), OutputError>,
+) -> Result<(), OutputError> {
+    let name = path
+        .file_name()
+        .map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    write(&tmp).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        write_err(path, e)
+    })
 }
 
 pub fn ensure_dir(dir: &Path) -> Result<(), OutputError> {

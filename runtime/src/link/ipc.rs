@@ -43,6 +43,16 @@ impl IpcLink {
         })
     }
 
+    /// Open the node `<namespace>/<name>` of an observer: its ports open the services that exist (whoever
+    /// created them) and never create one, so an observer started before a run cannot take the runner's
+    /// services.
+    pub fn open_observer(namespace: &Namespace, name: &str, wait_mode: WaitMode) -> Result<Self, LinkError> {
+        let link = Self::open(namespace, name, wait_mode)?;
+        Ok(Self {
+            endpoint: link.endpoint.observer(),
+        })
+    }
+
     pub fn endpoint(&self) -> &Endpoint {
         &self.endpoint
     }

@@ -4,6 +4,9 @@
 //! the scene, the checker's warm start, the optimizer's plan; and each tick's [`TickTiming`] from the
 //! stages' telemetry. No control message carries anything for it.
 //!
+//! It also keeps every state, scene, warm start and plan as it arrived ([`Messages`]): the stages' inputs
+//! and outputs exactly, for recordings a replay can check bit for bit.
+//!
 //! Completeness: a tick's record is complete when the plant's state after it is in. The recorder drains the
 //! state service first and the others after, so every message a stage published before that state is
 //! already queued; in lockstep the tick's plan therefore always precedes its outcome, and a missing one
@@ -45,6 +48,38 @@ pub struct Recording {
     /// The last state of the run.
     pub final_state: Option<PlantStateMsg>,
     pub end: Option<RunEnd>,
+    /// The messages themselves, as the stages published them.
+    pub messages: Messages,
+}
+
+/// Every message of the control services the recorder read, in the order it read them (by tick on each
+/// service): the plant's states (the final one included), the scenes, the warm starts and the plans. They
+/// are copies of the payloads, bit for bit, so a replay can feed the stages exactly what they were given.
+#[derive(Debug, Clone, Default)]
+pub struct Messages {
+    pub states: Vec<PlantStateMsg>,
+    pub scenes: Vec<SceneMsg>,
+    pub warm_starts: Vec<WarmStartMsg>,
+    pub plans: Vec<PlanMsg>,
+}
+
+impl Messages {
+    /// Ticks the vectors have room for from the start (a run of the paper's scenarios lasts under 100).
+    pub const INITIAL_TICKS: usize = 256;
+}
+
+impl Messages {
+    /// Room for `ticks` ticks, at most [`Messages::INITIAL_TICKS`] (about 11 kB a tick; a run that lasts
+    /// longer grows the vectors).
+    fn with_capacity(ticks: usize) -> Self {
+        let ticks = ticks.min(Self::INITIAL_TICKS);
+        Self {
+            states: Vec::with_capacity(ticks + 1),
+            scenes: Vec::with_capacity(ticks + 1),
+            warm_starts: Vec::with_capacity(ticks),
+            plans: Vec::with_capacity(ticks),
+        }
+    }
 }
 
 /// The parts of a tick the recorder keeps until the tick's outcome is in.
@@ -133,6 +168,7 @@ impl<L: Link> Recorder<L> {
                 hops_us: std::array::from_fn(|_| Vec::with_capacity(ticks * 2)),
                 final_state: None,
                 end: None,
+                messages: Messages::with_capacity(ticks),
             },
             sink: None,
             progress: None,
@@ -321,13 +357,21 @@ impl<L: Link> Node<L> for Recorder<L> {
     type Ports = RecorderPorts<L>;
     const NAME: &'static str = "recorder";
 
+    /// The plan's reader is opened last: a recorder beside a live pipeline is one of the observers the
+    /// optimizer waits for (`--observers`), so once the plan has that reader, every other reader of the
+    /// recorder is in place before the first tick.
     fn open(&self, link: &L) -> Result<RecorderPorts<L>, LinkError> {
+        let states = link.deep_inlet()?;
+        let scenes = link.deep_inlet()?;
+        let warm_starts = link.deep_inlet()?;
+        let telemetry = link.deep_inlet()?;
+        let plans = link.deep_inlet()?;
         Ok(RecorderPorts {
-            states: link.deep_inlet()?,
-            scenes: link.deep_inlet()?,
-            warm_starts: link.deep_inlet()?,
-            plans: link.deep_inlet()?,
-            telemetry: link.deep_inlet()?,
+            states,
+            scenes,
+            warm_starts,
+            plans,
+            telemetry,
         })
     }
 
@@ -345,16 +389,20 @@ impl<L: Link> Node<L> for Recorder<L> {
             }
             ok
         };
+        // every valid message read is also kept whole, for the lossless recording (`saarti replay`)
+        let kept = &mut self.recording.messages;
         let mut states = Vec::new();
         while let Some(r) = ports.states.try_receive()? {
             if valid(0, &*r.message) {
                 states.push(*r.message);
+                kept.states.push(*r.message);
             }
         }
         let mut scenes = Vec::new();
         while let Some(r) = ports.scenes.try_receive()? {
             if valid(1, &*r.message) {
                 scenes.push((r.message.header.tick, r.message.scene.mu));
+                kept.scenes.push(*r.message);
             }
         }
         let mut warms = Vec::new();
@@ -363,6 +411,7 @@ impl<L: Link> Node<L> for Recorder<L> {
                 continue;
             }
             let w = &*r.message;
+            kept.warm_starts.push(*w);
             warms.push(WarmSummary {
                 tick: w.header.tick,
                 index: w.candidate.index,
@@ -376,6 +425,7 @@ impl<L: Link> Node<L> for Recorder<L> {
         while let Some(r) = ports.plans.try_receive()? {
             if valid(3, &*r.message) {
                 plans.push(*r.message);
+                kept.plans.push(*r.message);
             }
         }
         let mut telemetry = Vec::new();
