@@ -101,7 +101,7 @@ mod tests {
             (
                 "TelemetryMsg",
                 size_of::<TelemetryMsg>(),
-                header + 2 * U32 + 6 * U64 + MAX_BATCHES_PER_TICK * U64 + U64,
+                header + 2 * U32 + 6 * U64 + MAX_BATCHES_PER_TICK * U64 + U64 + 2 * U32,
             ),
         ];
         for (name, size, fields) in cases {

@@ -1,9 +1,12 @@
 //! The shared memory every topic's QoS ([`msg::Topic::qos`]) costs, as iceoryx2 0.10 allocates it.
 //!
-//! iceoryx2 preallocates, per publisher, one data segment of
+//! iceoryx2 reserves, per publisher, one data segment of
 //! `max_subscribers * (subscriber_max_buffer + subscriber_max_borrowed) + history + max_loaned` chunks, each
 //! holding iceoryx2's header, the user header and the payload (times the slice length for candidates).
-//! Subscribers, listeners and notifiers cost a few hundred bytes each.
+//! The segment is a tmpfs file in `/dev/shm`: its pages become resident as they are first written, not when
+//! the publisher is created, so a full `/dev/shm` shows up later, as SIGBUS in the writer; the runner checks
+//! the reserved total against the free space before it starts. Subscribers, listeners and notifiers cost a
+//! few hundred bytes each.
 //!
 //! Every service has safe overflow: when a subscriber's buffer is full the publisher replaces the oldest
 //! sample in it, so a slow, stalled or dead subscriber never blocks the pipeline; it only misses samples.
