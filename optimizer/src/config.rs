@@ -91,6 +91,37 @@ impl TrackingWeights {
     }
 }
 
+/// Which solver solves the QP (`optimizer.qp_solver` in a scenario file: `"riccati"` or `"clarabel"`).
+/// The RTI step, the converged SQP ([`crate::Optimizer::solve_to_convergence`]) and the SSS-MPC baseline
+/// ([`Objective::TrackWarmStart`]) all use the one chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpSolverKind {
+    /// The structured interior point of [`crate::riccati`]: Mehrotra predictor-corrector with a Riccati
+    /// recursion over the stages (settings in [`RiccatiSettings`]). Default: it agrees with Clarabel on
+    /// the closed-loop test QPs and is several times faster (crate documentation).
+    #[default]
+    Riccati,
+    /// Clarabel's general sparse interior point (settings in [`SolverSettings`]): the reference.
+    Clarabel,
+}
+
+impl QpSolverKind {
+    pub const ALL: [QpSolverKind; 2] = [QpSolverKind::Riccati, QpSolverKind::Clarabel];
+
+    /// The name used in scenario files and records.
+    pub fn name(self) -> &'static str {
+        match self {
+            QpSolverKind::Riccati => "riccati",
+            QpSolverKind::Clarabel => "clarabel",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
 /// The QP of one RTI step (the paper's eq. 4): horizon, soft-bound widths of DESIGN section 7, obstacle
 /// clearance and the objective. Everything here describes the problem; nothing says how it is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -127,6 +158,9 @@ pub struct OptimizerConfig {
     /// Number of facets of U1(mu) the QP's sparsity pattern is laid out for (as `PolytopeConfig::n_facets`).
     /// A polytope with another row count is accepted, at the price of a one-off rebuild. Default 16.
     pub input_facets: usize,
+    /// The QP solver. Default [`QpSolverKind::Riccati`]. (Here rather than in [`SolverSettings`] so that
+    /// the scenario key is `optimizer.qp_solver`; each solver's own settings stay in `solver`.)
+    pub qp_solver: QpSolverKind,
 }
 
 impl Default for OptimizerConfig {
@@ -151,6 +185,7 @@ impl Default for OptimizerConfig {
             objective: Objective::MinimizeCost,
             tracking: TrackingWeights::default(),
             input_facets: 16,
+            qp_solver: QpSolverKind::Riccati,
         }
     }
 }
@@ -244,6 +279,8 @@ pub struct SolverSettings {
     pub refresh: QpRefresh,
     /// Clarabel's per-iteration printout. Default off.
     pub verbose: bool,
+    /// Settings of the Riccati interior point (`[solver.riccati]`); the fields above are Clarabel's.
+    pub riccati: RiccatiSettings,
 }
 
 impl Default for SolverSettings {
@@ -265,6 +302,7 @@ impl Default for SolverSettings {
             max_step_fraction: 0.99,
             refresh: QpRefresh::Update,
             verbose: false,
+            riccati: RiccatiSettings::default(),
         }
     }
 }
@@ -299,6 +337,7 @@ impl SolverSettings {
         check::positive("tol_gap_rel", self.tol_gap_rel)?;
         check::positive("tol_feas", self.tol_feas)?;
         check::positive("tol_ktratio", self.tol_ktratio)?;
+        self.riccati.validate().map_err(|e| e.within("riccati"))?;
         check::non_negative(
             "static_regularization_constant",
             self.static_regularization_constant,
@@ -355,6 +394,101 @@ impl SolverSettings {
             // sampler's rayon pool on a 2-core machine.
             max_threads: 1,
             ..DefaultSettings::default()
+        }
+    }
+}
+
+/// Settings of the Riccati interior point ([`crate::riccati`]). Tolerances are on the QP's scaled deviation
+/// variables (m, m/s, rad, kN, and the slacks); "relative" means relative to the largest of 1 and the data's
+/// magnitude (gradient, dynamics defects and initial state, finite bounds). The measurements behind the
+/// defaults are in the crate documentation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RiccatiSettings {
+    /// Iteration limit. Default 50: the closed-loop QPs take 9-20 iterations at the default tolerances; a
+    /// solve that needs more is a failure (the warm start is applied), which bounds the step's time.
+    pub max_iter: u32,
+    /// Absolute duality-gap tolerance `sum lambda t`, in units of the objective. Default 1e-8.
+    pub tol_gap_abs: f64,
+    /// Duality gap relative to `|objective|` (objective without constants). Default 1e-8: the objective is
+    /// then within 1e-8 relative of the optimum (J is of order 1-20), at 1-2 iterations more than 1e-4.
+    pub tol_gap_rel: f64,
+    /// Stationarity, dynamics and inequality residuals, relative. Default 1e-9.
+    pub tol_feas: f64,
+    /// The reduced tolerances for [`crate::QpStatus::AlmostSolved`] when the iteration stops early (limit
+    /// or numerical trouble). Defaults 5e-5 (gap, absolute and relative) and 1e-6 (feasibility).
+    pub reduced_tol_gap_abs: f64,
+    pub reduced_tol_gap_rel: f64,
+    pub reduced_tol_feas: f64,
+    /// Infeasibility: the iterate's multipliers form a certificate when `||E'pi + G'lambda||_inf` is at most
+    /// this share of the certificate's value `-(e'pi + h'lambda)`. Default 1e-9: far below what a solvable
+    /// QP of this size can show (its ratio is at least 1 / ||z||_1, ~1e-4 here).
+    pub tol_infeasible: f64,
+    /// Fraction of the step to the boundary taken. Default 0.995.
+    pub max_step_fraction: f64,
+    /// Barrier parameter of the cold start (`lambda t = initial_mu` on every side). Default 1.
+    pub initial_mu: f64,
+    /// Least initial slack `t` of a side (at the linearisation point, a side closer to its bound than this
+    /// starts at this distance). Default 1.
+    pub initial_slack_floor: f64,
+}
+
+impl Default for RiccatiSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 50,
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-9,
+            reduced_tol_gap_abs: 5e-5,
+            reduced_tol_gap_rel: 5e-5,
+            reduced_tol_feas: 1e-6,
+            tol_infeasible: 1e-9,
+            max_step_fraction: 0.995,
+            initial_mu: 1.0,
+            initial_slack_floor: 1.0,
+        }
+    }
+}
+
+impl RiccatiSettings {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_iter == 0 || self.max_iter > 1000 {
+            return Err(ConfigError::new(
+                "max_iter",
+                format!("must be in 1..=1000, got {}", self.max_iter),
+            ));
+        }
+        check::positive("tol_gap_abs", self.tol_gap_abs)?;
+        check::positive("tol_gap_rel", self.tol_gap_rel)?;
+        check::positive("tol_feas", self.tol_feas)?;
+        check::positive("reduced_tol_gap_abs", self.reduced_tol_gap_abs)?;
+        check::positive("reduced_tol_gap_rel", self.reduced_tol_gap_rel)?;
+        check::positive("reduced_tol_feas", self.reduced_tol_feas)?;
+        check::positive("tol_infeasible", self.tol_infeasible)?;
+        if !(self.max_step_fraction > 0.0 && self.max_step_fraction < 1.0) {
+            return Err(ConfigError::new(
+                "max_step_fraction",
+                format!("must be in (0, 1), got {}", self.max_step_fraction),
+            ));
+        }
+        check::positive("initial_mu", self.initial_mu)?;
+        check::positive("initial_slack_floor", self.initial_slack_floor)
+    }
+
+    pub(crate) fn to_ipm(self) -> crate::riccati::IpmSettings {
+        crate::riccati::IpmSettings {
+            max_iter: self.max_iter,
+            tol_gap_abs: self.tol_gap_abs,
+            tol_gap_rel: self.tol_gap_rel,
+            tol_feas: self.tol_feas,
+            reduced_tol_gap_abs: self.reduced_tol_gap_abs,
+            reduced_tol_gap_rel: self.reduced_tol_gap_rel,
+            reduced_tol_feas: self.reduced_tol_feas,
+            tol_infeasible: self.tol_infeasible,
+            max_step_fraction: self.max_step_fraction,
+            initial_mu: self.initial_mu,
+            initial_slack_floor: self.initial_slack_floor,
         }
     }
 }

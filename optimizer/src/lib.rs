@@ -116,14 +116,20 @@
 //! initial guess and reports [`SqpStatus::Stalled`] or [`SqpStatus::MaxIterations`].
 
 pub mod bounds;
+mod clarabel_qp;
 pub mod config;
 pub mod essential;
 pub mod fixtures;
 mod optimizer;
 pub mod outcome;
 mod qp;
+pub mod riccati;
+mod solver;
 
 pub use bounds::{PassingSide, PassingSides, StageBounds};
-pub use config::{BoundWidth, Objective, OptimizerConfig, QpRefresh, SolverSettings, TrackingWeights};
+pub use config::{
+    BoundWidth, Objective, OptimizerConfig, QpRefresh, QpSolverKind, RiccatiSettings, SolverSettings,
+    TrackingWeights,
+};
 pub use optimizer::{Optimizer, SqpResult, StepResult, StepTimings, max_scaled_difference};
 pub use outcome::{QpStatus, SqpStatus};

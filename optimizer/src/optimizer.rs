@@ -2,28 +2,38 @@
 
 use std::time::Instant;
 
-use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, LinearSolverInfo};
+use clarabel::solver::LinearSolverInfo;
 use model::{
     ActuatorLimits, ConfigError, ControllerModel, CostWeights, Input, InputPolytope, Linearization,
     MAX_HORIZON, Road, RoadConfig, Scene, State, Trajectory, idx,
 };
 
 use crate::bounds::{PassingSides, StageBounds, required_slack, stage_bounds};
-use crate::config::{Objective, OptimizerConfig, QpRefresh, SolverSettings};
+use crate::clarabel_qp::ClarabelQp;
+use crate::config::{Objective, OptimizerConfig, QpSolverKind, SolverSettings};
 use crate::essential::EssentialRows;
 use crate::outcome::{QpStatus, SqpStatus};
-use crate::qp::{INPUT_SCALE, NSLACK, NU, NX, QpData, QpLayout};
+use crate::qp::{INPUT_SCALE, NSLACK, NU, NX, QpLayout};
+use crate::riccati::RiccatiQp;
+use crate::solver::{Precision, QpSolver};
 
 /// Wall-clock time of the phases of one RTI step, µs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepTimings {
     /// Linearising the model along the warm start (N Jacobian evaluations).
     pub linearize_us: f64,
-    /// Writing the QP's numbers (dynamics, polytope, bounds, gradient) and handing them to Clarabel
-    /// (in-place update, or a fresh build with [`QpRefresh::Rebuild`]).
+    /// Writing the QP's numbers (dynamics, polytope, bounds, gradient) and handing them to the solver
+    /// (for Clarabel an in-place update, or a fresh build with [`crate::QpRefresh::Rebuild`]).
     pub build_us: f64,
-    /// Clarabel's interior-point solve.
+    /// The interior-point solve.
     pub solve_us: f64,
+    /// Inside `solve_us`, the Riccati solver's split (zero for Clarabel, which does not report one):
+    /// assembling the barrier Hessians and the Riccati factorisation, once per iteration;
+    pub factor_us: f64,
+    /// the back-substitutions (predictor and corrector), step recovery and update;
+    pub kkt_solve_us: f64,
+    /// residuals and termination tests.
+    pub residuals_us: f64,
     /// Time spent inside `prepare` and `feedback`, including validation and extracting the result.
     pub total_us: f64,
 }
@@ -61,6 +71,8 @@ pub struct StepResult {
     pub applied_fallback: bool,
     /// Interior-point iterations of the solve (0 when it was not attempted).
     pub iterations: u32,
+    /// The solver that solved (or attempted) the QP.
+    pub qp_solver: QpSolverKind,
     pub timings: StepTimings,
 }
 
@@ -145,19 +157,14 @@ impl Prepared {
     }
 }
 
-/// One RTI-SQP step of SAA-RTI (the paper's eq. 4) on a Clarabel solver built once.
+/// One RTI-SQP step of SAA-RTI (the paper's eq. 4) on a QP solver built once (`config.qp_solver`).
 pub struct Optimizer {
     config: OptimizerConfig,
     settings: SolverSettings,
-    clarabel_settings: DefaultSettings<f64>,
     model: ControllerModel,
     weights: CostWeights,
-    qp: QpData,
-    /// The solver holding the current pattern; `None` until built (and always rebuilt with
-    /// [`QpRefresh::Rebuild`]).
-    solver: Option<DefaultSolver<f64>>,
-    /// P changed since the solver last saw it.
-    hessian_dirty: bool,
+    /// The QP solver holding the QP's data.
+    qp: Box<dyn QpSolver + Send>,
     /// Levenberg-Marquardt damping on P's state and input diagonal; nonzero only inside the SQP.
     proximal: f64,
     /// Inside `solve_to_convergence` (the RTI step limit is off there).
@@ -182,19 +189,6 @@ const FILTER_MARGIN: f64 = 1e-5;
 const MIN_PROXIMAL: f64 = 1e-3;
 const PROXIMAL_FACTOR: f64 = 10.0;
 const MAX_PROXIMAL: f64 = 1e4;
-
-/// The settings of the SQP's QPs: the RTI settings with tight tolerances and iterative refinement, because
-/// the SQP's convergence test and line search sit far below the RTI step's 1e-4 gap tolerance.
-fn sqp_settings(rti: &DefaultSettings<f64>) -> DefaultSettings<f64> {
-    DefaultSettings {
-        tol_gap_abs: 1e-10,
-        tol_gap_rel: 1e-10,
-        tol_feas: 1e-10,
-        iterative_refinement_enable: true,
-        max_iter: rti.max_iter.max(100),
-        ..rti.clone()
-    }
-}
 
 /// `a + alpha (b - a)` over `horizon` steps.
 fn blend(a: &Trajectory, b: &Trajectory, alpha: f64, horizon: usize) -> Trajectory {
@@ -280,15 +274,16 @@ impl Optimizer {
             horizon: config.horizon,
             input_rows: EssentialRows::of(&polytope).len() + step_limit_rows(&config),
         };
+        let qp: Box<dyn QpSolver + Send> = match config.qp_solver {
+            QpSolverKind::Riccati => Box::new(RiccatiQp::new(layout, config.input_facets, &settings.riccati)),
+            QpSolverKind::Clarabel => Box::new(ClarabelQp::new(layout, &settings)),
+        };
         let mut optimizer = Self {
-            clarabel_settings: settings.to_clarabel(),
             config,
             settings,
             model,
             weights,
-            qp: QpData::new(layout),
-            solver: None,
-            hessian_dirty: true,
+            qp,
             proximal: 0.0,
             sqp_active: false,
             point: Trajectory::zeroed(),
@@ -313,7 +308,8 @@ impl Optimizer {
             .qp
             .set_initial_state(&nominal.states[0], &nominal.states[0]);
         optimizer
-            .build_solver()
+            .qp
+            .build()
             .map_err(|reason| ConfigError::new("solver", reason))?;
         optimizer.prepared = Prepared::nothing();
         Ok(optimizer)
@@ -327,9 +323,15 @@ impl Optimizer {
         &self.settings
     }
 
-    /// Clarabel's description of the KKT factorisation (solver name, nonzeros of KKT and L), for diagnostics.
+    /// Clarabel's description of the KKT factorisation (solver name, nonzeros of KKT and L), for
+    /// diagnostics; `None` with the Riccati solver.
     pub fn linear_solver_info(&self) -> Option<&LinearSolverInfo> {
-        self.solver.as_ref().map(|s| &s.info.linsolver)
+        self.qp.linear_solver_info()
+    }
+
+    /// The QP solver in use.
+    pub fn qp_solver(&self) -> QpSolverKind {
+        self.qp.kind()
     }
 
     /// Switch between SAA-RTI and the SSS-MPC baseline; takes effect at the next `prepare`.
@@ -391,48 +393,40 @@ impl Optimizer {
             return self.fallback(QpStatus::InvalidInput, 0, timings, started);
         }
 
-        let build_started = Instant::now();
         self.qp.set_initial_state(&x0, &self.point.states[0]);
-        let pushed = match self.settings.refresh {
-            QpRefresh::Update if self.solver.is_some() => self.push_b(),
-            _ => self.build_solver(),
-        };
-        timings.build_us += micros(build_started);
-        if pushed.is_err() {
-            return self.fallback(QpStatus::SetupFailed, 0, timings, started);
-        }
-
+        // (Clarabel's update of b, or its rebuild, happens inside the solve and is timed with it.)
         let solve_started = Instant::now();
-        let Some(solver) = self.solver.as_mut() else {
-            return self.fallback(QpStatus::SetupFailed, 0, timings, started);
-        };
-        solver.solve();
+        let report = self.qp.solve();
         timings.solve_us = micros(solve_started);
-        let status = QpStatus::from_clarabel(solver.solution.status);
-        let iterations = solver.solution.iterations;
+        timings.factor_us = report.factor_us;
+        timings.kkt_solve_us = report.kkt_solve_us;
+        timings.residuals_us = report.residuals_us;
+        let status = report.status.unwrap_or(QpStatus::SetupFailed);
+        let iterations = report.iterations;
         if !status.is_solved() {
             return self.fallback(status, iterations, timings, started);
         }
 
-        let layout = self.qp.layout;
-        let z = &solver.solution.x;
+        let horizon = self.config.horizon;
         let mut plan = self.point;
-        for k in 0..=layout.horizon {
+        for k in 0..=horizon {
+            let dx = self.qp.state(k);
             for i in 0..NX {
-                plan.states[k][i] += z[layout.x(k) + i];
+                plan.states[k][i] += dx[i];
             }
-            if k < layout.horizon {
+            if k < horizon {
+                let v = self.qp.input(k);
                 for j in 0..NU {
-                    plan.inputs[k][j] += INPUT_SCALE * z[layout.u(k) + j];
+                    plan.inputs[k][j] += INPUT_SCALE * v[j];
                 }
             }
         }
-        let mut slack = [0.0; NSLACK];
-        for (f, s) in slack.iter_mut().enumerate() {
+        let mut slack = self.qp.slack();
+        for s in &mut slack {
             // The interior point keeps sigma strictly positive; clip the last digits of a zero slack.
-            *s = z[layout.sigma() + f].max(0.0);
+            *s = s.max(0.0);
         }
-        if !trajectory_is_finite(&plan, layout.horizon) || !all_finite(&slack) {
+        if !trajectory_is_finite(&plan, horizon) || !all_finite(&slack) {
             return self.fallback(QpStatus::NumericalError, iterations, timings, started);
         }
         let cost = self.cost(&plan);
@@ -464,6 +458,7 @@ impl Optimizer {
             status,
             applied_fallback: false,
             iterations,
+            qp_solver: self.qp.kind(),
             timings,
         }
     }
@@ -550,8 +545,7 @@ impl Optimizer {
         }
         let reference = iterate;
         result.status = SqpStatus::MaxIterations;
-        let rti_settings = self.clarabel_settings.clone();
-        if self.use_clarabel_settings(sqp_settings(&rti_settings)).is_err() {
+        if self.qp.set_precision(Precision::Sqp).is_err() {
             result.status = SqpStatus::QpFailed(QpStatus::SetupFailed);
             return result;
         }
@@ -626,10 +620,8 @@ impl Optimizer {
             self.set_proximal(proximal.min(MAX_PROXIMAL));
         }
         self.set_proximal(0.0);
-        if self.use_clarabel_settings(rti_settings).is_err() {
-            // The next RTI step rebuilds the solver with its own settings.
-            self.solver = None;
-        }
+        // A refusal leaves the solver to be rebuilt with the RTI settings at the next step.
+        let _ = self.qp.set_precision(Precision::Rti);
         result.trajectory = iterate;
         result.cost = self.cost_with_ref(&iterate, scene.s_ref);
         result.rolled_out = self.roll_out(x0, &iterate, scene);
@@ -653,17 +645,6 @@ impl Optimizer {
             defect += (next - t.state(k + 1)).abs().sum();
         }
         (defect, self.objective_value(t, &sigma), sigma)
-    }
-
-    /// Switch the solver's tolerances (in place when it exists; later builds use them too).
-    fn use_clarabel_settings(&mut self, settings: DefaultSettings<f64>) -> Result<(), String> {
-        if let Some(solver) = self.solver.as_mut() {
-            solver
-                .update_settings(settings.clone())
-                .map_err(|e| e.to_string())?;
-        }
-        self.clarabel_settings = settings;
-        Ok(())
     }
 
     /// Fill the QP around `point` (linearisation and bound centres) with `reference` as the tracked
@@ -699,11 +680,10 @@ impl Optimizer {
             }
         });
         let input_rows = essential.len() + step_limit_rows(&self.config);
-        if input_rows != self.qp.layout.input_rows {
-            // Another number of essential rows needs another pattern: allocate it and rebuild the solver.
-            // This happens only when mu crosses a value where a facet appears or disappears.
-            self.qp = QpData::new(QpLayout { horizon, input_rows });
-            self.solver = None;
+        if input_rows != self.qp.layout().input_rows {
+            // Another number of essential rows needs another pattern (for Clarabel a new solver). This
+            // happens only when mu crosses a value where a facet appears or disappears.
+            self.qp.relayout(QpLayout { horizon, input_rows });
             self.set_hessian();
         }
         self.point = *point;
@@ -746,11 +726,7 @@ impl Optimizer {
             &self.reference,
             scene.s_ref,
         );
-        let pushed = if self.settings.refresh == QpRefresh::Update && self.solver.is_some() {
-            self.push_matrices_and_q()
-        } else {
-            Ok(())
-        };
+        let pushed = self.qp.finish_prepare();
         let reference_slack = required_slack(&self.bounds, &self.reference, horizon);
         let reference = self.reference;
         self.prepared = Prepared {
@@ -787,7 +763,6 @@ impl Optimizer {
             &self.config.tracking,
             self.proximal,
         );
-        self.hessian_dirty = true;
     }
 
     fn set_proximal(&mut self, proximal: f64) {
@@ -795,39 +770,6 @@ impl Optimizer {
             self.proximal = proximal;
             self.set_hessian();
         }
-    }
-
-    /// Hand P (when changed), A and q to the solver in place.
-    fn push_matrices_and_q(&mut self) -> Result<(), String> {
-        let solver = self.solver.as_mut().ok_or("no solver")?;
-        if self.hessian_dirty {
-            solver.update_P(&self.qp.p).map_err(|e| e.to_string())?;
-            self.hessian_dirty = false;
-        }
-        solver.update_A(&self.qp.a.nzval).map_err(|e| e.to_string())?;
-        solver.update_q(&self.qp.q).map_err(|e| e.to_string())
-    }
-
-    fn push_b(&mut self) -> Result<(), String> {
-        let solver = self.solver.as_mut().ok_or("no solver")?;
-        solver.update_b(&self.qp.b).map_err(|e| e.to_string())
-    }
-
-    /// Build a fresh solver from the current data (new equilibration, ordering, symbolic factorisation).
-    fn build_solver(&mut self) -> Result<(), String> {
-        let cones = self.qp.layout.cones();
-        let solver = DefaultSolver::new(
-            &self.qp.p,
-            &self.qp.q,
-            &self.qp.a,
-            &self.qp.b,
-            &cones,
-            self.clarabel_settings.clone(),
-        )
-        .map_err(|e| e.to_string())?;
-        self.solver = Some(solver);
-        self.hessian_dirty = false;
-        Ok(())
     }
 
     fn fallback(
@@ -858,6 +800,7 @@ impl Optimizer {
             status,
             applied_fallback: true,
             iterations,
+            qp_solver: self.qp.kind(),
             timings,
         }
     }

@@ -353,23 +353,13 @@ impl QpData {
         let layout = self.layout;
         let diag = &mut self.p.nzval;
         for k in 0..=layout.horizon {
-            let (wx, wu) = match objective {
-                Objective::MinimizeCost if k < layout.horizon => (&weights.q, &weights.r),
-                Objective::MinimizeCost => (&weights.qf, &weights.r),
-                Objective::TrackWarmStart => (&tracking.q, &tracking.r),
-            };
-            for i in 0..NX {
-                diag[layout.x(k) + i] = 2.0 * wx[i] + proximal;
-            }
+            let (x, u) = stage_hessian(objective, weights, tracking, proximal, k, layout.horizon);
+            diag[layout.x(k)..layout.x(k) + NX].copy_from_slice(&x);
             if k < layout.horizon {
-                for j in 0..NU {
-                    diag[layout.u(k) + j] = 2.0 * wu[j] * INPUT_SCALE * INPUT_SCALE + proximal;
-                }
+                diag[layout.u(k)..layout.u(k) + NU].copy_from_slice(&u);
             }
         }
-        for f in 0..NSLACK {
-            diag[layout.sigma() + f] = 2.0 * weights.slack_quadratic[f];
-        }
+        diag[layout.sigma()..layout.sigma() + NSLACK].copy_from_slice(&slack_hessian(weights));
     }
 
     /// The linear term: the gradient of the objective at the linearisation point `point`, with `reference`
@@ -385,39 +375,90 @@ impl QpData {
     ) {
         let layout = self.layout;
         for k in 0..=layout.horizon {
-            let x_bar = &point.states[k];
-            let (target, wx, wu) = match objective {
-                Objective::MinimizeCost => {
-                    let wx = if k < layout.horizon {
-                        &weights.q
-                    } else {
-                        &weights.qf
-                    };
-                    ([s_ref, 0.0, 0.0, 0.0, 0.0, 0.0], wx, &weights.r)
-                }
-                Objective::TrackWarmStart => (reference.states[k], &tracking.q, &tracking.r),
-            };
-            for i in 0..NX {
-                self.q[layout.x(k) + i] = 2.0 * wx[i] * (x_bar[i] - target[i]);
-            }
+            let (x, u) = stage_gradient(objective, weights, tracking, point, reference, s_ref, k, layout.horizon);
+            self.q[layout.x(k)..layout.x(k) + NX].copy_from_slice(&x);
             if k < layout.horizon {
-                let u_bar = &point.inputs[k];
-                let u_target = match objective {
-                    Objective::MinimizeCost => [0.0, 0.0],
-                    Objective::TrackWarmStart => reference.inputs[k],
-                };
-                for j in 0..NU {
-                    self.q[layout.u(k) + j] = 2.0 * wu[j] * (u_bar[j] - u_target[j]) * INPUT_SCALE;
-                }
+                self.q[layout.u(k)..layout.u(k) + NU].copy_from_slice(&u);
             }
         }
-        for f in 0..NSLACK {
-            self.q[layout.sigma() + f] = weights.slack_linear[f];
-        }
+        self.q[layout.sigma()..layout.sigma() + NSLACK].copy_from_slice(&weights.slack_linear);
         // The sigma >= 0 rows never change; set them here so a fresh pattern is complete after one tick.
         let row = layout.sigma_row();
         self.b[row..row + NSLACK].fill(0.0);
     }
+}
+
+/// The Hessian's diagonal at stage `k` of a horizon `horizon`: on `dx_k` (6) and on `v_k` (2, kN; unused at
+/// `k = N`), for `objective`, plus `proximal` on every state and input (the SQP's Levenberg-Marquardt
+/// damping; 0 in an RTI step). The objective is `1/2 z'Pz + q'z`, so a weight `w` enters as `2 w`.
+pub(crate) fn stage_hessian(
+    objective: Objective,
+    weights: &CostWeights,
+    tracking: &TrackingWeights,
+    proximal: f64,
+    k: usize,
+    horizon: usize,
+) -> ([f64; NX], [f64; NU]) {
+    let (wx, wu) = match objective {
+        Objective::MinimizeCost if k < horizon => (&weights.q, &weights.r),
+        Objective::MinimizeCost => (&weights.qf, &weights.r),
+        Objective::TrackWarmStart => (&tracking.q, &tracking.r),
+    };
+    let mut x = [0.0; NX];
+    for i in 0..NX {
+        x[i] = 2.0 * wx[i] + proximal;
+    }
+    let mut u = [0.0; NU];
+    if k < horizon {
+        for j in 0..NU {
+            u[j] = 2.0 * wu[j] * INPUT_SCALE * INPUT_SCALE + proximal;
+        }
+    }
+    (x, u)
+}
+
+/// The slacks' Hessian diagonal `2 beta`.
+pub(crate) fn slack_hessian(weights: &CostWeights) -> [f64; NSLACK] {
+    weights.slack_quadratic.map(|b| 2.0 * b)
+}
+
+/// The objective's gradient at stage `k` at the linearisation point `point`: on `dx_k` and on `v_k` (kN;
+/// unused at `k = N`).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn stage_gradient(
+    objective: Objective,
+    weights: &CostWeights,
+    tracking: &TrackingWeights,
+    point: &Trajectory,
+    reference: &Trajectory,
+    s_ref: f64,
+    k: usize,
+    horizon: usize,
+) -> ([f64; NX], [f64; NU]) {
+    let x_bar = &point.states[k];
+    let (target, wx, wu) = match objective {
+        Objective::MinimizeCost => {
+            let wx = if k < horizon { &weights.q } else { &weights.qf };
+            ([s_ref, 0.0, 0.0, 0.0, 0.0, 0.0], wx, &weights.r)
+        }
+        Objective::TrackWarmStart => (reference.states[k], &tracking.q, &tracking.r),
+    };
+    let mut x = [0.0; NX];
+    for i in 0..NX {
+        x[i] = 2.0 * wx[i] * (x_bar[i] - target[i]);
+    }
+    let mut u = [0.0; NU];
+    if k < horizon {
+        let u_bar = &point.inputs[k];
+        let u_target = match objective {
+            Objective::MinimizeCost => [0.0, 0.0],
+            Objective::TrackWarmStart => reference.inputs[k],
+        };
+        for j in 0..NU {
+            u[j] = 2.0 * wu[j] * (u_bar[j] - u_target[j]) * INPUT_SCALE;
+        }
+    }
+    (x, u)
 }
 
 #[cfg(test)]
