@@ -104,7 +104,13 @@ impl QpSolver for ClarabelQp {
         self.hessian_dirty = true;
     }
 
-    fn set_hessian(&mut self, objective: Objective, weights: &CostWeights, tracking: &TrackingWeights, proximal: f64) {
+    fn set_hessian(
+        &mut self,
+        objective: Objective,
+        weights: &CostWeights,
+        tracking: &TrackingWeights,
+        proximal: f64,
+    ) {
         self.qp.set_hessian(objective, weights, tracking, proximal);
         self.hessian_dirty = true;
     }
@@ -164,7 +170,9 @@ impl QpSolver for ClarabelQp {
             Precision::Sqp => sqp_settings(&self.rti_settings),
         };
         let updated = match self.solver.as_mut() {
-            Some(solver) => solver.update_settings(settings.clone()).map_err(|e| e.to_string()),
+            Some(solver) => solver
+                .update_settings(settings.clone())
+                .map_err(|e| e.to_string()),
             None => Ok(()),
         };
         if updated.is_err() {

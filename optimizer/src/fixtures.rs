@@ -143,3 +143,171 @@ pub fn scene(kappa: f64, mu: f64, obstacle: Option<(f64, f64)>) -> Scene {
         None => Scene::new(road, &[], mu, 0.0),
     }
 }
+
+/// One closed-loop tick's QP as test data: the optimizer's step inputs (measured state, warm start,
+/// scene, objective), from which the test rebuilds the QP through the optimizer's own builder, so the data
+/// survive later changes of the QP's rows. Written by `benches/src/bin/qp_fixtures.rs`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpFixture {
+    /// Where the tick came from: initial condition (0 straight-20, 1 curve-15, 2 tight-10), true friction,
+    /// strategy (0 saa-rti, 1 non-adaptive, 2 sss-mpc) and tick.
+    pub initial_condition: u8,
+    pub mu_act: f64,
+    pub strategy: u8,
+    pub tick: u32,
+    pub objective: crate::Objective,
+    /// The measured state `x_t`.
+    pub x0: [f64; 6],
+    pub warm: Trajectory,
+    /// The scene: road band and pieces `(length, curvature)`, obstacles, friction the controller assumed,
+    /// the cost's reference arc length.
+    pub road: model::RoadConfig,
+    pub obstacles: Vec<Obstacle>,
+    pub mu: f64,
+    pub s_ref: f64,
+}
+
+/// First bytes of a fixture file, with the format version.
+const FIXTURE_MAGIC: &[u8; 8] = b"SAAQP\0v1";
+
+impl QpFixture {
+    /// The scene, rebuilt.
+    pub fn scene(&self) -> Scene {
+        Scene::new(Road::new(&self.road), &self.obstacles, self.mu, self.s_ref)
+    }
+
+    /// Little-endian binary: magic, count, then per fixture its tags, the scene and the trajectory.
+    pub fn encode(fixtures: &[QpFixture]) -> Vec<u8> {
+        let mut out = Vec::new();
+        out.extend_from_slice(FIXTURE_MAGIC);
+        out.extend_from_slice(&(fixtures.len() as u32).to_le_bytes());
+        let f64s = |out: &mut Vec<u8>, values: &[f64]| {
+            for v in values {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        };
+        for f in fixtures {
+            let objective = match f.objective {
+                crate::Objective::MinimizeCost => 0u8,
+                crate::Objective::TrackWarmStart => 1,
+            };
+            out.extend_from_slice(&[
+                f.initial_condition,
+                f.strategy,
+                objective,
+                f.obstacles.len() as u8,
+                f.road.segments.len() as u8,
+            ]);
+            out.extend_from_slice(&f.tick.to_le_bytes());
+            out.extend_from_slice(&f.warm.len.to_le_bytes());
+            f64s(&mut out, &[f.mu_act, f.mu, f.s_ref, f.road.d_min, f.road.d_max]);
+            for seg in &f.road.segments {
+                f64s(&mut out, &[seg.length, seg.curvature]);
+            }
+            for o in &f.obstacles {
+                f64s(&mut out, &[o.s, o.d, o.radius]);
+            }
+            f64s(&mut out, &f.x0);
+            let n = f.warm.steps();
+            for x in &f.warm.states[..=n] {
+                f64s(&mut out, x);
+            }
+            for u in &f.warm.inputs[..n] {
+                f64s(&mut out, u);
+            }
+        }
+        out
+    }
+
+    /// The fixtures of [`QpFixture::encode`]'s format; `Err` names what is wrong with the bytes.
+    pub fn decode(bytes: &[u8]) -> Result<Vec<QpFixture>, String> {
+        let mut r = Reader { bytes, at: 0 };
+        if r.take(8)? != FIXTURE_MAGIC {
+            return Err("not a QP fixture file (or another version)".into());
+        }
+        let count = r.u32()? as usize;
+        let mut out = Vec::with_capacity(count.min(100_000));
+        for _ in 0..count {
+            let tags = r.take(5)?;
+            let (initial_condition, strategy, objective, obstacles, segments) =
+                (tags[0], tags[1], tags[2], tags[3], tags[4]);
+            let tick = r.u32()?;
+            let len = r.u32()?;
+            if len as usize > model::MAX_HORIZON {
+                return Err(format!("horizon {len} beyond the capacity"));
+            }
+            let [mu_act, mu, s_ref, d_min, d_max] = r.f64s::<5>()?;
+            let mut road = model::RoadConfig {
+                d_min,
+                d_max,
+                segments: Vec::new(),
+            };
+            for _ in 0..segments {
+                let [length, curvature] = r.f64s::<2>()?;
+                road.segments.push(model::SegmentConfig { length, curvature });
+            }
+            let mut obs = Vec::new();
+            for _ in 0..obstacles {
+                let [s, d, radius] = r.f64s::<3>()?;
+                obs.push(Obstacle { s, d, radius });
+            }
+            let x0 = r.f64s::<6>()?;
+            let mut warm = Trajectory::zeroed();
+            warm.len = len;
+            for k in 0..=len as usize {
+                warm.states[k] = r.f64s::<6>()?;
+            }
+            for k in 0..len as usize {
+                warm.inputs[k] = r.f64s::<2>()?;
+            }
+            out.push(QpFixture {
+                initial_condition,
+                mu_act,
+                strategy,
+                tick,
+                objective: if objective == 0 {
+                    crate::Objective::MinimizeCost
+                } else {
+                    crate::Objective::TrackWarmStart
+                },
+                x0,
+                warm,
+                road,
+                obstacles: obs,
+                mu,
+                s_ref,
+            });
+        }
+        Ok(out)
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], String> {
+        let end = self.at + n;
+        let slice = self.bytes.get(self.at..end).ok_or("truncated fixture file")?;
+        self.at = end;
+        Ok(slice)
+    }
+
+    fn u32(&mut self) -> Result<u32, String> {
+        let mut b = [0u8; 4];
+        b.copy_from_slice(self.take(4)?);
+        Ok(u32::from_le_bytes(b))
+    }
+
+    fn f64s<const N: usize>(&mut self) -> Result<[f64; N], String> {
+        let mut out = [0.0; N];
+        for v in &mut out {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(self.take(8)?);
+            *v = f64::from_le_bytes(b);
+        }
+        Ok(out)
+    }
+}

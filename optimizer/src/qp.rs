@@ -375,7 +375,16 @@ impl QpData {
     ) {
         let layout = self.layout;
         for k in 0..=layout.horizon {
-            let (x, u) = stage_gradient(objective, weights, tracking, point, reference, s_ref, k, layout.horizon);
+            let (x, u) = stage_gradient(
+                objective,
+                weights,
+                tracking,
+                point,
+                reference,
+                s_ref,
+                k,
+                layout.horizon,
+            );
             self.q[layout.x(k)..layout.x(k) + NX].copy_from_slice(&x);
             if k < layout.horizon {
                 self.q[layout.u(k)..layout.u(k) + NU].copy_from_slice(&u);

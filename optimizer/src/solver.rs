@@ -40,7 +40,13 @@ pub(crate) trait QpSolver {
     /// Lay the QP out for another number of input rows per stage (the essential rows of `U(mu)` changed).
     fn relayout(&mut self, layout: QpLayout);
     /// The Hessian (diagonal; it does not depend on the linearisation point).
-    fn set_hessian(&mut self, objective: Objective, weights: &CostWeights, tracking: &TrackingWeights, proximal: f64);
+    fn set_hessian(
+        &mut self,
+        objective: Objective,
+        weights: &CostWeights,
+        tracking: &TrackingWeights,
+        proximal: f64,
+    );
     fn set_dynamics(&mut self, k: usize, lin: &Linearization, x_bar_next: &[f64; 6]);
     fn set_input_constraints(
         &mut self,

@@ -200,6 +200,11 @@ impl InprocLoop {
         &self.warm
     }
 
+    /// The scene of the last tick.
+    pub fn scene(&self) -> &SceneMsg {
+        &self.scene
+    }
+
     /// One tick of Algorithm 1: scene, candidates in batches, check, optimise, apply.
     pub fn tick(&mut self) -> Result<TickOutcome, RunError> {
         let tick = self.state.header.tick;

@@ -95,11 +95,11 @@ struct Residuals {
     /// `pi' r_e + lambda' (g(z) - h) - z' (E' pi + G' lambda)`: positive and large against `ray` for a
     /// primal infeasibility certificate.
     ray_value: f64,
-    /// Number of active inequality sides.
-    sides: usize,
 }
 
-/// The solver's workspace: the iterate, residuals, step and factorisation, sized once.
+/// The solver's workspace: the iterate, residuals, step and factorisation, sized once. Inequality data are
+/// kept per row `j = k * capacity + i` in flat arrays, an upper and a lower side each; a side whose bound
+/// is infinite has mask 0, `t = 1` and `lambda = 0` throughout, so every loop runs without branching on it.
 #[derive(Debug, Clone)]
 pub struct Ipm {
     horizon: usize,
@@ -114,35 +114,26 @@ pub struct Ipm {
     backup_x: Vec<Vector6<f64>>,
     backup_u: Vec<Vector2<f64>>,
     backup_sigma: Vector3<f64>,
-    t_up: Vec<f64>,
-    t_lo: Vec<f64>,
-    lam_up: Vec<f64>,
-    lam_lo: Vec<f64>,
+    /// Per row `j = k * capacity + i`: the interior point's state of its two sides.
+    state: Vec<RowState>,
+    // the slacks' sides sigma >= 0
     t_s: Vector3<f64>,
     lam_s: Vector3<f64>,
-    // residuals
+    res_ts: Vector3<f64>,
+    rc_s: Vector3<f64>,
+    dt_s: Vector3<f64>,
+    dlam_s: Vector3<f64>,
+    aff_s: Vector3<f64>,
+    // residuals of the stages
     res_x: Vec<Vector6<f64>>,
     res_u: Vec<Vector2<f64>>,
     res_s: Vector3<f64>,
     res_e: Vec<Vector6<f64>>,
-    res_up: Vec<f64>,
-    res_lo: Vec<f64>,
-    res_ts: Vector3<f64>,
-    // complementarity right-hand side of the current direction
-    rc_up: Vec<f64>,
-    rc_lo: Vec<f64>,
-    rc_s: Vector3<f64>,
     // direction
     dx: Vec<Vector6<f64>>,
     du: Vec<Vector2<f64>>,
     dsigma: Vector3<f64>,
     dpi: Vec<Vector6<f64>>,
-    dt_up: Vec<f64>,
-    dt_lo: Vec<f64>,
-    dlam_up: Vec<f64>,
-    dlam_lo: Vec<f64>,
-    dt_s: Vector3<f64>,
-    dlam_s: Vector3<f64>,
     // factorisation
     h: Vec<Matrix8>,
     g: Vec<Matrix8x3>,
@@ -162,15 +153,75 @@ pub struct Ipm {
     kff: Vec<Vector2<f64>>,
 }
 
+/// The interior point's numbers for one row, `[upper, lower]` side by side (so that the compiler can treat
+/// the pair as one two-lane vector).
+#[derive(Debug, Clone, Copy, Default)]
+struct RowState {
+    /// 1 where the side's bound is finite, 0 where it is absent.
+    mask: [f64; 2],
+    /// `ub` and `-lb` (0 where absent).
+    h: [f64; 2],
+    /// The row's slack as a one-hot triple (all zero for a hard row): the loops accumulate the three
+    /// slacks' terms in registers instead of through an indexed store.
+    onehot: [f64; NS],
+    t: [f64; 2],
+    lam: [f64; 2],
+    /// `r_t = g(z) + t - h`.
+    res: [f64; 2],
+    inv_t: [f64; 2],
+    /// `1 / lambda` (0 on an absent side).
+    inv_lam: [f64; 2],
+    /// The complementarity right-hand side of the current direction.
+    rc: [f64; 2],
+    dt: [f64; 2],
+    dlam: [f64; 2],
+    /// `dt dlambda` of the predictor, for the corrector.
+    aff: [f64; 2],
+}
+
+/// Which right-hand side a direction is for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rhs {
+    /// Affine scaling: `r_c = lambda t`.
+    Predictor,
+    /// Mehrotra's corrector with centring target `mu_target`: `r_c = lambda t + dt_aff dlambda_aff - mu_target`.
+    Corrector(f64),
+}
+
+/// What the recovery of `dt`, `dlambda` learnt: the largest step to the boundary, and the sums that give
+/// the complementarity after a step `alpha`: `sum (lambda + alpha dl)(t + alpha dt) = gap + alpha s1 +
+/// alpha^2 s2`.
+#[derive(Debug, Clone, Copy)]
+struct StepInfo {
+    alpha_max: f64,
+    s1: f64,
+    s2: f64,
+}
+
+/// `max` without NaN handling (one `maxsd`): the loops check finiteness once at the end instead.
+#[inline]
+fn max_plain(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+#[inline]
+fn dot8(c: &[f64; NXU], z: &[f64; NXU]) -> f64 {
+    let mut v = 0.0;
+    for j in 0..NXU {
+        v += c[j] * z[j];
+    }
+    v
+}
+
+/// `[x; u]` of a stage.
+#[inline]
+fn stage_vector(x: &Vector6<f64>, u: &Vector2<f64>) -> [f64; NXU] {
+    [x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1]]
+}
+
 #[inline]
 fn micros(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e6
-}
-
-/// The largest `alpha` in `(0, 1]` with `v + alpha dv >= 0`, given `v > 0`.
-#[inline]
-fn max_step(alpha: f64, v: f64, dv: f64) -> f64 {
-    if dv < 0.0 { alpha.min(-v / dv) } else { alpha }
 }
 
 /// Lower Cholesky factor of a 3x3 matrix, `None` when it is not positive definite.
@@ -234,7 +285,7 @@ fn spd_inverse2(a: &Matrix2<f64>) -> Option<Matrix2<f64>> {
 impl Ipm {
     pub fn new(horizon: usize, capacity: usize) -> Self {
         let n = horizon.max(1);
-        let sides = (n + 1) * capacity;
+        let rows = (n + 1) * capacity;
         Self {
             horizon: n,
             capacity,
@@ -245,32 +296,29 @@ impl Ipm {
             backup_x: vec![Vector6::zeros(); n + 1],
             backup_u: vec![Vector2::zeros(); n],
             backup_sigma: Vector3::zeros(),
-            t_up: vec![1.0; sides],
-            t_lo: vec![1.0; sides],
-            lam_up: vec![0.0; sides],
-            lam_lo: vec![0.0; sides],
+            state: vec![
+                RowState {
+                    t: [1.0; 2],
+                    inv_t: [1.0; 2],
+                    ..RowState::default()
+                };
+                rows
+            ],
             t_s: Vector3::repeat(1.0),
             lam_s: Vector3::zeros(),
+            res_ts: Vector3::zeros(),
+            rc_s: Vector3::zeros(),
+            dt_s: Vector3::zeros(),
+            dlam_s: Vector3::zeros(),
+            aff_s: Vector3::zeros(),
             res_x: vec![Vector6::zeros(); n + 1],
             res_u: vec![Vector2::zeros(); n],
             res_s: Vector3::zeros(),
             res_e: vec![Vector6::zeros(); n],
-            res_up: vec![0.0; sides],
-            res_lo: vec![0.0; sides],
-            res_ts: Vector3::zeros(),
-            rc_up: vec![0.0; sides],
-            rc_lo: vec![0.0; sides],
-            rc_s: Vector3::zeros(),
             dx: vec![Vector6::zeros(); n + 1],
             du: vec![Vector2::zeros(); n],
             dsigma: Vector3::zeros(),
             dpi: vec![Vector6::zeros(); n],
-            dt_up: vec![0.0; sides],
-            dt_lo: vec![0.0; sides],
-            dlam_up: vec![0.0; sides],
-            dlam_lo: vec![0.0; sides],
-            dt_s: Vector3::zeros(),
-            dlam_s: Vector3::zeros(),
             h: vec![Matrix8::zeros(); n + 1],
             g: vec![Matrix8x3::zeros(); n + 1],
             s_diag: Vector3::zeros(),
@@ -293,10 +341,33 @@ impl Ipm {
         self.horizon == qp.horizon() && self.capacity == qp.row_capacity()
     }
 
-    /// Index of row `i` of stage `k` in the side arrays.
+    /// The range of stage `k`'s rows in the per-row arrays.
     #[inline]
-    fn side(&self, k: usize, i: usize) -> usize {
-        k * self.capacity + i
+    fn rows(&self, qp: &OcpQp, k: usize) -> std::ops::Range<usize> {
+        let first = k * self.capacity;
+        first..first + qp.row_count(k)
+    }
+
+    /// `[x_k; u_k]` (`u_N = 0`).
+    #[inline]
+    fn z(&self, k: usize) -> [f64; NXU] {
+        let u = if k < self.horizon {
+            self.u[k]
+        } else {
+            Vector2::zeros()
+        };
+        stage_vector(&self.x[k], &u)
+    }
+
+    /// `[dx_k; du_k]`.
+    #[inline]
+    fn dz(&self, k: usize) -> [f64; NXU] {
+        let du = if k < self.horizon {
+            self.du[k]
+        } else {
+            Vector2::zeros()
+        };
+        stage_vector(&self.dx[k], &du)
     }
 
     /// Solve `qp` from a cold start. Deterministic: the same data give the same bits.
@@ -326,6 +397,7 @@ impl Ipm {
         }
         let scales = Scales::of(qp);
         self.initialize(qp, settings);
+        let sides = self.sides(qp);
         let mut iterations = 0;
         // (objective, gap) of the saved iterate, when one is saved.
         let mut backup: Option<(f64, f64)> = None;
@@ -339,7 +411,14 @@ impl Ipm {
             if trace {
                 eprintln!(
                     "it {iterations:2} stat {:.2e}/{:.1e} eq {:.2e} ineq {:.2e} gap {:.2e} obj {:.12e} ray {:.2e} val {:.2e}",
-                    res.stationarity, res.stationarity_scale, res.equality, res.inequality, res.gap, res.objective, res.ray, res.ray_value
+                    res.stationarity,
+                    res.stationarity_scale,
+                    res.equality,
+                    res.inequality,
+                    res.gap,
+                    res.objective,
+                    res.ray,
+                    res.ray_value
                 );
             }
             let finite = res.stationarity.is_finite() && res.gap.is_finite() && res.equality.is_finite();
@@ -378,7 +457,10 @@ impl Ipm {
             }
             let not_primal_feasible = res.equality > settings.tol_feas * scales.equality
                 || res.inequality > settings.tol_feas * scales.bounds;
-            if not_primal_feasible && res.ray_value > 0.0 && res.ray <= settings.tol_infeasible * res.ray_value {
+            if not_primal_feasible
+                && res.ray_value > 0.0
+                && res.ray <= settings.tol_infeasible * res.ray_value
+            {
                 break IpmStatus::Infeasible;
             }
             if iterations >= settings.max_iter {
@@ -398,7 +480,7 @@ impl Ipm {
                 break give_up(self, IpmStatus::NumericalError);
             }
             let started = Instant::now();
-            let stepped = self.step(qp, res.gap / res.sides.max(1) as f64, settings);
+            let stepped = self.step(qp, res.gap, sides, settings);
             timings.solve_us += micros(started);
             if !stepped {
                 if trace {
@@ -427,45 +509,56 @@ impl Ipm {
     }
 
     /// Cold start (HPIPM's scheme): the linearisation point (`z = 0`), `t` the distance to each bound
-    /// floored at `initial_slack_floor`, `lambda = initial_mu / t`.
+    /// floored at `initial_slack_floor`, `lambda = initial_mu / t`; and the solve's per-row constants.
     fn initialize(&mut self, qp: &OcpQp, settings: &IpmSettings) {
         let n = self.horizon;
         self.x[0] = qp.x0;
-        for x in &mut self.x[1..] {
-            *x = Vector6::zeros();
-        }
-        for u in &mut self.u {
-            *u = Vector2::zeros();
-        }
-        for pi in &mut self.pi {
-            *pi = Vector6::zeros();
-        }
+        self.x[1..].fill(Vector6::zeros());
+        self.u.fill(Vector2::zeros());
+        self.pi.fill(Vector6::zeros());
         self.sigma = Vector3::zeros();
         let floor = settings.initial_slack_floor;
         let mu0 = settings.initial_mu;
         for k in 0..=n {
-            let u = if k < n { self.u[k] } else { Vector2::zeros() };
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                let a = row.value(&self.x[k], &u);
-                if row.upper.is_finite() {
-                    self.t_up[j] = (row.upper - a).max(floor);
-                    self.lam_up[j] = mu0 / self.t_up[j];
-                } else {
-                    self.t_up[j] = 1.0;
-                    self.lam_up[j] = 0.0;
+            let z = self.z(k);
+            let range = self.rows(qp, k);
+            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
+                let a = dot8(&row.coef, &z);
+                let mut onehot = [0.0; NS];
+                if let Some(f) = row.slack {
+                    onehot[f] = 1.0;
                 }
-                if row.lower.is_finite() {
-                    self.t_lo[j] = (a - row.lower).max(floor);
-                    self.lam_lo[j] = mu0 / self.t_lo[j];
-                } else {
-                    self.t_lo[j] = 1.0;
-                    self.lam_lo[j] = 0.0;
+                let bounds = [(row.upper, row.upper - a), (-row.lower, a - row.lower)];
+                *st = RowState {
+                    onehot,
+                    ..RowState::default()
+                };
+                for (side, (h, distance)) in bounds.into_iter().enumerate() {
+                    if h.is_finite() {
+                        st.mask[side] = 1.0;
+                        st.h[side] = h;
+                        st.t[side] = distance.max(floor);
+                        st.lam[side] = mu0 / st.t[side];
+                    } else {
+                        st.t[side] = 1.0;
+                    }
+                    st.inv_t[side] = 1.0 / st.t[side];
                 }
             }
         }
         self.t_s = Vector3::repeat(floor);
         self.lam_s = Vector3::repeat(mu0 / floor);
+    }
+
+    /// Number of inequality sides with a finite bound.
+    fn sides(&self, qp: &OcpQp) -> usize {
+        let mut count = NS;
+        for k in 0..=self.horizon {
+            for st in &self.state[self.rows(qp, k)] {
+                count += st.mask.iter().filter(|&&m| m > 0.0).count();
+            }
+        }
+        count
     }
 
     /// Residuals of the current iterate and their norms.
@@ -480,55 +573,58 @@ impl Ipm {
             objective: qp.objective(&self.x, &self.u, &self.sigma),
             ray: 0.0,
             ray_value: 0.0,
-            sides: 0,
         };
         let mut ray_s = -self.lam_s;
+        let sigma: [f64; NS] = self.sigma.into();
         for k in 0..=n {
-            let x = self.x[k];
-            let u = if k < n { self.u[k] } else { Vector2::zeros() };
-            // E' pi + G' lambda at x_k and u_k.
-            let mut ray_x = if k < n { qp.a[k].tr_mul(&self.pi[k]) } else { Vector6::zeros() };
+            let z = self.z(k);
+            // G' lambda at [x_k; u_k] ...
+            let mut ray = [0.0; NXU];
+            let mut ray_sk = [0.0; NS];
+            let (mut worst, mut gap, mut value) = (0.0_f64, 0.0, 0.0);
+            let range = self.rows(qp, k);
+            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
+                let a = dot8(&row.coef, &z);
+                let oh = st.onehot;
+                let s = oh[0] * sigma[0] + oh[1] * sigma[1] + oh[2] * sigma[2];
+                let [lu, ll] = st.lam;
+                let net = lu - ll;
+                for e in 0..NXU {
+                    ray[e] += row.coef[e] * net;
+                }
+                let both = lu + ll;
+                for f in 0..NS {
+                    ray_sk[f] -= oh[f] * both;
+                }
+                let g = [a - s, -a - s];
+                let mut row_worst = 0.0_f64;
+                for side in 0..2 {
+                    let r = st.mask[side] * (g[side] + st.t[side] - st.h[side]);
+                    st.res[side] = r;
+                    row_worst = max_plain(row_worst, r.abs());
+                    gap += st.lam[side] * st.t[side];
+                    value += st.lam[side] * (r - st.t[side]);
+                }
+                if row_worst > worst || row_worst.is_nan() {
+                    worst = row_worst;
+                }
+            }
+            out.inequality = out.inequality.max(worst);
+            out.gap += gap;
+            out.ray_value += value;
+            for f in 0..NS {
+                ray_s[f] += ray_sk[f];
+            }
+            // ... plus E' pi.
+            let mut ray_x = Vector6::new(ray[0], ray[1], ray[2], ray[3], ray[4], ray[5]);
+            let mut ray_u = Vector2::new(ray[6], ray[7]);
+            if k < n {
+                ray_x += qp.a[k].tr_mul(&self.pi[k]);
+                ray_u += qp.b[k].tr_mul(&self.pi[k]);
+            }
             if k > 0 {
                 ray_x -= self.pi[k - 1];
-            }
-            let mut ray_u = if k < n { qp.b[k].tr_mul(&self.pi[k]) } else { Vector2::zeros() };
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                let a = row.value(&x, &u);
-                let s = row.slack.map_or(0.0, |f| self.sigma[f]);
-                let net = self.lam_up[j] - self.lam_lo[j];
-                for (e, c) in row.entries() {
-                    if e < NX {
-                        ray_x[e] += c * net;
-                    } else {
-                        ray_u[e - NX] += c * net;
-                    }
-                }
-                if let Some(f) = row.slack {
-                    ray_s[f] -= self.lam_up[j] + self.lam_lo[j];
-                }
-                if row.upper.is_finite() {
-                    let r = a - s + self.t_up[j] - row.upper;
-                    self.res_up[j] = r;
-                    out.inequality = out.inequality.max(r.abs());
-                    out.gap += self.lam_up[j] * self.t_up[j];
-                    out.ray_value += self.lam_up[j] * (r - self.t_up[j]);
-                    out.sides += 1;
-                } else {
-                    self.res_up[j] = 0.0;
-                }
-                if row.lower.is_finite() {
-                    let r = -a - s + self.t_lo[j] + row.lower;
-                    self.res_lo[j] = r;
-                    out.inequality = out.inequality.max(r.abs());
-                    out.gap += self.lam_lo[j] * self.t_lo[j];
-                    out.ray_value += self.lam_lo[j] * (r - self.t_lo[j]);
-                    out.sides += 1;
-                } else {
-                    self.res_lo[j] = 0.0;
-                }
-            }
-            if k > 0 {
+                let x = self.x[k];
                 let grad = qp.q[k].component_mul(&x) + qp.gx[k];
                 self.res_x[k] = grad + ray_x;
                 out.stationarity = out.stationarity.max(self.res_x[k].amax());
@@ -537,6 +633,7 @@ impl Ipm {
                 out.ray_value -= x.dot(&ray_x);
             }
             if k < n {
+                let (x, u) = (self.x[k], self.u[k]);
                 let grad = qp.r[k].component_mul(&u) + qp.gu[k];
                 self.res_u[k] = grad + ray_u;
                 out.stationarity = out.stationarity.max(self.res_u[k].amax());
@@ -559,7 +656,6 @@ impl Ipm {
         out.inequality = out.inequality.max(self.res_ts.amax());
         out.gap += self.lam_s.dot(&self.t_s);
         out.ray_value += self.lam_s.dot(&(self.res_ts - self.t_s));
-        out.sides += NS;
         out
     }
 
@@ -578,18 +674,29 @@ impl Ipm {
                 h[(NX + 1, NX + 1)] = qp.r[k][1];
             }
             let mut g = Matrix8x3::zeros();
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                let w_up = self.lam_up[j] / self.t_up[j];
-                let w_lo = self.lam_lo[j] / self.t_lo[j];
-                add_row_hessian(&mut h, row, w_up + w_lo);
+            let mut s_diag = [0.0; NS];
+            let range = self.rows(qp, k);
+            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
+                let mut w = [0.0; 2];
+                for side in 0..2 {
+                    st.inv_t[side] = 1.0 / st.t[side];
+                    st.inv_lam[side] = if st.lam[side] > 0.0 {
+                        1.0 / st.lam[side]
+                    } else {
+                        0.0
+                    };
+                    w[side] = st.lam[side] * st.inv_t[side];
+                }
+                add_row_hessian(&mut h, row, w[0] + w[1]);
                 if let Some(f) = row.slack {
+                    let cross = w[1] - w[0];
                     for (e, c) in row.entries() {
-                        g[(e, f)] += (w_lo - w_up) * c;
+                        g[(e, f)] += cross * c;
                     }
-                    self.s_diag[f] += w_up + w_lo;
+                    s_diag[f] += w[0] + w[1];
                 }
             }
+            self.s_diag += Vector3::from(s_diag);
             self.h[k] = h;
             self.g[k] = g;
         }
@@ -638,70 +745,22 @@ impl Ipm {
         }
     }
 
-    /// One Mehrotra predictor-corrector step with barrier parameter `mu`. `false` on a non-finite direction
-    /// or a collapsed step.
-    fn step(&mut self, qp: &OcpQp, mu: f64, settings: &IpmSettings) -> bool {
-        let n = self.horizon;
-        // Predictor (affine scaling): r_c = lambda t.
-        for k in 0..=n {
-            for i in 0..qp.row_count(k) {
-                let j = self.side(k, i);
-                self.rc_up[j] = self.lam_up[j] * self.t_up[j];
-                self.rc_lo[j] = self.lam_lo[j] * self.t_lo[j];
-            }
-        }
-        self.rc_s = self.lam_s.component_mul(&self.t_s);
-        self.direction(qp);
-        let alpha_aff = self.max_step_length(qp);
-        if !alpha_aff.is_finite() {
+    /// One Mehrotra predictor-corrector step at the current gap `gap` over `sides` sides. `false` on a
+    /// non-finite direction or a collapsed step.
+    fn step(&mut self, qp: &OcpQp, gap: f64, sides: usize, settings: &IpmSettings) -> bool {
+        let predictor = self.direction(qp, Rhs::Predictor);
+        if !predictor.alpha_max.is_finite() {
             return false;
         }
-        // mu after the affine step, and the products of its step for the corrector.
-        let mut gap_aff = 0.0;
-        let mut sides = 0usize;
-        for k in 0..=n {
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                if row.upper.is_finite() {
-                    gap_aff += (self.lam_up[j] + alpha_aff * self.dlam_up[j]) * (self.t_up[j] + alpha_aff * self.dt_up[j]);
-                    sides += 1;
-                }
-                if row.lower.is_finite() {
-                    gap_aff += (self.lam_lo[j] + alpha_aff * self.dlam_lo[j]) * (self.t_lo[j] + alpha_aff * self.dt_lo[j]);
-                    sides += 1;
-                }
-            }
-        }
-        for f in 0..NS {
-            gap_aff += (self.lam_s[f] + alpha_aff * self.dlam_s[f]) * (self.t_s[f] + alpha_aff * self.dt_s[f]);
-        }
-        sides += NS;
-        let mu_aff = gap_aff / sides as f64;
+        let alpha = predictor.alpha_max;
+        let mu = gap / sides as f64;
+        let mu_aff = (gap + alpha * predictor.s1 + alpha * alpha * predictor.s2) / sides as f64;
         let centering = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-        let target = centering * mu;
-        // Corrector: r_c = lambda t + dlam_aff dt_aff - centering mu.
-        for k in 0..=n {
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                self.rc_up[j] = if row.upper.is_finite() {
-                    self.lam_up[j] * self.t_up[j] + self.dlam_up[j] * self.dt_up[j] - target
-                } else {
-                    0.0
-                };
-                self.rc_lo[j] = if row.lower.is_finite() {
-                    self.lam_lo[j] * self.t_lo[j] + self.dlam_lo[j] * self.dt_lo[j] - target
-                } else {
-                    0.0
-                };
-            }
-        }
-        self.rc_s = self.lam_s.component_mul(&self.t_s) + self.dlam_s.component_mul(&self.dt_s) - Vector3::repeat(target);
-        self.direction(qp);
-        let alpha_max = self.max_step_length(qp);
-        if !alpha_max.is_finite() {
+        let corrector = self.direction(qp, Rhs::Corrector(centering * mu));
+        if !corrector.alpha_max.is_finite() {
             return false;
         }
-        let alpha = (settings.max_step_fraction * alpha_max).min(1.0);
+        let alpha = (settings.max_step_fraction * corrector.alpha_max).min(1.0);
         if alpha < 1e-12 {
             return false;
         }
@@ -709,38 +768,51 @@ impl Ipm {
         true
     }
 
-    /// The Newton direction for the current complementarity right-hand side `rc`: eliminate `dt` and
-    /// `dlambda`, solve the stage-wise system by the Riccati recursion, recover `dt` and `dlambda`.
-    fn direction(&mut self, qp: &OcpQp) {
+    /// The Newton direction for the right-hand side `rhs`: eliminate `dt` and `dlambda`, solve the
+    /// stage-wise system by the Riccati recursion, recover `dt` and `dlambda`.
+    fn direction(&mut self, qp: &OcpQp, rhs: Rhs) -> StepInfo {
         let n = self.horizon;
-        // rho = (lambda r_t - r_c) / t per side; the reduced right-hand side r_d + G' rho.
+        // r_c per side, rho = (lambda r_t - r_c) / t, and the reduced right-hand side r_d + G' rho.
+        let target = match rhs {
+            Rhs::Predictor => 0.0,
+            Rhs::Corrector(target) => target,
+        };
+        let corrector = f64::from(u8::from(matches!(rhs, Rhs::Corrector(_))));
         self.rhs_s = self.res_s;
         for f in 0..NS {
-            let rho = (self.lam_s[f] * self.res_ts[f] - self.rc_s[f]) / self.t_s[f];
-            self.rhs_s[f] -= rho;
+            self.rc_s[f] = self.lam_s[f] * self.t_s[f] + corrector * (self.aff_s[f] - target);
+            self.rhs_s[f] -= (self.lam_s[f] * self.res_ts[f] - self.rc_s[f]) / self.t_s[f];
         }
         for k in 0..=n {
-            let mut rx = if k > 0 { self.res_x[k] } else { Vector6::zeros() };
-            let mut ru = if k < n { self.res_u[k] } else { Vector2::zeros() };
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                let rho_up = (self.lam_up[j] * self.res_up[j] - self.rc_up[j]) / self.t_up[j];
-                let rho_lo = (self.lam_lo[j] * self.res_lo[j] - self.rc_lo[j]) / self.t_lo[j];
-                let net = rho_up - rho_lo;
-                for (e, c) in row.entries() {
-                    if e < NX {
-                        rx[e] += c * net;
-                    } else {
-                        ru[e - NX] += c * net;
-                    }
+            let mut acc = [0.0; NXU];
+            if k > 0 {
+                acc[..NX].copy_from_slice(self.res_x[k].as_slice());
+            }
+            if k < n {
+                acc[NX..].copy_from_slice(self.res_u[k].as_slice());
+            }
+            let mut acc_s = [0.0; NS];
+            let range = self.rows(qp, k);
+            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
+                let mut rho = [0.0; 2];
+                for side in 0..2 {
+                    let rc = st.lam[side] * st.t[side] + corrector * st.mask[side] * (st.aff[side] - target);
+                    st.rc[side] = rc;
+                    rho[side] = (st.lam[side] * st.res[side] - rc) * st.inv_t[side];
                 }
-                if let Some(f) = row.slack {
-                    self.rhs_s[f] -= rho_up + rho_lo;
+                let net = rho[0] - rho[1];
+                for e in 0..NXU {
+                    acc[e] += row.coef[e] * net;
+                }
+                let both = rho[0] + rho[1];
+                for f in 0..NS {
+                    acc_s[f] -= st.onehot[f] * both;
                 }
             }
-            self.rhs_x[k] = rx;
+            self.rhs_s += Vector3::from(acc_s);
+            self.rhs_x[k] = Vector6::new(acc[0], acc[1], acc[2], acc[3], acc[4], acc[5]);
             if k < n {
-                self.rhs_u[k] = ru;
+                self.rhs_u[k] = Vector2::new(acc[6], acc[7]);
             }
         }
 
@@ -770,60 +842,62 @@ impl Ipm {
             self.dx[k + 1] = next;
         }
 
-        // dt = -r_t - G dz, dlambda = (-r_c - lambda dt) / t.
+        // dt = -r_t - G dz, dlambda = (-r_c - lambda dt) / t; the step to the boundary as the largest
+        // ratio -dv / v (no division per side), and the complementarity sums.
+        let mut ratio = 1.0_f64;
+        let (mut s1, mut s2) = (0.0, 0.0);
+        let dsigma: [f64; NS] = self.dsigma.into();
+        let predictor = rhs == Rhs::Predictor;
         for k in 0..=n {
-            let du = if k < n { self.du[k] } else { Vector2::zeros() };
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                let da = row.value(&self.dx[k], &du);
-                let ds = row.slack.map_or(0.0, |f| self.dsigma[f]);
-                if row.upper.is_finite() {
-                    self.dt_up[j] = -self.res_up[j] - (da - ds);
-                    self.dlam_up[j] = (-self.rc_up[j] - self.lam_up[j] * self.dt_up[j]) / self.t_up[j];
-                } else {
-                    self.dt_up[j] = 0.0;
-                    self.dlam_up[j] = 0.0;
+            let dz = self.dz(k);
+            let (mut stage_ratio, mut stage_s1, mut stage_s2) = (0.0_f64, 0.0, 0.0);
+            let range = self.rows(qp, k);
+            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
+                let da = dot8(&row.coef, &dz);
+                let oh = st.onehot;
+                let ds = oh[0] * dsigma[0] + oh[1] * dsigma[1] + oh[2] * dsigma[2];
+                let dg = [da - ds, -da - ds];
+                let mut dt = [0.0; 2];
+                let mut dl = [0.0; 2];
+                let mut r = [0.0; 2];
+                for side in 0..2 {
+                    dt[side] = st.mask[side] * (-st.res[side] - dg[side]);
+                    dl[side] = (-st.rc[side] - st.lam[side] * dt[side]) * st.inv_t[side];
+                    // Ratios -dv / v (an absent side has dt = dlambda = 0 and 1 / lambda = 0: ratio 0).
+                    r[side] = max_plain(-dt[side] * st.inv_t[side], -dl[side] * st.inv_lam[side]);
+                    stage_s1 += st.lam[side] * dt[side] + st.t[side] * dl[side];
+                    stage_s2 += dt[side] * dl[side];
                 }
-                if row.lower.is_finite() {
-                    self.dt_lo[j] = -self.res_lo[j] - (-da - ds);
-                    self.dlam_lo[j] = (-self.rc_lo[j] - self.lam_lo[j] * self.dt_lo[j]) / self.t_lo[j];
-                } else {
-                    self.dt_lo[j] = 0.0;
-                    self.dlam_lo[j] = 0.0;
+                st.dt = dt;
+                st.dlam = dl;
+                if predictor {
+                    st.aff = [dt[0] * dl[0], dt[1] * dl[1]];
                 }
+                stage_ratio = max_plain(stage_ratio, max_plain(r[0], r[1]));
             }
+            ratio = max_plain(ratio, stage_ratio);
+            s1 += stage_s1;
+            s2 += stage_s2;
         }
         self.dt_s = -self.res_ts + self.dsigma;
         for f in 0..NS {
             self.dlam_s[f] = (-self.rc_s[f] - self.lam_s[f] * self.dt_s[f]) / self.t_s[f];
-        }
-    }
-
-    /// The largest step in `[0, 1]` that keeps every `t` and `lambda` nonnegative (NaN for a non-finite
-    /// direction).
-    fn max_step_length(&self, qp: &OcpQp) -> f64 {
-        let mut alpha = 1.0_f64;
-        for k in 0..=self.horizon {
-            for (i, row) in qp.rows(k).iter().enumerate() {
-                let j = self.side(k, i);
-                if row.upper.is_finite() {
-                    alpha = max_step(alpha, self.t_up[j], self.dt_up[j]);
-                    alpha = max_step(alpha, self.lam_up[j], self.dlam_up[j]);
-                }
-                if row.lower.is_finite() {
-                    alpha = max_step(alpha, self.t_lo[j], self.dt_lo[j]);
-                    alpha = max_step(alpha, self.lam_lo[j], self.dlam_lo[j]);
-                }
+            ratio = ratio
+                .max(-self.dt_s[f] / self.t_s[f])
+                .max(-self.dlam_s[f] / self.lam_s[f]);
+            s1 += self.lam_s[f] * self.dt_s[f] + self.t_s[f] * self.dlam_s[f];
+            s2 += self.dt_s[f] * self.dlam_s[f];
+            if rhs == Rhs::Predictor {
+                self.aff_s[f] = self.dt_s[f] * self.dlam_s[f];
             }
         }
-        for f in 0..NS {
-            alpha = max_step(alpha, self.t_s[f], self.dt_s[f]);
-            alpha = max_step(alpha, self.lam_s[f], self.dlam_s[f]);
-        }
-        if self.dsigma.iter().all(|v| v.is_finite()) && self.dx.iter().all(|v| v.iter().all(|e| e.is_finite())) {
-            alpha
-        } else {
-            f64::NAN
+        let finite = ratio.is_finite()
+            && self.dsigma.iter().all(|v| v.is_finite())
+            && self.dx.iter().all(|v| v.iter().all(|e| e.is_finite()));
+        StepInfo {
+            alpha_max: if finite { 1.0 / ratio } else { f64::NAN },
+            s1,
+            s2,
         }
     }
 
@@ -836,12 +910,12 @@ impl Ipm {
         }
         self.sigma += alpha * self.dsigma;
         for k in 0..=n {
-            for i in 0..qp.row_count(k) {
-                let j = self.side(k, i);
-                self.t_up[j] += alpha * self.dt_up[j];
-                self.t_lo[j] += alpha * self.dt_lo[j];
-                self.lam_up[j] += alpha * self.dlam_up[j];
-                self.lam_lo[j] += alpha * self.dlam_lo[j];
+            let range = self.rows(qp, k);
+            for st in &mut self.state[range] {
+                for side in 0..2 {
+                    st.t[side] += alpha * st.dt[side];
+                    st.lam[side] += alpha * st.dlam[side];
+                }
             }
         }
         self.t_s += alpha * self.dt_s;

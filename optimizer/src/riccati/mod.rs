@@ -52,8 +52,8 @@ pub mod ocp;
 pub use ipm::{Ipm, IpmInfo, IpmSettings, IpmStatus, IpmTimings};
 pub use ocp::{NS, NU, NX, OcpQp, QpDataError, Row};
 
-use model::{CostWeights, InputPolytope, Linearization, Trajectory, idx};
 use model::polytope::BOX_ROWS;
+use model::{CostWeights, InputPolytope, Linearization, Trajectory, idx};
 
 use crate::bounds::StageBounds;
 use crate::config::{Objective, QpSolverKind, RiccatiSettings, TrackingWeights};
@@ -116,7 +116,13 @@ impl QpSolver for RiccatiQp {
         }
     }
 
-    fn set_hessian(&mut self, objective: Objective, weights: &CostWeights, tracking: &TrackingWeights, proximal: f64) {
+    fn set_hessian(
+        &mut self,
+        objective: Objective,
+        weights: &CostWeights,
+        tracking: &TrackingWeights,
+        proximal: f64,
+    ) {
         let n = self.layout.horizon;
         for k in 0..=n {
             let (x, u) = stage_hessian(objective, weights, tracking, proximal, k, n);
@@ -153,12 +159,16 @@ impl QpSolver for RiccatiQp {
             coef[NX + 1] = normal[1];
             // Within the capacity by construction; a refusal leaves the row out, and the count below then
             // covers a stale row only if the capacity check failed, which relayout rules out.
-            let _ = self.qp.set_row(k, i, Row::new(coef, f64::NEG_INFINITY, upper, None));
+            let _ = self
+                .qp
+                .set_row(k, i, Row::new(coef, f64::NEG_INFINITY, upper, None));
             i += 1;
         }
         if let Some(limit) = fx_step_limit {
             let limit = limit / INPUT_SCALE;
-            let _ = self.qp.set_row(k, i, Row::single(NX + idx::FX, -limit, limit, None));
+            let _ = self
+                .qp
+                .set_row(k, i, Row::single(NX + idx::FX, -limit, limit, None));
             i += 1;
         }
         // More rows than the capacity (impossible after relayout) would be refused here; the solve then
@@ -218,10 +228,12 @@ impl QpSolver for RiccatiQp {
     fn set_precision(&mut self, precision: Precision) -> Result<(), String> {
         self.settings = match precision {
             Precision::Rti => self.rti,
+            // Tight, but within what the last iterations' conditioning allows (at 1e-10 the ill-conditioned
+            // final steps spoil the stationarity residual before the gap gets there).
             Precision::Sqp => IpmSettings {
-                tol_gap_abs: 1e-10,
-                tol_gap_rel: 1e-10,
-                tol_feas: 1e-10,
+                tol_gap_abs: 1e-9,
+                tol_gap_rel: 1e-9,
+                tol_feas: 1e-9,
                 max_iter: self.rti.max_iter.max(100),
                 ..self.rti
             },

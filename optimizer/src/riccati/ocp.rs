@@ -82,16 +82,6 @@ impl Row {
             .iter()
             .map(|&j| (usize::from(j), self.coef[usize::from(j)]))
     }
-
-    /// `coef' [x; u]`.
-    #[inline]
-    pub(crate) fn value(&self, x: &Vector6<f64>, u: &Vector2<f64>) -> f64 {
-        let mut v = 0.0;
-        for (j, c) in self.entries() {
-            v += c * if j < NX { x[j] } else { u[j - NX] };
-        }
-        v
-    }
 }
 
 impl Default for Row {

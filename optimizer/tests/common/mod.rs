@@ -8,7 +8,15 @@ use model::{
     VehicleParams,
 };
 use optimizer::fixtures::{Evasion, scene, steady_state_cornering};
-use optimizer::{Optimizer, OptimizerConfig, SolverSettings};
+use optimizer::{Optimizer, OptimizerConfig, QpSolverKind, SolverSettings};
+
+/// The default problem solved by `solver`.
+pub fn config(solver: QpSolverKind) -> OptimizerConfig {
+    OptimizerConfig {
+        qp_solver: solver,
+        ..OptimizerConfig::default()
+    }
+}
 
 /// One test scene: road curvature (1/m), initial speed (m/s), friction, lateral target of the warm start
 /// (m), braking fraction of `mu m g`, and an obstacle `(s, d)` of radius 1 m.
