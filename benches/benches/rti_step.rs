@@ -20,7 +20,7 @@ use model::{
     ActuatorLimits, ControllerModel, CostWeights, InputPolytope, Scene, State, Trajectory, VehicleParams,
 };
 use optimizer::fixtures::{Evasion, scene, steady_state_cornering};
-use optimizer::{Optimizer, OptimizerConfig, QpRefresh, SolverSettings, StepTimings};
+use optimizer::{Optimizer, OptimizerConfig, QpRefresh, QpSolverKind, SolverSettings, StepTimings};
 
 struct Bench {
     model: ControllerModel,
@@ -51,12 +51,20 @@ fn bench_scene_with_facets(facets: usize) -> Bench {
 }
 
 fn optimizer(b: &Bench, refresh: QpRefresh) -> Optimizer {
+    optimizer_with(b, refresh, QpSolverKind::Clarabel, 50)
+}
+
+fn optimizer_with(b: &Bench, refresh: QpRefresh, solver: QpSolverKind, horizon: usize) -> Optimizer {
     let settings = SolverSettings {
         refresh,
         ..SolverSettings::default()
     };
     let mut opt = Optimizer::new(
-        OptimizerConfig::default(),
+        OptimizerConfig {
+            qp_solver: solver,
+            horizon,
+            ..OptimizerConfig::default()
+        },
         settings,
         b.model,
         ActuatorLimits::default(),
@@ -83,6 +91,55 @@ fn phase(c: &mut Criterion, name: &str, refresh: QpRefresh, pick: fn(&StepTiming
             total
         })
     });
+}
+
+/// `rti_step/{riccati,clarabel}` at N = 50 on the same scene and warm start, and
+/// `rti_step/scaling/{riccati,clarabel}/N{30,50,64}`.
+fn solvers(c: &mut Criterion) {
+    let b = bench_scene();
+    for solver in QpSolverKind::ALL {
+        let mut opt = optimizer_with(&b, QpRefresh::Update, solver, 50);
+        let r = opt.step(&b.x0, &b.warm, &b.scene, &b.polytope);
+        eprintln!(
+            "rti_step/{}: {:?} in {} iterations, J* = {:.6}, split linearise {:.1} build {:.1} solve {:.1} (factor {:.1}, kkt solves {:.1}, residuals {:.1}) us",
+            solver.name(),
+            r.status,
+            r.iterations,
+            r.cost,
+            r.timings.linearize_us,
+            r.timings.build_us,
+            r.timings.solve_us,
+            r.timings.factor_us,
+            r.timings.kkt_solve_us,
+            r.timings.residuals_us,
+        );
+        c.bench_function(&format!("rti_step/{}", solver.name()), |bencher| {
+            bencher.iter(|| opt.step(black_box(&b.x0), black_box(&b.warm), &b.scene, &b.polytope))
+        });
+    }
+    for solver in QpSolverKind::ALL {
+        for horizon in [30, 50, 64] {
+            let warm = Evasion::new(2.2, 0.5).roll_out(&b.model, &b.scene, &b.polytope, &b.x0, horizon);
+            let scaled = Bench {
+                warm,
+                ..bench_scene()
+            };
+            let mut opt = optimizer_with(&scaled, QpRefresh::Update, solver, horizon);
+            c.bench_function(
+                &format!("rti_step/scaling/{}/N{horizon}", solver.name()),
+                |bencher| {
+                    bencher.iter(|| {
+                        opt.step(
+                            black_box(&scaled.x0),
+                            black_box(&scaled.warm),
+                            &scaled.scene,
+                            &scaled.polytope,
+                        )
+                    })
+                },
+            );
+        }
+    }
 }
 
 fn rti_step(c: &mut Criterion) {
@@ -152,6 +209,6 @@ criterion_group! {
         .sample_size(40)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(4));
-    targets = rti_step
+    targets = solvers, rti_step
 }
 criterion_main!(benches);

@@ -477,7 +477,8 @@ impl RiccatiSettings {
         check::positive("initial_slack_floor", self.initial_slack_floor)
     }
 
-    pub(crate) fn to_ipm(self) -> crate::riccati::IpmSettings {
+    /// The interior point's settings these map onto.
+    pub fn to_settings(self) -> crate::riccati::IpmSettings {
         crate::riccati::IpmSettings {
             max_iter: self.max_iter,
             tol_gap_abs: self.tol_gap_abs,

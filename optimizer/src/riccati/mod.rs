@@ -81,7 +81,7 @@ impl RiccatiQp {
     /// plus the step limit, fits without reallocation.
     pub fn new(layout: QpLayout, input_facets: usize, settings: &RiccatiSettings) -> Self {
         let capacity = BOUND_ROWS + (input_facets + BOX_ROWS).max(layout.input_rows) + 1;
-        let rti = settings.to_ipm();
+        let rti = settings.to_settings();
         Self {
             layout,
             qp: OcpQp::new(layout.horizon, capacity),
