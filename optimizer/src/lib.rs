@@ -1,4 +1,41 @@
-//! One RTI-SQP step of SAA-RTI (Svensson et al., IROS 2019, eq. 4 and Algorithm 1) solved with Clarabel.
+//! One RTI-SQP step of SAA-RTI (Svensson et al., IROS 2019, eq. 4 and Algorithm 1), solved by a structured
+//! interior point (a Riccati recursion over the stages, [`riccati`]) or by Clarabel, the reference.
+//!
+//! # QP solvers
+//!
+//! `OptimizerConfig::qp_solver` ([`QpSolverKind`], scenario key `optimizer.qp_solver = "riccati" |
+//! "clarabel"`) picks the solver for the RTI step, the converged SQP and SSS-MPC alike; both sit behind one
+//! crate-private trait (`solver::QpSolver`) that the optimizer writes the QP through, stage by stage, with
+//! the same numbers for either. Default: `riccati`.
+//!
+//! The Riccati solver ([`riccati`], settings [`RiccatiSettings`]) is Mehrotra's predictor-corrector on the
+//! QP in HPIPM's stage form: per stage the dynamics and general rows `lb <= C x + D u <= ub`, each hard or
+//! softened by one of the three horizon-wide slacks (the polytope rows are hard rows in `u`, the `Fx` step
+//! limit one two-sided hard row, the `s`, `d`, `vx` windows soft rows on one state each; rows in `(s, d,
+//! dpsi)` fit unchanged). The slacks are eliminated by a 3x3 Schur complement carried through the
+//! recursion (the value function is affine-quadratic in sigma), not appended as states: appending makes every
+//! stage product 9x9 instead of 6x6 (about 3.4 times the flops of `A'PA`) for the same banded result.
+//! Stage blocks are nalgebra `SMatrix` of compile-time sizes; faer is not used: its kernels are built for
+//! large blocks, this QP's blocks are 6x6, 6x2 and 8x8, and faer dispatches SIMD kernels at run time (pulp),
+//! which would make a solve's bits depend on the CPU. It was not measured here (it is not in the lock file);
+//! partial condensing (where faer would do real work) was not tried, because the measured cost is not in
+//! the factorisation (below). Every buffer is sized when the optimizer is built; a solve allocates nothing.
+//!
+//! Tolerances (defaults of [`RiccatiSettings`]): duality gap `sum lambda t <= max(1e-9, 1e-8 |f|)` with `f`
+//! the QP's objective in deviations from the warm start; stationarity, dynamics and inequality residuals
+//! 1e-9 relative (stationarity relative to its largest term, as Clarabel's); reduced tolerances 5e-5 gap,
+//! 1e-6 feasibility for `AlmostSolved`; the last iterate that met the reduced tolerances is kept and
+//! returned if a later iteration fails numerically (the barrier weights reach 1e13-1e15 in the last
+//! iterations and can spoil a step). Infeasibility: a dual ray `||E'pi + G'lambda|| <= 1e-9 (-(e'pi +
+//! h'lambda))` while the primal is not feasible, or a hard row with `lower > upper`.
+//!
+//! Agreement (`tests/agreement.rs`, 257 QPs of closed-loop ticks, fixture file written by
+//! `cargo run --release -p benches --bin qp_fixtures`): against Clarabel at gap 1e-9 / feasibility 1e-10
+//! with refinement, the objective agrees to 5.2e-8 relative, the slacks to 1.9e-8, `u*_0` to 0.08 N; states
+//! and inputs along the horizon to 1.7e-3 and 25 N only (issue 11 asks 1e-5 in the scaled variables: not
+//! met; the differences are along nearly flat directions of the objective). Riccati takes 15 iterations
+//! (median, 21 at most) there. Speed: docs/PERFORMANCE.md (2.2x faster than Clarabel, short of the 0.4 ms
+//! budget).
 //!
 //! The problem ([`OptimizerConfig`]: horizon, bound widths, obstacle clearance, objective) is kept apart
 //! from the solver ([`SolverSettings`]: Clarabel's tolerances and switches). An [`Optimizer`] is built once
