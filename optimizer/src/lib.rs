@@ -152,6 +152,9 @@
 //! `v_min`); the SQP then ends within about 1e-1..1e-4 of a fixed point with a much lower cost than its
 //! initial guess and reports [`SqpStatus::Stalled`] or [`SqpStatus::MaxIterations`].
 
+// Index loops over fixed-size state and input components read like the maths they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bounds;
 mod clarabel_qp;
 pub mod config;

@@ -4,7 +4,7 @@ mod common;
 
 use common::{Case, FEASIBLE_CASES, optimizer, setup};
 use model::idx;
-use optimizer::{OptimizerConfig, PassingSide, QpSolverKind, SolverSettings, SqpStatus};
+use optimizer::{PassingSide, QpSolverKind, SolverSettings, SqpStatus};
 
 const TOLERANCE: f64 = 1e-6;
 

@@ -232,7 +232,7 @@ fn cholesky3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
         for k in 0..j {
             d -= l[(j, k)] * l[(j, k)];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return None;
         }
         let d = d.sqrt();
@@ -275,7 +275,7 @@ fn spd_inverse2(a: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     let (a00, a01, a11) = (a[(0, 0)], 0.5 * (a[(0, 1)] + a[(1, 0)]), a[(1, 1)]);
     let det = a00 * a11 - a01 * a01;
     // Positive pivots with a determinant that is not lost to cancellation.
-    if !(a00 > 0.0 && a11 > 0.0 && det > 1e-14 * a00 * a11) || !det.is_finite() {
+    if !(a00 > 0.0 && a11 > 0.0 && det > 1e-14 * a00 * a11 && det.is_finite()) {
         return None;
     }
     let inv = 1.0 / det;
