@@ -2,25 +2,53 @@
 //! Riccati recursion over the stages (the three horizon-wide slacks eliminated by a 3x3 Schur complement
 //! inside the recursion). See the module documentation of [`crate::riccati`] for the derivation.
 //!
-//! Notation (per inequality side `j`): slack `t_j > 0`, multiplier `lambda_j > 0`; the sides are the upper
-//! and lower bound of every row with a finite bound, and `sigma_f >= 0`. Residuals of the current iterate:
+//! Notation. Every finite bound of a row is one *side* `j`, written one-sided as `g_j(z) <= h_j` (an upper
+//! bound `c'z - s sigma_f <= ub`, a lower bound `-c'z - s sigma_f <= -lb`, `s` 1 for a softened row and
+//! 0 for a hard one), with slack `t_j > 0` and multiplier `lambda_j > 0`; the slacks' own sides are
+//! `-sigma_f <= 0`. Residuals of the current iterate:
 //!
 //! ```text
-//! r_x,k = q_k x_k + gx_k + A_k' pi_k - pi_{k-1} + C_k' (lam_up - lam_lo)            k = 1..N
-//! r_u,k = r_k u_k + gu_k + B_k' pi_k + D_k' (lam_up - lam_lo)                        k = 0..N-1
-//! r_s   = beta sigma + l - sum_soft (lam_up + lam_lo) - lam_s
+//! r_x,k = q_k x_k + gx_k + A_k' pi_k - pi_{k-1} + G_x,k' lambda_k                  k = 1..N
+//! r_u,k = r_k u_k + gu_k + B_k' pi_k + G_u,k' lambda_k                               k = 0..N-1
+//! r_s   = beta sigma + l + G_sigma' lambda
 //! r_e,k = A_k x_k + B_k u_k + c_k - x_{k+1}
-//! r_t   = g(z) + t - h     (g_up = a - sigma_f, g_lo = -a - sigma_f, g_s = -sigma_f; h = ub, -lb, 0)
+//! r_t   = g(z) + t - h
 //! ```
+//!
+//! # Layout and passes
+//!
+//! When a solve starts, the rows are sorted per stage by kind into flat arrays (structure of arrays, one
+//! `f64` slice per quantity, stage by stage): *box* sides (one nonzero coefficient, on a state or an
+//! input, hard or soft: the `s`, `d`, `vx` windows and the `Fx` step limit), *input* sides (hard, only
+//! input coefficients: the rows of `U(mu)`), and *general* sides (anything else: dense 8-vectors, hard or
+//! soft, such as a heading-aware obstacle row in `(s, d, dpsi)`). A box side costs one multiply where a
+//! dense row costs eight, an input side two.
+//!
+//! One iteration makes three passes over the sides, each fused with the stage-level work:
+//!
+//! 1. *assemble*: take the previous step (`t += alpha dt`, ...), the residual `r_t`, complementarity,
+//!    the barrier weight `w = lambda / t`, the predictor's right-hand side `rho = w r_t - lambda`, and per
+//!    stage the sums `G'lambda`, `G'W G` (the barrier Hessian), `G'rho` and `G' T^-1`, then the stage's
+//!    stationarity and dynamics residuals and the objective;
+//! 2. after the factorisation and the predictor's back-substitution, *predictor recovery*: `dt`, `dlambda`,
+//!    the step to the boundary, the complementarity after that step, and `G' (dt dlambda / t)`, which with
+//!    `G' T^-1` gives the corrector's right-hand side stage by stage without another pass;
+//! 3. after the corrector's back-substitution, *corrector recovery*: `dt`, `dlambda` and the step length.
+//!
+//! The matrix part of the recursion is factored once per iteration and used by both back-substitutions.
 
 use std::time::Instant;
 
-use nalgebra::{Matrix2, Matrix2x6, Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix2x6, Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
-use super::ocp::{Matrix2x3, Matrix6x3, NS, NX, NXU, OcpQp, QpDataError, Row};
+use super::ocp::{Matrix2x3, Matrix6x3, NS, NU, NX, NXU, OcpQp, QpDataError};
 
 type Matrix8 = SMatrix<f64, NXU, NXU>;
 type Matrix8x3 = SMatrix<f64, NXU, NS>;
+
+/// Slack index of a hard side: a fourth slot that holds zero (values) or is discarded (sums), so the
+/// loops index instead of branching.
+const HARD: u8 = NS as u8;
 
 /// The interior point's tolerances and limits (validated by [`crate::RiccatiSettings`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,11 +87,13 @@ pub enum IpmStatus {
 /// Wall-clock split of one solve, µs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct IpmTimings {
-    /// Assembling the barrier Hessians and the Riccati factorisation (matrix recursion).
+    /// The Riccati factorisation (matrix recursion and the slacks' Schur complement).
     pub factor_us: f64,
-    /// The two back-substitutions per iteration (predictor, corrector), step recovery and update.
+    /// The two back-substitutions per iteration (predictor, corrector) and the recovery of `dt`,
+    /// `dlambda` and the step lengths after each.
     pub solve_us: f64,
-    /// Residuals, norms and the termination tests.
+    /// Sorting the rows and the cold start, then per iteration the step update fused with the residuals,
+    /// the barrier Hessians, the predictor's right-hand side and the termination tests.
     pub residuals_us: f64,
 }
 
@@ -80,7 +110,7 @@ pub struct IpmInfo {
 }
 
 /// Norms of one iterate's residuals.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Residuals {
     stationarity: f64,
     /// The largest term in the stationarity residual (objective gradient or multiplier term), the scale the
@@ -97,114 +127,152 @@ struct Residuals {
     ray_value: f64,
 }
 
-/// The solver's workspace: the iterate, residuals, step and factorisation, sized once. Inequality data are
-/// kept per row `j = k * capacity + i` in flat arrays, an upper and a lower side each; a side whose bound
-/// is infinite has mask 0, `t = 1` and `lambda = 0` throughout, so every loop runs without branching on it.
+/// Where a stage's sides lie in the side arrays: `[boxes, inputs)` box sides, `[inputs, general)` input
+/// sides, `[general, end)` general sides, whose coefficients start at `coef` in the general arrays.
+#[derive(Debug, Clone, Copy, Default)]
+struct StageSides {
+    boxes: usize,
+    inputs: usize,
+    general: usize,
+    end: usize,
+    coef: usize,
+}
+
+/// The interior point's numbers for one side.
+#[derive(Debug, Clone, Copy, Default)]
+struct Side {
+    /// The bound `h`.
+    h: f64,
+    t: f64,
+    lam: f64,
+    /// `r_t = g(z) + t - h`.
+    res: f64,
+    inv_t: f64,
+    inv_lam: f64,
+    /// `w = lambda / t`.
+    w: f64,
+    dt: f64,
+    dl: f64,
+    /// `dt dlambda` of the predictor, for the corrector.
+    aff: f64,
+}
+
+/// A box side's value `coef * z[var] - sigma[slack]` (`slack` = `HARD`: none).
+#[derive(Debug, Clone, Copy, Default)]
+struct BoxSide {
+    coef: f64,
+    var: u8,
+    slack: u8,
+}
+
+/// A general side's value `coef' z - sigma[slack]`.
+#[derive(Debug, Clone, Copy, Default)]
+struct GeneralSide {
+    coef: [f64; NXU],
+    slack: u8,
+}
+
+/// Every side's numbers, and per kind the data of its value: box and input sides indexed like the sides,
+/// general sides compact (a stage's first in [`StageSides::coef`]).
 #[derive(Debug, Clone)]
-pub struct Ipm {
-    horizon: usize,
-    capacity: usize,
-    // iterate
-    pub x: Vec<Vector6<f64>>,
-    pub u: Vec<Vector2<f64>>,
-    pub sigma: Vector3<f64>,
-    pi: Vec<Vector6<f64>>,
-    /// The primal part of the last iterate that met the reduced tolerances, returned when a later
-    /// iteration fails numerically (the ill-conditioning of the last iterations can spoil a step).
-    backup_x: Vec<Vector6<f64>>,
-    backup_u: Vec<Vector2<f64>>,
-    backup_sigma: Vector3<f64>,
-    /// Per row `j = k * capacity + i`: the interior point's state of its two sides.
-    state: Vec<RowState>,
-    // the slacks' sides sigma >= 0
-    t_s: Vector3<f64>,
-    lam_s: Vector3<f64>,
-    res_ts: Vector3<f64>,
-    rc_s: Vector3<f64>,
-    dt_s: Vector3<f64>,
-    dlam_s: Vector3<f64>,
-    aff_s: Vector3<f64>,
-    // residuals of the stages
-    res_x: Vec<Vector6<f64>>,
-    res_u: Vec<Vector2<f64>>,
-    res_s: Vector3<f64>,
-    res_e: Vec<Vector6<f64>>,
-    // direction
+struct Sides {
+    side: Vec<Side>,
+    boxes: Vec<BoxSide>,
+    /// Input sides' value `d[0] u[0] + d[1] u[1]`.
+    inputs: Vec<[f64; NU]>,
+    general: Vec<GeneralSide>,
+}
+
+impl Sides {
+    fn new(capacity: usize) -> Self {
+        Self {
+            side: vec![Side::default(); capacity],
+            boxes: vec![BoxSide::default(); capacity],
+            inputs: vec![[0.0; NU]; capacity],
+            general: vec![GeneralSide::default(); capacity],
+        }
+    }
+}
+
+/// The slacks' own sides `-sigma_f <= 0` (`t = sigma` at a primal feasible point).
+#[derive(Debug, Clone, Copy, Default)]
+struct SlackSides {
+    t: [f64; NS],
+    lam: [f64; NS],
+    res: [f64; NS],
+    inv_t: [f64; NS],
+    w: [f64; NS],
+    dt: [f64; NS],
+    dl: [f64; NS],
+    aff: [f64; NS],
+}
+
+/// The matrix part of the Riccati recursion.
+#[derive(Debug, Clone)]
+struct Factor {
+    /// Barrier Hessian per stage: `diag(q, r) + G'WG` on `[x; u]`, and its cross term with sigma.
+    h: Vec<Matrix8>,
+    hs: Vec<Matrix8x3>,
+    /// The slacks' diagonal: `beta` plus the barrier weights of every side that involves them.
+    s_diag: [f64; NS],
+    /// Value function `1/2 x'P x + x'M sigma + ...` per stage.
+    p: Vec<Matrix6<f64>>,
+    m: Vec<Matrix6x3>,
+    /// Input pivot `R + B'PB + ... = L L'`: `l00, l10, l11, 1 / l00, 1 / l11`.
+    chol: Vec<[f64; 5]>,
+    /// `du = K dx + K^s dsigma + k`.
+    gain: Vec<Matrix2x6<f64>>,
+    gain_s: Vec<Matrix2x3>,
+    /// Cholesky factor of the slack Schur complement.
+    schur: Matrix3<f64>,
+}
+
+/// The right-hand side of a Newton system, reduced to `(dx, du, dsigma)`: stage vectors `r + G'rho`.
+#[derive(Debug, Clone)]
+struct Rhs {
+    x: Vec<Vector6<f64>>,
+    u: Vec<Vector2<f64>>,
+    s: Vector3<f64>,
+}
+
+impl Rhs {
+    fn new(n: usize) -> Self {
+        Self {
+            x: vec![Vector6::zeros(); n + 1],
+            u: vec![Vector2::zeros(); n],
+            s: Vector3::zeros(),
+        }
+    }
+}
+
+/// A Newton direction in `(dx, du, dsigma, dpi)` and the back-substitution's vectors.
+#[derive(Debug, Clone)]
+struct Direction {
     dx: Vec<Vector6<f64>>,
     du: Vec<Vector2<f64>>,
     dsigma: Vector3<f64>,
     dpi: Vec<Vector6<f64>>,
-    // factorisation
-    h: Vec<Matrix8>,
-    g: Vec<Matrix8x3>,
-    s_diag: Vector3<f64>,
-    p: Vec<Matrix6<f64>>,
-    m: Vec<Matrix6x3>,
-    gain: Vec<Matrix2x6<f64>>,
-    gain_s: Vec<Matrix2x3>,
-    huu_inv: Vec<Matrix2<f64>>,
-    /// Cholesky factor of the slack Schur complement.
-    schur: Matrix3<f64>,
-    // back-substitution
-    rhs_x: Vec<Vector6<f64>>,
-    rhs_u: Vec<Vector2<f64>>,
-    rhs_s: Vector3<f64>,
     pvec: Vec<Vector6<f64>>,
     kff: Vec<Vector2<f64>>,
 }
 
-/// The interior point's numbers for one row, `[upper, lower]` side by side (so that the compiler can treat
-/// the pair as one two-lane vector).
-#[derive(Debug, Clone, Copy, Default)]
-struct RowState {
-    /// 1 where the side's bound is finite, 0 where it is absent.
-    mask: [f64; 2],
-    /// `ub` and `-lb` (0 where absent).
-    h: [f64; 2],
-    /// The row's slack as a one-hot triple (all zero for a hard row): the loops accumulate the three
-    /// slacks' terms in registers instead of through an indexed store.
-    onehot: [f64; NS],
-    t: [f64; 2],
-    lam: [f64; 2],
-    /// `r_t = g(z) + t - h`.
-    res: [f64; 2],
-    inv_t: [f64; 2],
-    /// `1 / lambda` (0 on an absent side).
-    inv_lam: [f64; 2],
-    /// The complementarity right-hand side of the current direction.
-    rc: [f64; 2],
-    dt: [f64; 2],
-    dlam: [f64; 2],
-    /// `dt dlambda` of the predictor, for the corrector.
-    aff: [f64; 2],
-}
-
-/// Which right-hand side a direction is for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Rhs {
-    /// Affine scaling: `r_c = lambda t`.
-    Predictor,
-    /// Mehrotra's corrector with centring target `mu_target`: `r_c = lambda t + dt_aff dlambda_aff - mu_target`.
-    Corrector(f64),
-}
-
-/// What the recovery of `dt`, `dlambda` learnt: the largest step to the boundary, and the sums that give
-/// the complementarity after a step `alpha`: `sum (lambda + alpha dl)(t + alpha dt) = gap + alpha s1 +
-/// alpha^2 s2`.
+/// What a recovery of `dt` and `dlambda` learnt: the largest ratio `-dv / v` over all sides (the step to
+/// the boundary is its inverse), and the sums that give the complementarity after a step `alpha`:
+/// `sum (lambda + alpha dl)(t + alpha dt) = gap + alpha s1 + alpha^2 s2`.
 #[derive(Debug, Clone, Copy)]
 struct StepInfo {
-    alpha_max: f64,
+    ratio: f64,
     s1: f64,
     s2: f64,
 }
 
 /// `max` without NaN handling (one `maxsd`): the loops check finiteness once at the end instead.
-#[inline]
+#[inline(always)]
 fn max_plain(a: f64, b: f64) -> f64 {
     if a > b { a } else { b }
 }
 
-#[inline]
+#[inline(always)]
 fn dot8(c: &[f64; NXU], z: &[f64; NXU]) -> f64 {
     let mut v = 0.0;
     for j in 0..NXU {
@@ -214,7 +282,7 @@ fn dot8(c: &[f64; NXU], z: &[f64; NXU]) -> f64 {
 }
 
 /// `[x; u]` of a stage.
-#[inline]
+#[inline(always)]
 fn stage_vector(x: &Vector6<f64>, u: &Vector2<f64>) -> [f64; NXU] {
     [x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1]]
 }
@@ -222,6 +290,12 @@ fn stage_vector(x: &Vector6<f64>, u: &Vector2<f64>) -> [f64; NXU] {
 #[inline]
 fn micros(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e6
+}
+
+/// `0` when every value is finite, NaN otherwise (branch-free: `inf * 0` and `NaN * 0` are NaN).
+#[inline]
+fn nonfinite(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |acc, &v| acc + v * 0.0)
 }
 
 /// Lower Cholesky factor of a 3x3 matrix, `None` when it is not positive definite.
@@ -269,23 +343,83 @@ fn cholesky3_solve(l: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     x
 }
 
-/// The inverse of a symmetric positive definite 2x2 matrix, `None` when it is not (numerically) one.
+/// Cholesky factor `[l00, l10, l11, 1 / l00, 1 / l11]` of a symmetric 2x2 matrix `[a b; b c]`, `None` when
+/// it is not (numerically) positive definite.
 #[inline]
-fn spd_inverse2(a: &Matrix2<f64>) -> Option<Matrix2<f64>> {
-    let (a00, a01, a11) = (a[(0, 0)], 0.5 * (a[(0, 1)] + a[(1, 0)]), a[(1, 1)]);
-    let det = a00 * a11 - a01 * a01;
-    // Positive pivots with a determinant that is not lost to cancellation.
-    if !(a00 > 0.0 && a11 > 0.0 && det > 1e-14 * a00 * a11 && det.is_finite()) {
+fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 5]> {
+    if !(a > 0.0 && a.is_finite()) {
         return None;
     }
-    let inv = 1.0 / det;
-    Some(Matrix2::new(a11 * inv, -a01 * inv, -a01 * inv, a00 * inv))
+    let l00 = a.sqrt();
+    let i00 = 1.0 / l00;
+    let l10 = b * i00;
+    let d = c - l10 * l10;
+    // A pivot lost to cancellation is not positive definite in any useful sense.
+    if !(d > 1e-14 * c.abs() && d.is_finite()) {
+        return None;
+    }
+    let l11 = d.sqrt();
+    Some([l00, l10, l11, i00, 1.0 / l11])
+}
+
+/// `L^-1 b` for the factor of [`cholesky2`].
+#[inline(always)]
+fn lower_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
+    let y0 = b0 * l[3];
+    (y0, (b1 - l[1] * y0) * l[4])
+}
+
+/// `L'^-1 b` for the factor of [`cholesky2`].
+#[inline(always)]
+fn upper_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
+    let y1 = b1 * l[4];
+    ((b0 - l[1] * y1) * l[3], y1)
+}
+
+/// Data norms the tolerances are relative to.
+#[derive(Debug, Clone, Copy)]
+struct Scales {
+    gradient: f64,
+    equality: f64,
+    bounds: f64,
+}
+
+/// The solver's workspace: the iterate, the sides, the factorisation and the directions, sized once.
+#[derive(Debug, Clone)]
+pub struct Ipm {
+    horizon: usize,
+    capacity: usize,
+    // iterate
+    pub x: Vec<Vector6<f64>>,
+    pub u: Vec<Vector2<f64>>,
+    pub sigma: Vector3<f64>,
+    pi: Vec<Vector6<f64>>,
+    /// The primal part of the last iterate that met the reduced tolerances, returned when a later
+    /// iteration fails numerically (the ill-conditioning of the last iterations can spoil a step).
+    backup_x: Vec<Vector6<f64>>,
+    backup_u: Vec<Vector2<f64>>,
+    backup_sigma: Vector3<f64>,
+    stages: Vec<StageSides>,
+    sides: Sides,
+    /// Number of sides in use (rows' sides and the three slacks').
+    side_count: usize,
+    slack: SlackSides,
+    /// Predictor and corrector right-hand sides.
+    pred: Rhs,
+    corr: Rhs,
+    /// Per stage `G' T^-1` and `G' (dt dlambda / t)` (the corrector's right-hand side is the predictor's
+    /// minus the second plus the centring target times the first).
+    inv_t_sum: Rhs,
+    aff_sum: Rhs,
+    res_e: Vec<Vector6<f64>>,
+    factor: Factor,
+    dir: Direction,
 }
 
 impl Ipm {
     pub fn new(horizon: usize, capacity: usize) -> Self {
         let n = horizon.max(1);
-        let rows = (n + 1) * capacity;
+        let sides = 2 * (n + 1) * capacity;
         Self {
             horizon: n,
             capacity,
@@ -296,78 +430,40 @@ impl Ipm {
             backup_x: vec![Vector6::zeros(); n + 1],
             backup_u: vec![Vector2::zeros(); n],
             backup_sigma: Vector3::zeros(),
-            state: vec![
-                RowState {
-                    t: [1.0; 2],
-                    inv_t: [1.0; 2],
-                    ..RowState::default()
-                };
-                rows
-            ],
-            t_s: Vector3::repeat(1.0),
-            lam_s: Vector3::zeros(),
-            res_ts: Vector3::zeros(),
-            rc_s: Vector3::zeros(),
-            dt_s: Vector3::zeros(),
-            dlam_s: Vector3::zeros(),
-            aff_s: Vector3::zeros(),
-            res_x: vec![Vector6::zeros(); n + 1],
-            res_u: vec![Vector2::zeros(); n],
-            res_s: Vector3::zeros(),
+            stages: vec![StageSides::default(); n + 1],
+            sides: Sides::new(sides),
+            side_count: NS,
+            slack: SlackSides::default(),
+            pred: Rhs::new(n),
+            corr: Rhs::new(n),
+            inv_t_sum: Rhs::new(n),
+            aff_sum: Rhs::new(n),
             res_e: vec![Vector6::zeros(); n],
-            dx: vec![Vector6::zeros(); n + 1],
-            du: vec![Vector2::zeros(); n],
-            dsigma: Vector3::zeros(),
-            dpi: vec![Vector6::zeros(); n],
-            h: vec![Matrix8::zeros(); n + 1],
-            g: vec![Matrix8x3::zeros(); n + 1],
-            s_diag: Vector3::zeros(),
-            p: vec![Matrix6::zeros(); n + 1],
-            m: vec![Matrix6x3::zeros(); n + 1],
-            gain: vec![Matrix2x6::zeros(); n],
-            gain_s: vec![Matrix2x3::zeros(); n],
-            huu_inv: vec![Matrix2::zeros(); n],
-            schur: Matrix3::identity(),
-            rhs_x: vec![Vector6::zeros(); n + 1],
-            rhs_u: vec![Vector2::zeros(); n],
-            rhs_s: Vector3::zeros(),
-            pvec: vec![Vector6::zeros(); n + 1],
-            kff: vec![Vector2::zeros(); n],
+            factor: Factor {
+                h: vec![Matrix8::zeros(); n + 1],
+                hs: vec![Matrix8x3::zeros(); n + 1],
+                s_diag: [0.0; NS],
+                p: vec![Matrix6::zeros(); n + 1],
+                m: vec![Matrix6x3::zeros(); n + 1],
+                chol: vec![[1.0, 0.0, 1.0, 1.0, 1.0]; n],
+                gain: vec![Matrix2x6::zeros(); n],
+                gain_s: vec![Matrix2x3::zeros(); n],
+                schur: Matrix3::identity(),
+            },
+            dir: Direction {
+                dx: vec![Vector6::zeros(); n + 1],
+                du: vec![Vector2::zeros(); n],
+                dsigma: Vector3::zeros(),
+                dpi: vec![Vector6::zeros(); n],
+                pvec: vec![Vector6::zeros(); n + 1],
+                kff: vec![Vector2::zeros(); n],
+            },
         }
     }
 
     /// Whether this workspace fits `qp`.
     pub fn fits(&self, qp: &OcpQp) -> bool {
         self.horizon == qp.horizon() && self.capacity == qp.row_capacity()
-    }
-
-    /// The range of stage `k`'s rows in the per-row arrays.
-    #[inline]
-    fn rows(&self, qp: &OcpQp, k: usize) -> std::ops::Range<usize> {
-        let first = k * self.capacity;
-        first..first + qp.row_count(k)
-    }
-
-    /// `[x_k; u_k]` (`u_N = 0`).
-    #[inline]
-    fn z(&self, k: usize) -> [f64; NXU] {
-        let u = if k < self.horizon {
-            self.u[k]
-        } else {
-            Vector2::zeros()
-        };
-        stage_vector(&self.x[k], &u)
-    }
-
-    /// `[dx_k; du_k]`.
-    #[inline]
-    fn dz(&self, k: usize) -> [f64; NXU] {
-        let du = if k < self.horizon {
-            self.du[k]
-        } else {
-            Vector2::zeros()
-        };
-        stage_vector(&self.dx[k], &du)
     }
 
     /// Solve `qp` from a cold start. Deterministic: the same data give the same bits.
@@ -384,28 +480,26 @@ impl Ipm {
             info.status = IpmStatus::InvalidInput(QpDataError::Size);
             return info;
         }
+        let started = Instant::now();
         if let Err(e) = qp.validate() {
             info.status = IpmStatus::InvalidInput(e);
             return info;
         }
-        // A hard row whose bounds contradict each other needs no iteration to be found infeasible.
-        for k in 0..=self.horizon {
-            if qp.rows(k).iter().any(|r| r.slack.is_none() && r.lower > r.upper) {
-                info.status = IpmStatus::Infeasible;
+        let scales = match self.initialize(qp, settings) {
+            Ok(scales) => scales,
+            Err(status) => {
+                info.status = status;
                 return info;
             }
-        }
-        let scales = Scales::of(qp);
-        self.initialize(qp, settings);
-        let sides = self.sides(qp);
+        };
+        let sides = self.side_count as f64;
+        let mut res = self.assemble(qp, None);
+        timings.residuals_us += micros(started);
         let mut iterations = 0;
         // (objective, gap) of the saved iterate, when one is saved.
         let mut backup: Option<(f64, f64)> = None;
-        let trace = std::env::var_os("RICCATI_TRACE").is_some();
+        let trace = trace();
         let status = loop {
-            let started = Instant::now();
-            let res = self.residuals(qp);
-            timings.residuals_us += micros(started);
             info.objective = res.objective;
             info.gap = res.gap;
             if trace {
@@ -470,8 +564,9 @@ impl Ipm {
                 self.save_backup();
                 backup = Some((res.objective, res.gap));
             }
+
             let started = Instant::now();
-            let factored = self.factor(qp);
+            let factored = self.factorize(qp);
             timings.factor_us += micros(started);
             if !factored {
                 if trace {
@@ -479,15 +574,37 @@ impl Ipm {
                 }
                 break give_up(self, IpmStatus::NumericalError);
             }
+
             let started = Instant::now();
-            let stepped = self.step(qp, res.gap, sides, settings);
+            // Predictor (affine scaling).
+            self.substitute(qp, false);
+            let predictor_finite = self.direction_is_finite();
+            let predictor = self.recover_predictor();
+            let alpha_aff = 1.0 / predictor.ratio;
+            let mu = res.gap / sides;
+            let mu_aff = (res.gap + alpha_aff * predictor.s1 + alpha_aff * alpha_aff * predictor.s2) / sides;
+            let centering = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
+            let target = centering * mu;
+            // Corrector.
+            self.corrector_rhs(target);
+            self.substitute(qp, true);
+            let ratio = self.recover_corrector(target);
+            let finite = predictor_finite
+                && self.direction_is_finite()
+                && predictor.ratio.is_finite()
+                && ratio.is_finite();
+            let alpha = (settings.max_step_fraction / ratio).min(1.0);
             timings.solve_us += micros(started);
-            if !stepped {
+            if !finite || alpha < 1e-12 {
                 if trace {
                     eprintln!("step failed");
                 }
                 break give_up(self, IpmStatus::NumericalError);
             }
+
+            let started = Instant::now();
+            res = self.assemble(qp, Some(alpha));
+            timings.residuals_us += micros(started);
             iterations += 1;
         };
         info.status = status;
@@ -508,9 +625,11 @@ impl Ipm {
         self.sigma = self.backup_sigma;
     }
 
-    /// Cold start (HPIPM's scheme): the linearisation point (`z = 0`), `t` the distance to each bound
-    /// floored at `initial_slack_floor`, `lambda = initial_mu / t`; and the solve's per-row constants.
-    fn initialize(&mut self, qp: &OcpQp, settings: &IpmSettings) {
+    /// Sort the rows into the side arrays by kind and cold-start (HPIPM's scheme): the linearisation point
+    /// (`z = 0`, `x_0` fixed), `t` the distance to each bound floored at `initial_slack_floor`,
+    /// `lambda = initial_mu / t`. `Err(Infeasible)` for a hard row with `lower > upper`.
+    #[inline(never)]
+    fn initialize(&mut self, qp: &OcpQp, settings: &IpmSettings) -> Result<Scales, IpmStatus> {
         let n = self.horizon;
         self.x[0] = qp.x0;
         self.x[1..].fill(Vector6::zeros());
@@ -519,452 +638,609 @@ impl Ipm {
         self.sigma = Vector3::zeros();
         let floor = settings.initial_slack_floor;
         let mu0 = settings.initial_mu;
-        for k in 0..=n {
-            let z = self.z(k);
-            let range = self.rows(qp, k);
-            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
-                let a = dot8(&row.coef, &z);
-                let mut onehot = [0.0; NS];
-                if let Some(f) = row.slack {
-                    onehot[f] = 1.0;
-                }
-                let bounds = [(row.upper, row.upper - a), (-row.lower, a - row.lower)];
-                *st = RowState {
-                    onehot,
-                    ..RowState::default()
-                };
-                for (side, (h, distance)) in bounds.into_iter().enumerate() {
-                    if h.is_finite() {
-                        st.mask[side] = 1.0;
-                        st.h[side] = h;
-                        st.t[side] = distance.max(floor);
-                        st.lam[side] = mu0 / st.t[side];
-                    } else {
-                        st.t[side] = 1.0;
-                    }
-                    st.inv_t[side] = 1.0 / st.t[side];
-                }
+        let s = &mut self.sides;
+        let mut j = 0;
+        let mut coef_at = 0;
+        let mut bounds = 0.0_f64;
+        // At z = 0 only stage 0's state is nonzero.
+        let z0 = stage_vector(&qp.x0, &Vector2::zeros());
+        let start = |h: f64, value: f64| {
+            let t = (h - value).max(floor);
+            Side {
+                h,
+                t,
+                lam: mu0 / t,
+                ..Side::default()
             }
-        }
-        self.t_s = Vector3::repeat(floor);
-        self.lam_s = Vector3::repeat(mu0 / floor);
-    }
-
-    /// Number of inequality sides with a finite bound.
-    fn sides(&self, qp: &OcpQp) -> usize {
-        let mut count = NS;
-        for k in 0..=self.horizon {
-            for st in &self.state[self.rows(qp, k)] {
-                count += st.mask.iter().filter(|&&m| m > 0.0).count();
-            }
-        }
-        count
-    }
-
-    /// Residuals of the current iterate and their norms.
-    fn residuals(&mut self, qp: &OcpQp) -> Residuals {
-        let n = self.horizon;
-        let mut out = Residuals {
-            stationarity: 0.0,
-            stationarity_scale: 0.0,
-            equality: 0.0,
-            inequality: 0.0,
-            gap: 0.0,
-            objective: qp.objective(&self.x, &self.u, &self.sigma),
-            ray: 0.0,
-            ray_value: 0.0,
         };
-        let mut ray_s = -self.lam_s;
-        let sigma: [f64; NS] = self.sigma.into();
         for k in 0..=n {
-            let z = self.z(k);
-            // G' lambda at [x_k; u_k] ...
-            let mut ray = [0.0; NXU];
-            let mut ray_sk = [0.0; NS];
-            let (mut worst, mut gap, mut value) = (0.0_f64, 0.0, 0.0);
-            let range = self.rows(qp, k);
-            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
-                let a = dot8(&row.coef, &z);
-                let oh = st.onehot;
-                let s = oh[0] * sigma[0] + oh[1] * sigma[1] + oh[2] * sigma[2];
-                let [lu, ll] = st.lam;
-                let net = lu - ll;
-                for e in 0..NXU {
-                    ray[e] += row.coef[e] * net;
-                }
-                let both = lu + ll;
-                for f in 0..NS {
-                    ray_sk[f] -= oh[f] * both;
-                }
-                let g = [a - s, -a - s];
-                let mut row_worst = 0.0_f64;
-                for side in 0..2 {
-                    let r = st.mask[side] * (g[side] + st.t[side] - st.h[side]);
-                    st.res[side] = r;
-                    row_worst = max_plain(row_worst, r.abs());
-                    gap += st.lam[side] * st.t[side];
-                    value += st.lam[side] * (r - st.t[side]);
-                }
-                if row_worst > worst || row_worst.is_nan() {
-                    worst = row_worst;
-                }
-            }
-            out.inequality = out.inequality.max(worst);
-            out.gap += gap;
-            out.ray_value += value;
-            for f in 0..NS {
-                ray_s[f] += ray_sk[f];
-            }
-            // ... plus E' pi.
-            let mut ray_x = Vector6::new(ray[0], ray[1], ray[2], ray[3], ray[4], ray[5]);
-            let mut ray_u = Vector2::new(ray[6], ray[7]);
-            if k < n {
-                ray_x += qp.a[k].tr_mul(&self.pi[k]);
-                ray_u += qp.b[k].tr_mul(&self.pi[k]);
-            }
-            if k > 0 {
-                ray_x -= self.pi[k - 1];
-                let x = self.x[k];
-                let grad = qp.q[k].component_mul(&x) + qp.gx[k];
-                self.res_x[k] = grad + ray_x;
-                out.stationarity = out.stationarity.max(self.res_x[k].amax());
-                out.stationarity_scale = out.stationarity_scale.max(grad.amax()).max(ray_x.amax());
-                out.ray = out.ray.max(ray_x.amax());
-                out.ray_value -= x.dot(&ray_x);
-            }
-            if k < n {
-                let (x, u) = (self.x[k], self.u[k]);
-                let grad = qp.r[k].component_mul(&u) + qp.gu[k];
-                self.res_u[k] = grad + ray_u;
-                out.stationarity = out.stationarity.max(self.res_u[k].amax());
-                out.stationarity_scale = out.stationarity_scale.max(grad.amax()).max(ray_u.amax());
-                out.ray = out.ray.max(ray_u.amax());
-                out.ray_value -= u.dot(&ray_u);
-                let e = qp.a[k] * x + qp.b[k] * u + qp.c[k] - self.x[k + 1];
-                self.res_e[k] = e;
-                out.equality = out.equality.max(e.amax());
-                out.ray_value += self.pi[k].dot(&e);
-            }
-        }
-        let grad_s = qp.slack_quadratic.component_mul(&self.sigma) + qp.slack_linear;
-        self.res_s = grad_s + ray_s;
-        out.stationarity = out.stationarity.max(self.res_s.amax());
-        out.stationarity_scale = out.stationarity_scale.max(grad_s.amax()).max(ray_s.amax());
-        out.ray = out.ray.max(ray_s.amax());
-        out.ray_value -= self.sigma.dot(&ray_s);
-        self.res_ts = self.t_s - self.sigma;
-        out.inequality = out.inequality.max(self.res_ts.amax());
-        out.gap += self.lam_s.dot(&self.t_s);
-        out.ray_value += self.lam_s.dot(&(self.res_ts - self.t_s));
-        out
-    }
-
-    /// Barrier Hessians `H + G' (Lambda / T) G` per stage and the Riccati factorisation. `false` when a
-    /// pivot is not positive definite.
-    fn factor(&mut self, qp: &OcpQp) -> bool {
-        let n = self.horizon;
-        self.s_diag = qp.slack_quadratic + self.lam_s.component_div(&self.t_s);
-        for k in 0..=n {
-            let mut h = Matrix8::zeros();
-            for i in 0..NX {
-                h[(i, i)] = qp.q[k][i];
-            }
-            if k < n {
-                h[(NX, NX)] = qp.r[k][0];
-                h[(NX + 1, NX + 1)] = qp.r[k][1];
-            }
-            let mut g = Matrix8x3::zeros();
-            let mut s_diag = [0.0; NS];
-            let range = self.rows(qp, k);
-            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
-                let mut w = [0.0; 2];
-                for side in 0..2 {
-                    st.inv_t[side] = 1.0 / st.t[side];
-                    st.inv_lam[side] = if st.lam[side] > 0.0 {
-                        1.0 / st.lam[side]
-                    } else {
-                        0.0
-                    };
-                    w[side] = st.lam[side] * st.inv_t[side];
-                }
-                add_row_hessian(&mut h, row, w[0] + w[1]);
-                if let Some(f) = row.slack {
-                    let cross = w[1] - w[0];
-                    for (e, c) in row.entries() {
-                        g[(e, f)] += cross * c;
-                    }
-                    s_diag[f] += w[0] + w[1];
-                }
-            }
-            self.s_diag += Vector3::from(s_diag);
-            self.h[k] = h;
-            self.g[k] = g;
-        }
-
-        // Terminal stage: the value function's Hessian and its cross term with sigma.
-        self.p[n] = self.h[n].fixed_view::<NX, NX>(0, 0).into_owned();
-        self.m[n] = self.g[n].fixed_view::<NX, NS>(0, 0).into_owned();
-        let mut w = Matrix3::zeros();
-        for k in (0..n).rev() {
-            let a = &qp.a[k];
-            let b = &qp.b[k];
-            let p_next = &self.p[k + 1];
-            let m_next = &self.m[k + 1];
-            let pa = p_next * a;
-            let pb = p_next * b;
-            let huu = self.h[k].fixed_view::<2, 2>(NX, NX) + b.tr_mul(&pb);
-            let hux = self.h[k].fixed_view::<2, NX>(NX, 0) + b.tr_mul(&pa);
-            let gu = self.g[k].fixed_view::<2, NS>(NX, 0) + b.tr_mul(m_next);
-            let Some(inv) = spd_inverse2(&huu) else {
-                return false;
+            let rows = qp.rows(k);
+            let z = if k == 0 { z0 } else { [0.0; NXU] };
+            let mut stage = StageSides {
+                boxes: j,
+                coef: coef_at,
+                ..StageSides::default()
             };
-            let gain = -(inv * hux);
-            let gain_s = -(inv * gu);
-            if k > 0 {
-                let hxx = self.h[k].fixed_view::<NX, NX>(0, 0) + a.tr_mul(&pa);
-                let gx = self.g[k].fixed_view::<NX, NS>(0, 0) + a.tr_mul(m_next);
-                let p = hxx + hux.tr_mul(&gain);
-                // Keep P exactly symmetric: rounding otherwise drifts it apart over 50 stages.
-                self.p[k] = 0.5 * (p + p.transpose());
-                self.m[k] = gx + hux.tr_mul(&gain_s);
+            // Box sides: one nonzero coefficient.
+            for row in rows.iter().filter(|r| r.nnz == 1) {
+                if row.slack.is_none() && row.lower > row.upper {
+                    return Err(IpmStatus::Infeasible);
+                }
+                let var = row.nz[0];
+                let c = row.coef[usize::from(var)];
+                let slack = row.slack.map_or(HARD, |f| f as u8);
+                let a = c * z[usize::from(var)];
+                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
+                    if bound.is_finite() {
+                        s.boxes[j] = BoxSide {
+                            coef: sign * c,
+                            var,
+                            slack,
+                        };
+                        s.side[j] = start(bound, sign * a);
+                        bounds = bounds.max(bound.abs());
+                        j += 1;
+                    }
+                }
             }
-            w += gu.tr_mul(&gain_s);
-            self.gain[k] = gain;
-            self.gain_s[k] = gain_s;
-            self.huu_inv[k] = inv;
-        }
-        // The slacks' Schur complement: their own (diagonal) Hessian plus what the stages contribute.
-        let mut schur = w + Matrix3::from_diagonal(&self.s_diag);
-        schur = 0.5 * (schur + schur.transpose());
-        match cholesky3(&schur) {
-            Some(l) => {
-                self.schur = l;
-                true
+            stage.inputs = j;
+            // Input sides: hard, coefficients on the inputs only.
+            for row in rows.iter().filter(|r| r.nnz > 1 && r.slack.is_none() && r.nz[0] >= NX as u8) {
+                if row.lower > row.upper {
+                    return Err(IpmStatus::Infeasible);
+                }
+                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
+                    if bound.is_finite() {
+                        s.inputs[j] = [sign * row.coef[NX], sign * row.coef[NX + 1]];
+                        s.side[j] = start(bound, 0.0);
+                        bounds = bounds.max(bound.abs());
+                        j += 1;
+                    }
+                }
             }
-            None => false,
+            stage.general = j;
+            // General sides: the rest (several coefficients with a state among them, or softened, or none).
+            for row in rows
+                .iter()
+                .filter(|r| r.nnz == 0 || (r.nnz > 1 && (r.slack.is_some() || r.nz[0] < NX as u8)))
+            {
+                if row.slack.is_none() && row.lower > row.upper {
+                    return Err(IpmStatus::Infeasible);
+                }
+                let slack = row.slack.map_or(HARD, |f| f as u8);
+                let a = dot8(&row.coef, &z);
+                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
+                    if bound.is_finite() {
+                        let mut coef = row.coef;
+                        for v in &mut coef {
+                            *v *= sign;
+                        }
+                        s.general[coef_at] = GeneralSide { coef, slack };
+                        coef_at += 1;
+                        s.side[j] = start(bound, sign * a);
+                        bounds = bounds.max(bound.abs());
+                        j += 1;
+                    }
+                }
+            }
+            stage.end = j;
+            self.stages[k] = stage;
         }
-    }
-
-    /// One Mehrotra predictor-corrector step at the current gap `gap` over `sides` sides. `false` on a
-    /// non-finite direction or a collapsed step.
-    fn step(&mut self, qp: &OcpQp, gap: f64, sides: usize, settings: &IpmSettings) -> bool {
-        let predictor = self.direction(qp, Rhs::Predictor);
-        if !predictor.alpha_max.is_finite() {
-            return false;
-        }
-        let alpha = predictor.alpha_max;
-        let mu = gap / sides as f64;
-        let mu_aff = (gap + alpha * predictor.s1 + alpha * alpha * predictor.s2) / sides as f64;
-        let centering = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-        let corrector = self.direction(qp, Rhs::Corrector(centering * mu));
-        if !corrector.alpha_max.is_finite() {
-            return false;
-        }
-        let alpha = (settings.max_step_fraction * corrector.alpha_max).min(1.0);
-        if alpha < 1e-12 {
-            return false;
-        }
-        self.update(qp, alpha);
-        true
-    }
-
-    /// The Newton direction for the right-hand side `rhs`: eliminate `dt` and `dlambda`, solve the
-    /// stage-wise system by the Riccati recursion, recover `dt` and `dlambda`.
-    fn direction(&mut self, qp: &OcpQp, rhs: Rhs) -> StepInfo {
-        let n = self.horizon;
-        // r_c per side, rho = (lambda r_t - r_c) / t, and the reduced right-hand side r_d + G' rho.
-        let target = match rhs {
-            Rhs::Predictor => 0.0,
-            Rhs::Corrector(target) => target,
+        self.side_count = j + NS;
+        self.slack = SlackSides {
+            t: [floor; NS],
+            lam: [mu0 / floor; NS],
+            ..SlackSides::default()
         };
-        let corrector = f64::from(u8::from(matches!(rhs, Rhs::Corrector(_))));
-        self.rhs_s = self.res_s;
-        for f in 0..NS {
-            self.rc_s[f] = self.lam_s[f] * self.t_s[f] + corrector * (self.aff_s[f] - target);
-            self.rhs_s[f] -= (self.lam_s[f] * self.res_ts[f] - self.rc_s[f]) / self.t_s[f];
-        }
-        for k in 0..=n {
-            let mut acc = [0.0; NXU];
-            if k > 0 {
-                acc[..NX].copy_from_slice(self.res_x[k].as_slice());
-            }
-            if k < n {
-                acc[NX..].copy_from_slice(self.res_u[k].as_slice());
-            }
-            let mut acc_s = [0.0; NS];
-            let range = self.rows(qp, k);
-            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
-                let mut rho = [0.0; 2];
-                for side in 0..2 {
-                    let rc = st.lam[side] * st.t[side] + corrector * st.mask[side] * (st.aff[side] - target);
-                    st.rc[side] = rc;
-                    rho[side] = (st.lam[side] * st.res[side] - rc) * st.inv_t[side];
-                }
-                let net = rho[0] - rho[1];
-                for e in 0..NXU {
-                    acc[e] += row.coef[e] * net;
-                }
-                let both = rho[0] + rho[1];
-                for f in 0..NS {
-                    acc_s[f] -= st.onehot[f] * both;
-                }
-            }
-            self.rhs_s += Vector3::from(acc_s);
-            self.rhs_x[k] = Vector6::new(acc[0], acc[1], acc[2], acc[3], acc[4], acc[5]);
-            if k < n {
-                self.rhs_u[k] = Vector2::new(acc[6], acc[7]);
-            }
-        }
 
-        // Backward: the value function's gradient p_k and the slacks' linear term.
-        self.pvec[n] = self.rhs_x[n];
-        let mut w = Vector3::zeros();
-        for k in (0..n).rev() {
-            let c = &self.res_e[k];
-            let v = self.p[k + 1] * c + self.pvec[k + 1];
-            let hu = self.rhs_u[k] + qp.b[k].tr_mul(&v);
-            self.kff[k] = -(self.huu_inv[k] * hu);
-            if k > 0 {
-                let hx = self.rhs_x[k] + qp.a[k].tr_mul(&v);
-                self.pvec[k] = hx + self.gain[k].tr_mul(&hu);
-            }
-            w += self.m[k + 1].tr_mul(c) + self.gain_s[k].tr_mul(&hu);
-        }
-        self.dsigma = -cholesky3_solve(&self.schur, &(self.rhs_s + w));
-
-        // Forward: inputs by the gains, states by the dynamics, multipliers by the value gradients.
-        self.dx[0] = Vector6::zeros();
-        for k in 0..n {
-            let du = self.gain[k] * self.dx[k] + self.kff[k] + self.gain_s[k] * self.dsigma;
-            let next = qp.a[k] * self.dx[k] + qp.b[k] * du + self.res_e[k];
-            self.dpi[k] = self.p[k + 1] * next + self.pvec[k + 1] + self.m[k + 1] * self.dsigma;
-            self.du[k] = du;
-            self.dx[k + 1] = next;
-        }
-
-        // dt = -r_t - G dz, dlambda = (-r_c - lambda dt) / t; the step to the boundary as the largest
-        // ratio -dv / v (no division per side), and the complementarity sums.
-        let mut ratio = 1.0_f64;
-        let (mut s1, mut s2) = (0.0, 0.0);
-        let dsigma: [f64; NS] = self.dsigma.into();
-        let predictor = rhs == Rhs::Predictor;
-        for k in 0..=n {
-            let dz = self.dz(k);
-            let (mut stage_ratio, mut stage_s1, mut stage_s2) = (0.0_f64, 0.0, 0.0);
-            let range = self.rows(qp, k);
-            for (row, st) in qp.rows(k).iter().zip(&mut self.state[range]) {
-                let da = dot8(&row.coef, &dz);
-                let oh = st.onehot;
-                let ds = oh[0] * dsigma[0] + oh[1] * dsigma[1] + oh[2] * dsigma[2];
-                let dg = [da - ds, -da - ds];
-                let mut dt = [0.0; 2];
-                let mut dl = [0.0; 2];
-                let mut r = [0.0; 2];
-                for side in 0..2 {
-                    dt[side] = st.mask[side] * (-st.res[side] - dg[side]);
-                    dl[side] = (-st.rc[side] - st.lam[side] * dt[side]) * st.inv_t[side];
-                    // Ratios -dv / v (an absent side has dt = dlambda = 0 and 1 / lambda = 0: ratio 0).
-                    r[side] = max_plain(-dt[side] * st.inv_t[side], -dl[side] * st.inv_lam[side]);
-                    stage_s1 += st.lam[side] * dt[side] + st.t[side] * dl[side];
-                    stage_s2 += dt[side] * dl[side];
-                }
-                st.dt = dt;
-                st.dlam = dl;
-                if predictor {
-                    st.aff = [dt[0] * dl[0], dt[1] * dl[1]];
-                }
-                stage_ratio = max_plain(stage_ratio, max_plain(r[0], r[1]));
-            }
-            ratio = max_plain(ratio, stage_ratio);
-            s1 += stage_s1;
-            s2 += stage_s2;
-        }
-        self.dt_s = -self.res_ts + self.dsigma;
-        for f in 0..NS {
-            self.dlam_s[f] = (-self.rc_s[f] - self.lam_s[f] * self.dt_s[f]) / self.t_s[f];
-            ratio = ratio
-                .max(-self.dt_s[f] / self.t_s[f])
-                .max(-self.dlam_s[f] / self.lam_s[f]);
-            s1 += self.lam_s[f] * self.dt_s[f] + self.t_s[f] * self.dlam_s[f];
-            s2 += self.dt_s[f] * self.dlam_s[f];
-            if rhs == Rhs::Predictor {
-                self.aff_s[f] = self.dt_s[f] * self.dlam_s[f];
-            }
-        }
-        let finite = ratio.is_finite()
-            && self.dsigma.iter().all(|v| v.is_finite())
-            && self.dx.iter().all(|v| v.iter().all(|e| e.is_finite()));
-        StepInfo {
-            alpha_max: if finite { 1.0 / ratio } else { f64::NAN },
-            s1,
-            s2,
-        }
-    }
-
-    fn update(&mut self, qp: &OcpQp, alpha: f64) {
-        let n = self.horizon;
-        for k in 0..n {
-            self.x[k + 1] += alpha * self.dx[k + 1];
-            self.u[k] += alpha * self.du[k];
-            self.pi[k] += alpha * self.dpi[k];
-        }
-        self.sigma += alpha * self.dsigma;
-        for k in 0..=n {
-            let range = self.rows(qp, k);
-            for st in &mut self.state[range] {
-                for side in 0..2 {
-                    st.t[side] += alpha * st.dt[side];
-                    st.lam[side] += alpha * st.dlam[side];
-                }
-            }
-        }
-        self.t_s += alpha * self.dt_s;
-        self.lam_s += alpha * self.dlam_s;
-    }
-}
-
-/// `h += w a a'` over the nonzero coefficients of `row`.
-#[inline]
-fn add_row_hessian(h: &mut Matrix8, row: &Row, w: f64) {
-    for (e1, c1) in row.entries() {
-        let wc = w * c1;
-        for (e2, c2) in row.entries() {
-            h[(e1, e2)] += wc * c2;
-        }
-    }
-}
-
-/// Data norms the tolerances are relative to.
-struct Scales {
-    gradient: f64,
-    equality: f64,
-    bounds: f64,
-}
-
-impl Scales {
-    fn of(qp: &OcpQp) -> Self {
-        let n = qp.horizon();
         let mut gradient = qp.slack_linear.amax();
         let mut equality = qp.x0.amax();
-        let mut bounds = 0.0_f64;
         for k in 0..=n {
             gradient = gradient.max(qp.gx[k].amax());
             if k < n {
                 gradient = gradient.max(qp.gu[k].amax());
                 equality = equality.max(qp.c[k].amax());
             }
-            for row in qp.rows(k) {
-                for b in [row.lower, row.upper] {
-                    if b.is_finite() {
-                        bounds = bounds.max(b.abs());
-                    }
-                }
-            }
         }
-        Self {
+        Ok(Scales {
             gradient: gradient.max(1.0),
             equality: equality.max(1.0),
             bounds: bounds.max(1.0),
+        })
+    }
+
+    /// Take the step `alpha` of the last direction (none at the cold start), then compute the residuals
+    /// and their norms, the barrier Hessians, the predictor's right-hand side and `G' T^-1`, stage by stage.
+    #[inline(never)]
+    fn assemble(&mut self, qp: &OcpQp, alpha: Option<f64>) -> Residuals {
+        let n = self.horizon;
+        let step = alpha.is_some();
+        let alpha = alpha.unwrap_or(0.0);
+        if step {
+            self.sigma += alpha * self.dir.dsigma;
+        }
+        let sigma = [self.sigma[0], self.sigma[1], self.sigma[2], 0.0];
+        let mut out = Residuals::default();
+        // Sums over the stages of the slack components: G_sigma' lambda, G_sigma' rho, G_sigma' T^-1, and
+        // the barrier weights on the slacks (a fourth slot takes the hard sides' terms).
+        let mut lam_s = [0.0; NS + 1];
+        let mut rho_s = [0.0; NS + 1];
+        let mut inv_s = [0.0; NS + 1];
+        let mut w_s = [0.0; NS + 1];
+        let s = &mut self.sides;
+        for k in 0..=n {
+            if step {
+                if k < n {
+                    self.x[k + 1] += alpha * self.dir.dx[k + 1];
+                    self.u[k] += alpha * self.dir.du[k];
+                    self.pi[k] += alpha * self.dir.dpi[k];
+                }
+            }
+            let x = self.x[k];
+            let u = if k < n { self.u[k] } else { Vector2::zeros() };
+            let z = stage_vector(&x, &u);
+            let st = self.stages[k];
+            // Per stage: G'lambda, G'rho, G'T^-1 on [x; u]; barrier Hessian diagonal, input block, cross.
+            let mut lam_z = [0.0; NXU];
+            let mut rho_z = [0.0; NXU];
+            let mut inv_z = [0.0; NXU];
+            let mut diag = [0.0; NXU];
+            let mut cross = [[0.0; NS + 1]; NXU];
+            let (mut huu00, mut huu01, mut huu11) = (0.0, 0.0, 0.0);
+            let (mut worst, mut gap, mut value) = (0.0_f64, 0.0, 0.0);
+
+            // One side's update, residual and barrier terms; gives (lambda, w, rho, 1/t) for the sums.
+            macro_rules! side {
+                ($sd:expr, $g:expr) => {{
+                    let sd: &mut Side = $sd;
+                    let (mut t, mut lam) = (sd.t, sd.lam);
+                    if step {
+                        t += alpha * sd.dt;
+                        lam += alpha * sd.dl;
+                        sd.t = t;
+                        sd.lam = lam;
+                    }
+                    let r = $g + t - sd.h;
+                    sd.res = r;
+                    worst = max_plain(worst, r.abs());
+                    let lt = lam * t;
+                    gap += lt;
+                    value += lam * r - lt;
+                    // One division for both inverses.
+                    let q = 1.0 / lt;
+                    let inv_t = lam * q;
+                    let w = lam * inv_t;
+                    sd.inv_t = inv_t;
+                    sd.inv_lam = t * q;
+                    sd.w = w;
+                    (lam, w, w * r - lam, inv_t)
+                }};
+            }
+
+            let range = st.boxes..st.inputs;
+            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
+                let var = usize::from(b.var) & 7;
+                let f = usize::from(b.slack) & 3;
+                let c = b.coef;
+                let (lam, w, rho, inv_t) = side!(sd, c * z[var] - sigma[f]);
+                lam_z[var] += c * lam;
+                rho_z[var] += c * rho;
+                inv_z[var] += c * inv_t;
+                diag[var] += w * c * c;
+                cross[var][f] -= w * c;
+                lam_s[f] -= lam;
+                rho_s[f] -= rho;
+                inv_s[f] -= inv_t;
+                w_s[f] += w;
+            }
+            let range = st.inputs..st.general;
+            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
+                let (lam, w, rho, inv_t) = side!(sd, d0 * z[NX] + d1 * z[NX + 1]);
+                lam_z[NX] += d0 * lam;
+                lam_z[NX + 1] += d1 * lam;
+                rho_z[NX] += d0 * rho;
+                rho_z[NX + 1] += d1 * rho;
+                inv_z[NX] += d0 * inv_t;
+                inv_z[NX + 1] += d1 * inv_t;
+                let wd0 = w * d0;
+                huu00 += wd0 * d0;
+                huu01 += wd0 * d1;
+                huu11 += w * d1 * d1;
+            }
+            let mut h = Matrix8::zeros();
+            let general = &s.general[st.coef..st.coef + (st.end - st.general)];
+            for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
+                let c = g.coef;
+                let f = usize::from(g.slack) & 3;
+                let (lam, w, rho, inv_t) = side!(sd, dot8(&c, &z) - sigma[f]);
+                for e in 0..NXU {
+                    lam_z[e] += c[e] * lam;
+                    rho_z[e] += c[e] * rho;
+                    inv_z[e] += c[e] * inv_t;
+                    let wc = w * c[e];
+                    for e2 in 0..NXU {
+                        h[(e, e2)] += wc * c[e2];
+                    }
+                    cross[e][f] -= wc;
+                }
+                lam_s[f] -= lam;
+                rho_s[f] -= rho;
+                inv_s[f] -= inv_t;
+                w_s[f] += w;
+            }
+            out.inequality = max_plain(out.inequality, worst);
+            out.gap += gap;
+            out.ray_value += value;
+
+            // The stage's barrier Hessian and cross term.
+            for i in 0..NX {
+                h[(i, i)] += qp.q[k][i] + diag[i];
+            }
+            if k < n {
+                h[(NX, NX)] += qp.r[k][0] + diag[NX] + huu00;
+                h[(NX, NX + 1)] += huu01;
+                h[(NX + 1, NX)] += huu01;
+                h[(NX + 1, NX + 1)] += qp.r[k][1] + diag[NX + 1] + huu11;
+            }
+            let hs = &mut self.factor.hs[k];
+            for e in 0..NXU {
+                for f in 0..NS {
+                    hs[(e, f)] = cross[e][f];
+                }
+            }
+            self.factor.h[k] = h;
+
+            // Stationarity, dynamics, objective and the certificate's terms.
+            let lam_x = Vector6::new(lam_z[0], lam_z[1], lam_z[2], lam_z[3], lam_z[4], lam_z[5]);
+            let lam_u = Vector2::new(lam_z[6], lam_z[7]);
+            let grad_x = qp.q[k].component_mul(&x) + qp.gx[k];
+            out.objective += 0.5 * x.dot(&qp.q[k].component_mul(&x)) + qp.gx[k].dot(&x);
+            let mut ray_x = lam_x;
+            if k < n {
+                ray_x += qp.a[k].tr_mul(&self.pi[k]);
+            }
+            if k > 0 {
+                ray_x -= self.pi[k - 1];
+                let r_x = grad_x + ray_x;
+                out.stationarity = max_plain(out.stationarity, r_x.amax());
+                out.stationarity_scale = out.stationarity_scale.max(grad_x.amax()).max(ray_x.amax());
+                out.ray = out.ray.max(ray_x.amax());
+                out.ray_value -= x.dot(&ray_x);
+                self.pred.x[k] = r_x + Vector6::new(rho_z[0], rho_z[1], rho_z[2], rho_z[3], rho_z[4], rho_z[5]);
+            }
+            self.inv_t_sum.x[k] = Vector6::new(inv_z[0], inv_z[1], inv_z[2], inv_z[3], inv_z[4], inv_z[5]);
+            if k < n {
+                let grad_u = qp.r[k].component_mul(&u) + qp.gu[k];
+                out.objective += 0.5 * u.dot(&qp.r[k].component_mul(&u)) + qp.gu[k].dot(&u);
+                let ray_u = lam_u + qp.b[k].tr_mul(&self.pi[k]);
+                let r_u = grad_u + ray_u;
+                out.stationarity = max_plain(out.stationarity, r_u.amax());
+                out.stationarity_scale = out.stationarity_scale.max(grad_u.amax()).max(ray_u.amax());
+                out.ray = out.ray.max(ray_u.amax());
+                out.ray_value -= u.dot(&ray_u);
+                self.pred.u[k] = r_u + Vector2::new(rho_z[6], rho_z[7]);
+                self.inv_t_sum.u[k] = Vector2::new(inv_z[6], inv_z[7]);
+                let e = qp.a[k] * x + qp.b[k] * u + qp.c[k] - self.x[k + 1];
+                self.res_e[k] = e;
+                out.equality = max_plain(out.equality, e.amax());
+                out.ray_value += self.pi[k].dot(&e);
+            }
+        }
+
+        // The slacks: their objective, their own sides -sigma <= 0, their stationarity.
+        let sl = &mut self.slack;
+        let mut s_diag = [0.0; NS];
+        for f in 0..NS {
+            if step {
+                sl.t[f] += alpha * sl.dt[f];
+                sl.lam[f] += alpha * sl.dl[f];
+            }
+            let (t, lam) = (sl.t[f], sl.lam[f]);
+            let r = t - sigma[f];
+            sl.res[f] = r;
+            out.inequality = max_plain(out.inequality, r.abs());
+            out.gap += lam * t;
+            out.ray_value += lam * (r - t);
+            let inv_t = 1.0 / t;
+            let w = lam * inv_t;
+            sl.inv_t[f] = inv_t;
+            sl.w[f] = w;
+            let rho = w * r - lam;
+            let grad = qp.slack_quadratic[f] * sigma[f] + qp.slack_linear[f];
+            out.objective += 0.5 * qp.slack_quadratic[f] * sigma[f] * sigma[f] + qp.slack_linear[f] * sigma[f];
+            let ray = lam_s[f] - lam;
+            let r_s = grad + ray;
+            out.stationarity = max_plain(out.stationarity, r_s.abs());
+            out.stationarity_scale = out.stationarity_scale.max(grad.abs()).max(ray.abs());
+            out.ray = out.ray.max(ray.abs());
+            out.ray_value -= sigma[f] * ray;
+            self.pred.s[f] = r_s + rho_s[f] - rho;
+            self.inv_t_sum.s[f] = inv_s[f] - inv_t;
+            s_diag[f] = qp.slack_quadratic[f] + w_s[f] + w;
+        }
+        self.factor.s_diag = s_diag;
+        // A NaN anywhere ends up in one of these; `max_plain` would have dropped it from the maxima.
+        let poison = nonfinite(&[out.objective, out.gap, out.ray_value]);
+        out.stationarity += poison;
+        out.equality += poison;
+        out
+    }
+
+    /// The Riccati factorisation of the barrier Hessians assembled last. `false` when a pivot is not
+    /// positive definite.
+    #[inline(never)]
+    fn factorize(&mut self, qp: &OcpQp) -> bool {
+        let n = self.horizon;
+        let fa = &mut self.factor;
+        // Terminal stage: the value function's Hessian and its cross term with sigma.
+        fa.p[n] = fa.h[n].fixed_view::<NX, NX>(0, 0).into_owned();
+        fa.m[n] = fa.hs[n].fixed_view::<NX, NS>(0, 0).into_owned();
+        let mut w = Matrix3::zeros();
+        for k in (0..n).rev() {
+            let a = &qp.a[k];
+            let b = &qp.b[k];
+            let p_next = &fa.p[k + 1];
+            let m_next = &fa.m[k + 1];
+            let pa = p_next * a;
+            let pb = p_next * b;
+            let h = &fa.h[k];
+            let huu = h.fixed_view::<NU, NU>(NX, NX) + b.tr_mul(&pb);
+            let hux = h.fixed_view::<NU, NX>(NX, 0) + b.tr_mul(&pa);
+            let gu = fa.hs[k].fixed_view::<NU, NS>(NX, 0) + b.tr_mul(m_next);
+            let Some(l) = cholesky2(huu[(0, 0)], 0.5 * (huu[(0, 1)] + huu[(1, 0)]), huu[(1, 1)]) else {
+                return false;
+            };
+            // Y = L^-1 hux, Ys = L^-1 gu; K = -L'^-1 Y, Ks = -L'^-1 Ys.
+            let mut y = Matrix2x6::zeros();
+            let mut gain = Matrix2x6::zeros();
+            for i in 0..NX {
+                let (y0, y1) = lower_solve2(&l, hux[(0, i)], hux[(1, i)]);
+                y[(0, i)] = y0;
+                y[(1, i)] = y1;
+                let (k0, k1) = upper_solve2(&l, -y0, -y1);
+                gain[(0, i)] = k0;
+                gain[(1, i)] = k1;
+            }
+            let mut ys = Matrix2x3::zeros();
+            let mut gain_s = Matrix2x3::zeros();
+            for f in 0..NS {
+                let (y0, y1) = lower_solve2(&l, gu[(0, f)], gu[(1, f)]);
+                ys[(0, f)] = y0;
+                ys[(1, f)] = y1;
+                let (k0, k1) = upper_solve2(&l, -y0, -y1);
+                gain_s[(0, f)] = k0;
+                gain_s[(1, f)] = k1;
+            }
+            if k > 0 {
+                let hxx = h.fixed_view::<NX, NX>(0, 0) + a.tr_mul(&pa);
+                let p = hxx - y.tr_mul(&y);
+                // Keep P exactly symmetric: rounding otherwise drifts it apart over 50 stages.
+                fa.p[k] = 0.5 * (p + p.transpose());
+                fa.m[k] = fa.hs[k].fixed_view::<NX, NS>(0, 0) + a.tr_mul(m_next) - y.tr_mul(&ys);
+            }
+            w -= ys.tr_mul(&ys);
+            fa.gain[k] = gain;
+            fa.gain_s[k] = gain_s;
+            fa.chol[k] = l;
+        }
+        // The slacks' Schur complement: their own (diagonal) Hessian plus what the stages contribute.
+        let mut schur = w + Matrix3::from_diagonal(&Vector3::from(fa.s_diag));
+        schur = 0.5 * (schur + schur.transpose());
+        match cholesky3(&schur) {
+            Some(l) => {
+                fa.schur = l;
+                true
+            }
+            None => false,
         }
     }
+
+    /// The corrector's right-hand side: the predictor's with `r_c = lambda t + dt_aff dlambda_aff -
+    /// target`, that is `rho` lowered by `(dt_aff dlambda_aff - target) / t`.
+    #[inline(never)]
+    fn corrector_rhs(&mut self, target: f64) {
+        let n = self.horizon;
+        for k in 0..=n {
+            self.corr.x[k] = self.pred.x[k] - self.aff_sum.x[k] + target * self.inv_t_sum.x[k];
+            if k < n {
+                self.corr.u[k] = self.pred.u[k] - self.aff_sum.u[k] + target * self.inv_t_sum.u[k];
+            }
+        }
+        self.corr.s = self.pred.s - self.aff_sum.s + target * self.inv_t_sum.s;
+    }
+
+    /// Back-substitution of the factorisation for the predictor's or the corrector's right-hand side:
+    /// `(dx, du, dsigma, dpi)`.
+    #[inline(never)]
+    fn substitute(&mut self, qp: &OcpQp, corrector: bool) {
+        let n = self.horizon;
+        let rhs = if corrector { &self.corr } else { &self.pred };
+        let fa = &self.factor;
+        let d = &mut self.dir;
+        // Backward: the value function's gradient p_k and the slacks' linear term.
+        d.pvec[n] = rhs.x[n];
+        let mut w = Vector3::zeros();
+        for k in (0..n).rev() {
+            let c = &self.res_e[k];
+            let v = fa.p[k + 1] * c + d.pvec[k + 1];
+            let hu = rhs.u[k] + qp.b[k].tr_mul(&v);
+            let l = &fa.chol[k];
+            let (y0, y1) = lower_solve2(l, hu[0], hu[1]);
+            let (k0, k1) = upper_solve2(l, -y0, -y1);
+            d.kff[k] = Vector2::new(k0, k1);
+            if k > 0 {
+                d.pvec[k] = rhs.x[k] + qp.a[k].tr_mul(&v) + fa.gain[k].tr_mul(&hu);
+            }
+            w += fa.m[k + 1].tr_mul(c) + fa.gain_s[k].tr_mul(&hu);
+        }
+        d.dsigma = -cholesky3_solve(&fa.schur, &(rhs.s + w));
+
+        // Forward: inputs by the gains, states by the dynamics, multipliers by the value gradients.
+        d.dx[0] = Vector6::zeros();
+        for k in 0..n {
+            let du = fa.gain[k] * d.dx[k] + d.kff[k] + fa.gain_s[k] * d.dsigma;
+            let next = qp.a[k] * d.dx[k] + qp.b[k] * du + self.res_e[k];
+            d.dpi[k] = fa.p[k + 1] * next + d.pvec[k + 1] + fa.m[k + 1] * d.dsigma;
+            d.du[k] = du;
+            d.dx[k + 1] = next;
+        }
+    }
+
+    /// After the predictor's back-substitution: `dt = -r_t - G dz`, `dlambda = -lambda - w dt`, the largest
+    /// ratio `-dv / v`, the complementarity sums, `dt dlambda` per side and its sums `G' (dt dlambda / t)`
+    /// per stage. `dt`, `dlambda` themselves are not kept.
+    #[inline(never)]
+    fn recover_predictor(&mut self) -> StepInfo {
+        let n = self.horizon;
+        let ds = self.dir.dsigma;
+        let dsigma = [ds[0], ds[1], ds[2], 0.0];
+        let s = &mut self.sides;
+        let mut ratio = 1.0_f64;
+        let (mut s1, mut s2) = (0.0, 0.0);
+        let mut aff_s = [0.0; NS + 1];
+        for k in 0..=n {
+            let du = if k < n {
+                self.dir.du[k]
+            } else {
+                Vector2::zeros()
+            };
+            let dz = stage_vector(&self.dir.dx[k], &du);
+            let st = self.stages[k];
+            let mut aff_z = [0.0; NXU];
+            let (mut stage_ratio, mut stage_s1, mut stage_s2) = (0.0_f64, 0.0, 0.0);
+            macro_rules! side {
+                ($sd:expr, $dg:expr) => {{
+                    let sd: &mut Side = $sd;
+                    let (lam, inv_t) = (sd.lam, sd.inv_t);
+                    let dt = -sd.res - $dg;
+                    let dl = -lam - sd.w * dt;
+                    stage_ratio = max_plain(stage_ratio, max_plain(-dt * inv_t, -dl * sd.inv_lam));
+                    stage_s1 += lam * dt + sd.t * dl;
+                    let a = dt * dl;
+                    stage_s2 += a;
+                    sd.aff = a;
+                    a * inv_t
+                }};
+            }
+            let range = st.boxes..st.inputs;
+            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
+                let var = usize::from(b.var) & 7;
+                let f = usize::from(b.slack) & 3;
+                let c = b.coef;
+                let v = side!(sd, c * dz[var] - dsigma[f]);
+                aff_z[var] += c * v;
+                aff_s[f] -= v;
+            }
+            let range = st.inputs..st.general;
+            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
+                let v = side!(sd, d0 * dz[NX] + d1 * dz[NX + 1]);
+                aff_z[NX] += d0 * v;
+                aff_z[NX + 1] += d1 * v;
+            }
+            let general = &s.general[st.coef..st.coef + (st.end - st.general)];
+            for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
+                let c = g.coef;
+                let f = usize::from(g.slack) & 3;
+                let v = side!(sd, dot8(&c, &dz) - dsigma[f]);
+                for e in 0..NXU {
+                    aff_z[e] += c[e] * v;
+                }
+                aff_s[f] -= v;
+            }
+            ratio = max_plain(ratio, stage_ratio);
+            s1 += stage_s1;
+            s2 += stage_s2;
+            self.aff_sum.x[k] = Vector6::new(aff_z[0], aff_z[1], aff_z[2], aff_z[3], aff_z[4], aff_z[5]);
+            if k < n {
+                self.aff_sum.u[k] = Vector2::new(aff_z[6], aff_z[7]);
+            }
+        }
+        let sl = &mut self.slack;
+        for f in 0..NS {
+            let (lam, t) = (sl.lam[f], sl.t[f]);
+            let dt = -sl.res[f] + dsigma[f];
+            let dl = -lam - sl.w[f] * dt;
+            ratio = ratio.max(-dt * sl.inv_t[f]).max(-dl / lam);
+            s1 += lam * dt + t * dl;
+            let a = dt * dl;
+            s2 += a;
+            sl.aff[f] = a;
+            self.aff_sum.s[f] = aff_s[f] - a * sl.inv_t[f];
+        }
+        StepInfo { ratio, s1, s2 }
+    }
+
+    /// After the corrector's back-substitution: `dt = -r_t - G dz`, `dlambda = -lambda - (dt_aff
+    /// dlambda_aff - target) / t - w dt`, kept for the update; returns the largest ratio `-dv / v`.
+    #[inline(never)]
+    fn recover_corrector(&mut self, target: f64) -> f64 {
+        let n = self.horizon;
+        let ds = self.dir.dsigma;
+        let dsigma = [ds[0], ds[1], ds[2], 0.0];
+        let s = &mut self.sides;
+        let mut ratio = 1.0_f64;
+        for k in 0..=n {
+            let du = if k < n {
+                self.dir.du[k]
+            } else {
+                Vector2::zeros()
+            };
+            let dz = stage_vector(&self.dir.dx[k], &du);
+            let st = self.stages[k];
+            let mut stage_ratio = 0.0_f64;
+            macro_rules! side {
+                ($sd:expr, $dg:expr) => {{
+                    let sd: &mut Side = $sd;
+                    let inv_t = sd.inv_t;
+                    let dt = -sd.res - $dg;
+                    let dl = -sd.lam - (sd.aff - target) * inv_t - sd.w * dt;
+                    sd.dt = dt;
+                    sd.dl = dl;
+                    stage_ratio = max_plain(stage_ratio, max_plain(-dt * inv_t, -dl * sd.inv_lam));
+                }};
+            }
+            let range = st.boxes..st.inputs;
+            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
+                let var = usize::from(b.var) & 7;
+                let f = usize::from(b.slack) & 3;
+                side!(sd, b.coef * dz[var] - dsigma[f]);
+            }
+            let range = st.inputs..st.general;
+            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
+                side!(sd, d0 * dz[NX] + d1 * dz[NX + 1]);
+            }
+            let general = &s.general[st.coef..st.coef + (st.end - st.general)];
+            for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
+                let f = usize::from(g.slack) & 3;
+                side!(sd, dot8(&g.coef, &dz) - dsigma[f]);
+            }
+            ratio = max_plain(ratio, stage_ratio);
+        }
+        let sl = &mut self.slack;
+        for f in 0..NS {
+            let lam = sl.lam[f];
+            let dt = -sl.res[f] + dsigma[f];
+            let dl = -lam - (sl.aff[f] - target) * sl.inv_t[f] - sl.w[f] * dt;
+            sl.dt[f] = dt;
+            sl.dl[f] = dl;
+            ratio = ratio.max(-dt * sl.inv_t[f]).max(-dl / lam);
+        }
+        ratio
+    }
+
+    /// Whether the last back-substitution gave finite numbers (the side recoveries' maxima drop NaN; with
+    /// a finite `dz` and finite residuals, `dt` and `dlambda` are finite or overflow into the ratio).
+    fn direction_is_finite(&self) -> bool {
+        let d = &self.dir;
+        let sum = d.dx.iter().map(|v| nonfinite(v.as_slice())).sum::<f64>()
+            + d.du.iter().map(|v| nonfinite(v.as_slice())).sum::<f64>()
+            + nonfinite(d.dsigma.as_slice());
+        sum == 0.0
+    }
+}
+
+/// `RICCATI_TRACE` set: print every iteration's residuals to stderr (read once per process).
+fn trace() -> bool {
+    static TRACE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *TRACE.get_or_init(|| std::env::var_os("RICCATI_TRACE").is_some())
 }

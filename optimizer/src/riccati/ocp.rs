@@ -74,14 +74,6 @@ impl Row {
         coef[i] = 1.0;
         Self::new(coef, lower, upper, slack)
     }
-
-    /// The nonzero `(index, coefficient)` pairs.
-    #[inline]
-    pub(crate) fn entries(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.nz[..usize::from(self.nnz)]
-            .iter()
-            .map(|&j| (usize::from(j), self.coef[usize::from(j)]))
-    }
 }
 
 impl Default for Row {
