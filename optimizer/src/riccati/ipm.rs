@@ -39,12 +39,11 @@
 
 use std::time::Instant;
 
-use nalgebra::{Matrix2x6, Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 
-use super::ocp::{Matrix2x3, Matrix6x3, NS, NU, NX, NXU, OcpQp, QpDataError};
+use super::lanes::{self, Col, F2, broadcast};
+use super::ocp::{NS, NU, NX, NXU, OcpQp, QpDataError};
 
-type Matrix8 = SMatrix<f64, NXU, NXU>;
-type Matrix8x3 = SMatrix<f64, NXU, NS>;
 
 /// Slack index of a hard side: a fourth slot that holds zero (values) or is discarded (sums), so the
 /// loops index instead of branching.
@@ -127,6 +126,17 @@ struct Residuals {
     ray_value: f64,
 }
 
+/// A state vector.
+type V6 = [f64; NX];
+/// A stage vector `[x; u]`.
+type V8 = [f64; NXU];
+/// A slack vector, and the slack vectors of the sums with a fourth slot for the hard sides' terms.
+type V3 = [f64; NS];
+type V4 = [f64; NS + 1];
+/// A state vector and a stage vector as columns of lane pairs.
+type C6 = Col<3>;
+type C8 = Col<4>;
+
 /// Where a stage's sides lie in the side arrays: `[boxes, inputs)` box sides, `[inputs, general)` input
 /// sides, `[general, end)` general sides, whose coefficients start at `coef` in the general arrays.
 #[derive(Debug, Clone, Copy, Default)]
@@ -168,7 +178,7 @@ struct BoxSide {
 /// A general side's value `coef' z - sigma[slack]`.
 #[derive(Debug, Clone, Copy, Default)]
 struct GeneralSide {
-    coef: [f64; NXU],
+    coef: V8,
     slack: u8,
 }
 
@@ -197,63 +207,62 @@ impl Sides {
 /// The slacks' own sides `-sigma_f <= 0` (`t = sigma` at a primal feasible point).
 #[derive(Debug, Clone, Copy, Default)]
 struct SlackSides {
-    t: [f64; NS],
-    lam: [f64; NS],
-    res: [f64; NS],
-    inv_t: [f64; NS],
-    w: [f64; NS],
-    dt: [f64; NS],
-    dl: [f64; NS],
-    aff: [f64; NS],
+    t: V3,
+    lam: V3,
+    res: V3,
+    inv_t: V3,
+    w: V3,
+    dt: V3,
+    dl: V3,
+    aff: V3,
 }
 
-/// The matrix part of the Riccati recursion.
+/// The matrix part of the Riccati recursion (matrices as arrays of columns).
 #[derive(Debug, Clone)]
 struct Factor {
-    /// Barrier Hessian per stage: `diag(q, r) + G'WG` on `[x; u]`, and its cross term with sigma.
-    h: Vec<Matrix8>,
-    hs: Vec<Matrix8x3>,
+    /// Barrier Hessian per stage: `diag(q, r) + G'WG` on `[x; u]` (symmetric), and its cross term with sigma.
+    h: Vec<[V8; NXU]>,
+    hs: Vec<[V8; NS]>,
     /// The slacks' diagonal: `beta` plus the barrier weights of every side that involves them.
-    s_diag: [f64; NS],
-    /// Value function `1/2 x'P x + x'M sigma + ...` per stage.
-    p: Vec<Matrix6<f64>>,
-    m: Vec<Matrix6x3>,
+    s_diag: V3,
+    /// Value function `1/2 x'P x + x'M sigma + ...` per stage (`P` symmetric).
+    p: Vec<[C6; NX]>,
+    m: Vec<[C6; NS]>,
     /// Input pivot `R + B'PB + ... = L L'`: `l00, l10, l11, 1 / l00, 1 / l11`.
     chol: Vec<[f64; 5]>,
-    /// `du = K dx + K^s dsigma + k`.
-    gain: Vec<Matrix2x6<f64>>,
-    gain_s: Vec<Matrix2x3>,
+    /// `du = K dx + K^s dsigma + k`: the rows of `K` and of `K^s`.
+    gain: Vec<[C6; NU]>,
+    gain_s: Vec<[V3; NU]>,
     /// Cholesky factor of the slack Schur complement.
     schur: Matrix3<f64>,
 }
 
-/// The right-hand side of a Newton system, reduced to `(dx, du, dsigma)`: stage vectors `r + G'rho`.
+/// A right-hand side reduced to `(dx, du, dsigma)` (stage vectors `r + G'rho`), or a stage-wise sum of
+/// the same shape.
 #[derive(Debug, Clone)]
 struct Rhs {
-    x: Vec<Vector6<f64>>,
-    u: Vec<Vector2<f64>>,
-    s: Vector3<f64>,
+    z: Vec<V8>,
+    s: V3,
 }
 
 impl Rhs {
     fn new(n: usize) -> Self {
         Self {
-            x: vec![Vector6::zeros(); n + 1],
-            u: vec![Vector2::zeros(); n],
-            s: Vector3::zeros(),
+            z: vec![[0.0; NXU]; n + 1],
+            s: [0.0; NS],
         }
     }
 }
 
-/// A Newton direction in `(dx, du, dsigma, dpi)` and the back-substitution's vectors.
+/// A Newton direction `dz_k = [dx_k; du_k]` (`du_N = 0`), `dsigma`, `dpi`, and the back-substitution's
+/// vectors.
 #[derive(Debug, Clone)]
 struct Direction {
-    dx: Vec<Vector6<f64>>,
-    du: Vec<Vector2<f64>>,
-    dsigma: Vector3<f64>,
-    dpi: Vec<Vector6<f64>>,
-    pvec: Vec<Vector6<f64>>,
-    kff: Vec<Vector2<f64>>,
+    dz: Vec<V8>,
+    dsigma: V3,
+    dpi: Vec<V6>,
+    pvec: Vec<V6>,
+    kff: Vec<[f64; NU]>,
 }
 
 /// What a recovery of `dt` and `dlambda` learnt: the largest ratio `-dv / v` over all sides (the step to
@@ -273,17 +282,41 @@ fn max_plain(a: f64, b: f64) -> f64 {
 }
 
 #[inline(always)]
-fn dot8(c: &[f64; NXU], z: &[f64; NXU]) -> f64 {
+fn amax<const N: usize>(v: &[f64; N]) -> f64 {
+    v.iter().fold(0.0, |m, &x| max_plain(m, x.abs()))
+}
+
+#[inline(always)]
+fn dot<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
     let mut v = 0.0;
-    for j in 0..NXU {
-        v += c[j] * z[j];
+    for i in 0..N {
+        v += a[i] * b[i];
     }
     v
 }
 
+/// `y += a x`.
+#[inline(always)]
+fn axpy<const N: usize>(y: &mut [f64; N], a: f64, x: &[f64; N]) {
+    for i in 0..N {
+        y[i] += a * x[i];
+    }
+}
+
+/// The first six entries of a stage vector.
+#[inline(always)]
+fn head6(v: &V8) -> V6 {
+    [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+#[inline(always)]
+fn v6(v: &Vector6<f64>) -> V6 {
+    v.data.0[0]
+}
+
 /// `[x; u]` of a stage.
 #[inline(always)]
-fn stage_vector(x: &Vector6<f64>, u: &Vector2<f64>) -> [f64; NXU] {
+fn stage_vector(x: &Vector6<f64>, u: &Vector2<f64>) -> V8 {
     [x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1]]
 }
 
@@ -323,8 +356,8 @@ fn cholesky3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
 }
 
 /// Solve `L L' x = b`.
-fn cholesky3_solve(l: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
-    let mut y = Vector3::zeros();
+fn cholesky3_solve(l: &Matrix3<f64>, b: &V3) -> V3 {
+    let mut y = [0.0; 3];
     for i in 0..3 {
         let mut v = b[i];
         for k in 0..i {
@@ -332,7 +365,7 @@ fn cholesky3_solve(l: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
         }
         y[i] = v / l[(i, i)];
     }
-    let mut x = Vector3::zeros();
+    let mut x = [0.0; 3];
     for i in (0..3).rev() {
         let mut v = y[i];
         for k in i + 1..3 {
@@ -362,18 +395,30 @@ fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 5]> {
     Some([l00, l10, l11, i00, 1.0 / l11])
 }
 
-/// `L^-1 b` for the factor of [`cholesky2`].
+/// `-(L L')^-1 b` for the factor of [`cholesky2`].
 #[inline(always)]
-fn lower_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
+fn neg_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
     let y0 = b0 * l[3];
-    (y0, (b1 - l[1] * y0) * l[4])
+    let y1 = (b1 - l[1] * y0) * l[4];
+    let x1 = -y1 * l[4];
+    ((-y0 - l[1] * x1) * l[3], x1)
 }
 
-/// `L'^-1 b` for the factor of [`cholesky2`].
+/// `(P + P') / 2` of a 6x6 matrix of columns, by 2x2 blocks.
 #[inline(always)]
-fn upper_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
-    let y1 = b1 * l[4];
-    ((b0 - l[1] * y1) * l[3], y1)
+fn symmetrize(p: &[C6; NX]) -> [C6; NX] {
+    let half = F2::splat(0.5);
+    let mut out = [[F2::zero(); 3]; NX];
+    for bj in 0..3 {
+        for bi in 0..3 {
+            // Block (bi, bj): columns 2 bj, 2 bj + 1, rows 2 bi, 2 bi + 1; its transpose from block (bj, bi).
+            let (c0, c1) = (p[2 * bi][bj], p[2 * bi + 1][bj]);
+            let (t0, t1) = (c0.join_lo(c1), c0.join_hi(c1));
+            out[2 * bj][bi] = p[2 * bj][bi].add(t0).mul(half);
+            out[2 * bj + 1][bi] = p[2 * bj + 1][bi].add(t1).mul(half);
+        }
+    }
+    out
 }
 
 /// Data norms the tolerances are relative to.
@@ -393,12 +438,16 @@ pub struct Ipm {
     pub x: Vec<Vector6<f64>>,
     pub u: Vec<Vector2<f64>>,
     pub sigma: Vector3<f64>,
-    pi: Vec<Vector6<f64>>,
+    pi: Vec<V6>,
     /// The primal part of the last iterate that met the reduced tolerances, returned when a later
     /// iteration fails numerically (the ill-conditioning of the last iterations can spoil a step).
     backup_x: Vec<Vector6<f64>>,
     backup_u: Vec<Vector2<f64>>,
     backup_sigma: Vector3<f64>,
+    /// The rows of `[A_k B_k]` and the columns of `A_k`, `B_k` (copied once per solve: the products run
+    /// along them).
+    abt: Vec<[C8; NX]>,
+    acol: Vec<[C6; NXU]>,
     stages: Vec<StageSides>,
     sides: Sides,
     /// Number of sides in use (rows' sides and the three slacks').
@@ -411,7 +460,7 @@ pub struct Ipm {
     /// minus the second plus the centring target times the first).
     inv_t_sum: Rhs,
     aff_sum: Rhs,
-    res_e: Vec<Vector6<f64>>,
+    res_e: Vec<V6>,
     factor: Factor,
     dir: Direction,
 }
@@ -426,10 +475,12 @@ impl Ipm {
             x: vec![Vector6::zeros(); n + 1],
             u: vec![Vector2::zeros(); n],
             sigma: Vector3::zeros(),
-            pi: vec![Vector6::zeros(); n],
+            pi: vec![[0.0; NX]; n],
             backup_x: vec![Vector6::zeros(); n + 1],
             backup_u: vec![Vector2::zeros(); n],
             backup_sigma: Vector3::zeros(),
+            abt: vec![[[F2::zero(); 4]; NX]; n],
+            acol: vec![[[F2::zero(); 3]; NXU]; n],
             stages: vec![StageSides::default(); n + 1],
             sides: Sides::new(sides),
             side_count: NS,
@@ -438,25 +489,24 @@ impl Ipm {
             corr: Rhs::new(n),
             inv_t_sum: Rhs::new(n),
             aff_sum: Rhs::new(n),
-            res_e: vec![Vector6::zeros(); n],
+            res_e: vec![[0.0; NX]; n],
             factor: Factor {
-                h: vec![Matrix8::zeros(); n + 1],
-                hs: vec![Matrix8x3::zeros(); n + 1],
+                h: vec![[[0.0; NXU]; NXU]; n + 1],
+                hs: vec![[[0.0; NXU]; NS]; n + 1],
                 s_diag: [0.0; NS],
-                p: vec![Matrix6::zeros(); n + 1],
-                m: vec![Matrix6x3::zeros(); n + 1],
+                p: vec![[[F2::zero(); 3]; NX]; n + 1],
+                m: vec![[[F2::zero(); 3]; NS]; n + 1],
                 chol: vec![[1.0, 0.0, 1.0, 1.0, 1.0]; n],
-                gain: vec![Matrix2x6::zeros(); n],
-                gain_s: vec![Matrix2x3::zeros(); n],
+                gain: vec![[[F2::zero(); 3]; NU]; n],
+                gain_s: vec![[[0.0; NS]; NU]; n],
                 schur: Matrix3::identity(),
             },
             dir: Direction {
-                dx: vec![Vector6::zeros(); n + 1],
-                du: vec![Vector2::zeros(); n],
-                dsigma: Vector3::zeros(),
-                dpi: vec![Vector6::zeros(); n],
-                pvec: vec![Vector6::zeros(); n + 1],
-                kff: vec![Vector2::zeros(); n],
+                dz: vec![[0.0; NXU]; n + 1],
+                dsigma: [0.0; NS],
+                dpi: vec![[0.0; NX]; n],
+                pvec: vec![[0.0; NX]; n + 1],
+                kff: vec![[0.0; NU]; n],
             },
         }
     }
@@ -566,7 +616,7 @@ impl Ipm {
             }
 
             let started = Instant::now();
-            let factored = self.factorize(qp);
+            let factored = self.factorize();
             timings.factor_us += micros(started);
             if !factored {
                 if trace {
@@ -577,7 +627,7 @@ impl Ipm {
 
             let started = Instant::now();
             // Predictor (affine scaling).
-            self.substitute(qp, false);
+            self.substitute(false);
             let predictor_finite = self.direction_is_finite();
             let predictor = self.recover_predictor();
             let alpha_aff = 1.0 / predictor.ratio;
@@ -587,7 +637,7 @@ impl Ipm {
             let target = centering * mu;
             // Corrector.
             self.corrector_rhs(target);
-            self.substitute(qp, true);
+            self.substitute(true);
             let ratio = self.recover_corrector(target);
             let finite = predictor_finite
                 && self.direction_is_finite()
@@ -631,10 +681,23 @@ impl Ipm {
     #[inline(never)]
     fn initialize(&mut self, qp: &OcpQp, settings: &IpmSettings) -> Result<Scales, IpmStatus> {
         let n = self.horizon;
+        for k in 0..n {
+            let (a, b) = (&qp.a[k], &qp.b[k]);
+            for l in 0..NX {
+                let row = [a[(l, 0)], a[(l, 1)], a[(l, 2)], a[(l, 3)], a[(l, 4)], a[(l, 5)], b[(l, 0)], b[(l, 1)]];
+                self.abt[k][l] = lanes::from_array(&row);
+            }
+            for j in 0..NX {
+                self.acol[k][j] = lanes::from_array(&a.data.0[j]);
+            }
+            for j in 0..NU {
+                self.acol[k][NX + j] = lanes::from_array(&b.data.0[j]);
+            }
+        }
         self.x[0] = qp.x0;
         self.x[1..].fill(Vector6::zeros());
         self.u.fill(Vector2::zeros());
-        self.pi.fill(Vector6::zeros());
+        self.pi.fill([0.0; NX]);
         self.sigma = Vector3::zeros();
         let floor = settings.initial_slack_floor;
         let mu0 = settings.initial_mu;
@@ -708,7 +771,7 @@ impl Ipm {
                     return Err(IpmStatus::Infeasible);
                 }
                 let slack = row.slack.map_or(HARD, |f| f as u8);
-                let a = dot8(&row.coef, &z);
+                let a = dot(&row.coef, &z);
                 for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
                     if bound.is_finite() {
                         let mut coef = row.coef;
@@ -757,37 +820,43 @@ impl Ipm {
         let step = alpha.is_some();
         let alpha = alpha.unwrap_or(0.0);
         if step {
-            self.sigma += alpha * self.dir.dsigma;
+            for f in 0..NS {
+                self.sigma[f] += alpha * self.dir.dsigma[f];
+            }
         }
-        let sigma = [self.sigma[0], self.sigma[1], self.sigma[2], 0.0];
+        let sigma: V4 = [self.sigma[0], self.sigma[1], self.sigma[2], 0.0];
         let mut out = Residuals::default();
         // Sums over the stages of the slack components: G_sigma' lambda, G_sigma' rho, G_sigma' T^-1, and
         // the barrier weights on the slacks (a fourth slot takes the hard sides' terms).
-        let mut lam_s = [0.0; NS + 1];
-        let mut rho_s = [0.0; NS + 1];
-        let mut inv_s = [0.0; NS + 1];
-        let mut w_s = [0.0; NS + 1];
+        let mut lam_s: V4 = [0.0; NS + 1];
+        let mut rho_s: V4 = [0.0; NS + 1];
+        let mut inv_s: V4 = [0.0; NS + 1];
+        let mut w_s: V4 = [0.0; NS + 1];
         let s = &mut self.sides;
         for k in 0..=n {
-            if step {
-                if k < n {
-                    self.x[k + 1] += alpha * self.dir.dx[k + 1];
-                    self.u[k] += alpha * self.dir.du[k];
-                    self.pi[k] += alpha * self.dir.dpi[k];
+            if step && k < n {
+                let d = &self.dir.dz;
+                let x = &mut self.x[k + 1];
+                for i in 0..NX {
+                    x[i] += alpha * d[k + 1][i];
                 }
+                self.u[k][0] += alpha * d[k][NX];
+                self.u[k][1] += alpha * d[k][NX + 1];
+                axpy(&mut self.pi[k], alpha, &self.dir.dpi[k]);
             }
-            let x = self.x[k];
             let u = if k < n { self.u[k] } else { Vector2::zeros() };
-            let z = stage_vector(&x, &u);
+            let z = stage_vector(&self.x[k], &u);
             let st = self.stages[k];
             // Per stage: G'lambda, G'rho, G'T^-1 on [x; u]; barrier Hessian diagonal, input block, cross.
-            let mut lam_z = [0.0; NXU];
-            let mut rho_z = [0.0; NXU];
-            let mut inv_z = [0.0; NXU];
-            let mut diag = [0.0; NXU];
+            let mut lam_z: V8 = [0.0; NXU];
+            let mut rho_z: V8 = [0.0; NXU];
+            let mut inv_z: V8 = [0.0; NXU];
+            let mut diag: V8 = [0.0; NXU];
             let mut cross = [[0.0; NS + 1]; NXU];
             let (mut huu00, mut huu01, mut huu11) = (0.0, 0.0, 0.0);
             let (mut worst, mut gap, mut value) = (0.0_f64, 0.0, 0.0);
+            let h = &mut self.factor.h[k];
+            *h = [[0.0; NXU]; NXU];
 
             // One side's update, residual and barrier terms; gives (lambda, w, rho, 1/t) for the sums.
             macro_rules! side {
@@ -826,8 +895,9 @@ impl Ipm {
                 lam_z[var] += c * lam;
                 rho_z[var] += c * rho;
                 inv_z[var] += c * inv_t;
-                diag[var] += w * c * c;
-                cross[var][f] -= w * c;
+                let wc = w * c;
+                diag[var] += wc * c;
+                cross[var][f] -= wc;
                 lam_s[f] -= lam;
                 rho_s[f] -= rho;
                 inv_s[f] -= inv_t;
@@ -847,20 +917,17 @@ impl Ipm {
                 huu01 += wd0 * d1;
                 huu11 += w * d1 * d1;
             }
-            let mut h = Matrix8::zeros();
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
-                let c = g.coef;
+                let c = &g.coef;
                 let f = usize::from(g.slack) & 3;
-                let (lam, w, rho, inv_t) = side!(sd, dot8(&c, &z) - sigma[f]);
+                let (lam, w, rho, inv_t) = side!(sd, dot(c, &z) - sigma[f]);
+                axpy(&mut lam_z, lam, c);
+                axpy(&mut rho_z, rho, c);
+                axpy(&mut inv_z, inv_t, c);
                 for e in 0..NXU {
-                    lam_z[e] += c[e] * lam;
-                    rho_z[e] += c[e] * rho;
-                    inv_z[e] += c[e] * inv_t;
                     let wc = w * c[e];
-                    for e2 in 0..NXU {
-                        h[(e, e2)] += wc * c[e2];
-                    }
+                    axpy(&mut h[e], wc, c);
                     cross[e][f] -= wc;
                 }
                 lam_s[f] -= lam;
@@ -873,57 +940,86 @@ impl Ipm {
             out.ray_value += value;
 
             // The stage's barrier Hessian and cross term.
+            let q = v6(&qp.q[k]);
             for i in 0..NX {
-                h[(i, i)] += qp.q[k][i] + diag[i];
+                h[i][i] += q[i] + diag[i];
             }
             if k < n {
-                h[(NX, NX)] += qp.r[k][0] + diag[NX] + huu00;
-                h[(NX, NX + 1)] += huu01;
-                h[(NX + 1, NX)] += huu01;
-                h[(NX + 1, NX + 1)] += qp.r[k][1] + diag[NX + 1] + huu11;
+                h[NX][NX] += qp.r[k][0] + diag[NX] + huu00;
+                h[NX + 1][NX] += huu01;
+                h[NX][NX + 1] += huu01;
+                h[NX + 1][NX + 1] += qp.r[k][1] + diag[NX + 1] + huu11;
             }
             let hs = &mut self.factor.hs[k];
-            for e in 0..NXU {
-                for f in 0..NS {
-                    hs[(e, f)] = cross[e][f];
+            for f in 0..NS {
+                for e in 0..NXU {
+                    hs[f][e] = cross[e][f];
                 }
             }
-            self.factor.h[k] = h;
 
-            // Stationarity, dynamics, objective and the certificate's terms.
-            let lam_x = Vector6::new(lam_z[0], lam_z[1], lam_z[2], lam_z[3], lam_z[4], lam_z[5]);
-            let lam_u = Vector2::new(lam_z[6], lam_z[7]);
-            let grad_x = qp.q[k].component_mul(&x) + qp.gx[k];
-            out.objective += 0.5 * x.dot(&qp.q[k].component_mul(&x)) + qp.gx[k].dot(&x);
-            let mut ray_x = lam_x;
+            // Stationarity, dynamics, objective and the certificate's terms: ray = E'pi + G'lambda,
+            // r = grad + ray.
+            let x = v6(&self.x[k]);
+            let gx = v6(&qp.gx[k]);
+            let mut grad = [0.0; NXU];
+            for i in 0..NX {
+                grad[i] = q[i] * x[i] + gx[i];
+                out.objective += (0.5 * q[i] * x[i] + gx[i]) * x[i];
+            }
+            let mut ray = lam_z;
             if k < n {
-                ray_x += qp.a[k].tr_mul(&self.pi[k]);
+                let (r, gu) = (&qp.r[k], &qp.gu[k]);
+                for i in 0..NU {
+                    grad[NX + i] = r[i] * u[i] + gu[i];
+                    out.objective += (0.5 * r[i] * u[i] + gu[i]) * u[i];
+                }
+                // [A B]' pi_k along the rows of [A B].
+                let pi = &self.pi[k];
+                let abt = &self.abt[k];
+                let mut acc: C8 = lanes::from_array(&ray);
+                for l in 0..NX {
+                    lanes::axpy(&mut acc, F2::splat(pi[l]), &abt[l]);
+                }
+                ray = lanes::to_array(&acc);
             }
             if k > 0 {
-                ray_x -= self.pi[k - 1];
-                let r_x = grad_x + ray_x;
-                out.stationarity = max_plain(out.stationarity, r_x.amax());
-                out.stationarity_scale = out.stationarity_scale.max(grad_x.amax()).max(ray_x.amax());
-                out.ray = out.ray.max(ray_x.amax());
-                out.ray_value -= x.dot(&ray_x);
-                self.pred.x[k] = r_x + Vector6::new(rho_z[0], rho_z[1], rho_z[2], rho_z[3], rho_z[4], rho_z[5]);
+                let prev = &self.pi[k - 1];
+                for i in 0..NX {
+                    ray[i] -= prev[i];
+                }
             }
-            self.inv_t_sum.x[k] = Vector6::new(inv_z[0], inv_z[1], inv_z[2], inv_z[3], inv_z[4], inv_z[5]);
+            let first = if k > 0 { 0 } else { NX };
+            let last = if k < n { NXU } else { NX };
+            let mut r_z = [0.0; NXU];
+            for i in first..last {
+                let r = grad[i] + ray[i];
+                r_z[i] = r;
+                out.stationarity = max_plain(out.stationarity, r.abs());
+                out.stationarity_scale = max_plain(out.stationarity_scale, max_plain(grad[i].abs(), ray[i].abs()));
+                out.ray = max_plain(out.ray, ray[i].abs());
+                out.ray_value -= z[i] * ray[i];
+            }
+            let pred = &mut self.pred.z[k];
+            for i in 0..NXU {
+                pred[i] = r_z[i] + rho_z[i];
+            }
+            self.inv_t_sum.z[k] = inv_z;
             if k < n {
-                let grad_u = qp.r[k].component_mul(&u) + qp.gu[k];
-                out.objective += 0.5 * u.dot(&qp.r[k].component_mul(&u)) + qp.gu[k].dot(&u);
-                let ray_u = lam_u + qp.b[k].tr_mul(&self.pi[k]);
-                let r_u = grad_u + ray_u;
-                out.stationarity = max_plain(out.stationarity, r_u.amax());
-                out.stationarity_scale = out.stationarity_scale.max(grad_u.amax()).max(ray_u.amax());
-                out.ray = out.ray.max(ray_u.amax());
-                out.ray_value -= u.dot(&ray_u);
-                self.pred.u[k] = r_u + Vector2::new(rho_z[6], rho_z[7]);
-                self.inv_t_sum.u[k] = Vector2::new(inv_z[6], inv_z[7]);
-                let e = qp.a[k] * x + qp.b[k] * u + qp.c[k] - self.x[k + 1];
+                // r_e = A x + B u + c - x_{k+1}, along the columns of A and B.
+                let mut e = v6(&qp.c[k]);
+                let next = v6(&self.x[k + 1]);
+                for i in 0..NX {
+                    e[i] -= next[i];
+                }
+                let mut acc: C6 = lanes::from_array(&e);
+                let acol = &self.acol[k];
+                for j in 0..NXU {
+                    lanes::axpy(&mut acc, F2::splat(z[j]), &acol[j]);
+                }
+                let e: V6 = lanes::to_array(&acc);
                 self.res_e[k] = e;
-                out.equality = max_plain(out.equality, e.amax());
-                out.ray_value += self.pi[k].dot(&e);
+                out.equality = max_plain(out.equality, amax(&e));
+                out.ray_value += dot(&self.pi[k], &e);
             }
         }
 
@@ -947,12 +1043,12 @@ impl Ipm {
             sl.w[f] = w;
             let rho = w * r - lam;
             let grad = qp.slack_quadratic[f] * sigma[f] + qp.slack_linear[f];
-            out.objective += 0.5 * qp.slack_quadratic[f] * sigma[f] * sigma[f] + qp.slack_linear[f] * sigma[f];
+            out.objective += (0.5 * qp.slack_quadratic[f] * sigma[f] + qp.slack_linear[f]) * sigma[f];
             let ray = lam_s[f] - lam;
             let r_s = grad + ray;
             out.stationarity = max_plain(out.stationarity, r_s.abs());
-            out.stationarity_scale = out.stationarity_scale.max(grad.abs()).max(ray.abs());
-            out.ray = out.ray.max(ray.abs());
+            out.stationarity_scale = max_plain(out.stationarity_scale, max_plain(grad.abs(), ray.abs()));
+            out.ray = max_plain(out.ray, ray.abs());
             out.ray_value -= sigma[f] * ray;
             self.pred.s[f] = r_s + rho_s[f] - rho;
             self.inv_t_sum.s[f] = inv_s[f] - inv_t;
@@ -969,63 +1065,110 @@ impl Ipm {
     /// The Riccati factorisation of the barrier Hessians assembled last. `false` when a pivot is not
     /// positive definite.
     #[inline(never)]
-    fn factorize(&mut self, qp: &OcpQp) -> bool {
+    fn factorize(&mut self) -> bool {
         let n = self.horizon;
         let fa = &mut self.factor;
         // Terminal stage: the value function's Hessian and its cross term with sigma.
-        fa.p[n] = fa.h[n].fixed_view::<NX, NX>(0, 0).into_owned();
-        fa.m[n] = fa.hs[n].fixed_view::<NX, NS>(0, 0).into_owned();
-        let mut w = Matrix3::zeros();
+        for j in 0..NX {
+            fa.p[n][j] = lanes::from_array(&head6(&fa.h[n][j]));
+        }
+        for f in 0..NS {
+            fa.m[n][f] = lanes::from_array(&head6(&fa.hs[n][f]));
+        }
+        let mut w = [[0.0; NS]; NS];
         for k in (0..n).rev() {
-            let a = &qp.a[k];
-            let b = &qp.b[k];
-            let p_next = &fa.p[k + 1];
-            let m_next = &fa.m[k + 1];
-            let pa = p_next * a;
-            let pb = p_next * b;
-            let h = &fa.h[k];
-            let huu = h.fixed_view::<NU, NU>(NX, NX) + b.tr_mul(&pb);
-            let hux = h.fixed_view::<NU, NX>(NX, 0) + b.tr_mul(&pa);
-            let gu = fa.hs[k].fixed_view::<NU, NS>(NX, 0) + b.tr_mul(m_next);
-            let Some(l) = cholesky2(huu[(0, 0)], 0.5 * (huu[(0, 1)] + huu[(1, 0)]), huu[(1, 1)]) else {
+            let abt = &self.abt[k];
+            let (p, m) = (&fa.p[k + 1], &fa.m[k + 1]);
+            // X = P [A B] (columns), S = H + [A B]' X, T = Hs + [A B]' M: every product runs along
+            // columns of P, M or rows of [A B], two lanes at a time.
+            let mut s = [[F2::zero(); 4]; NXU];
+            for j in 0..NXU {
+                let mut x: C6 = [F2::zero(); 3];
+                for l in 0..NX {
+                    lanes::axpy(&mut x, broadcast(&abt[l], j), &p[l]);
+                }
+                let mut col: C8 = lanes::from_array(&fa.h[k][j]);
+                for l in 0..NX {
+                    lanes::axpy(&mut col, broadcast(&x, l), &abt[l]);
+                }
+                s[j] = col;
+            }
+            let mut t = [[F2::zero(); 4]; NS];
+            for f in 0..NS {
+                let mut col: C8 = lanes::from_array(&fa.hs[k][f]);
+                for l in 0..NX {
+                    lanes::axpy(&mut col, broadcast(&m[f], l), &abt[l]);
+                }
+                t[f] = col;
+            }
+            // The input pivot (S symmetric: its input rows are the heads of its input columns).
+            let (su, sv) = (s[NX][3], s[NX + 1][3]);
+            let Some(l) = cholesky2(su.lo(), 0.5 * (su.hi() + sv.lo()), sv.hi()) else {
                 return false;
             };
-            // Y = L^-1 hux, Ys = L^-1 gu; K = -L'^-1 Y, Ks = -L'^-1 Ys.
-            let mut y = Matrix2x6::zeros();
-            let mut gain = Matrix2x6::zeros();
-            for i in 0..NX {
-                let (y0, y1) = lower_solve2(&l, hux[(0, i)], hux[(1, i)]);
-                y[(0, i)] = y0;
-                y[(1, i)] = y1;
-                let (k0, k1) = upper_solve2(&l, -y0, -y1);
-                gain[(0, i)] = k0;
-                gain[(1, i)] = k1;
+            // Y = L^-1 [S_ux, T_u], K = -L'^-1 Y (rows), for the state and the slack columns.
+            let (i00, l10, i11) = (F2::splat(l[3]), F2::splat(l[1]), F2::splat(l[4]));
+            let mut y0: C6 = [F2::zero(); 3];
+            let mut y1: C6 = [F2::zero(); 3];
+            let mut k0: C6 = [F2::zero(); 3];
+            let mut k1: C6 = [F2::zero(); 3];
+            for i in 0..3 {
+                let a = s[NX][i].mul(i00);
+                let b = s[NX + 1][i].sub(l10.mul(a)).mul(i11);
+                y0[i] = a;
+                y1[i] = b;
+                let g1 = F2::zero().sub(b).mul(i11);
+                k1[i] = g1;
+                k0[i] = F2::zero().sub(a).sub(l10.mul(g1)).mul(i00);
             }
-            let mut ys = Matrix2x3::zeros();
-            let mut gain_s = Matrix2x3::zeros();
+            let mut ys0 = [0.0; NS];
+            let mut ys1 = [0.0; NS];
+            let mut ks0 = [0.0; NS];
+            let mut ks1 = [0.0; NS];
             for f in 0..NS {
-                let (y0, y1) = lower_solve2(&l, gu[(0, f)], gu[(1, f)]);
-                ys[(0, f)] = y0;
-                ys[(1, f)] = y1;
-                let (k0, k1) = upper_solve2(&l, -y0, -y1);
-                gain_s[(0, f)] = k0;
-                gain_s[(1, f)] = k1;
+                let a = t[f][3].lo() * l[3];
+                let b = (t[f][3].hi() - l[1] * a) * l[4];
+                ys0[f] = a;
+                ys1[f] = b;
+                let g1 = -b * l[4];
+                ks1[f] = g1;
+                ks0[f] = (-a - l[1] * g1) * l[3];
             }
             if k > 0 {
-                let hxx = h.fixed_view::<NX, NX>(0, 0) + a.tr_mul(&pa);
-                let p = hxx - y.tr_mul(&y);
-                // Keep P exactly symmetric: rounding otherwise drifts it apart over 50 stages.
-                fa.p[k] = 0.5 * (p + p.transpose());
-                fa.m[k] = fa.hs[k].fixed_view::<NX, NS>(0, 0) + a.tr_mul(m_next) - y.tr_mul(&ys);
+                // P = S_xx - Y'Y, symmetrised, M = T_x - Y'Ys.
+                let mut pk = [[F2::zero(); 3]; NX];
+                for j in 0..NX {
+                    let (a, b) = (broadcast(&y0, j), broadcast(&y1, j));
+                    for i in 0..3 {
+                        pk[j][i] = s[j][i].sub(y0[i].mul(a)).sub(y1[i].mul(b));
+                    }
+                }
+                fa.p[k] = symmetrize(&pk);
+                let mk = &mut fa.m[k];
+                for f in 0..NS {
+                    let (a, b) = (F2::splat(ys0[f]), F2::splat(ys1[f]));
+                    for i in 0..3 {
+                        mk[f][i] = t[f][i].sub(y0[i].mul(a)).sub(y1[i].mul(b));
+                    }
+                }
             }
-            w -= ys.tr_mul(&ys);
-            fa.gain[k] = gain;
-            fa.gain_s[k] = gain_s;
+            for f in 0..NS {
+                for g in 0..NS {
+                    w[f][g] -= ys0[f] * ys0[g] + ys1[f] * ys1[g];
+                }
+            }
+            fa.gain[k] = [k0, k1];
+            fa.gain_s[k] = [ks0, ks1];
             fa.chol[k] = l;
         }
         // The slacks' Schur complement: their own (diagonal) Hessian plus what the stages contribute.
-        let mut schur = w + Matrix3::from_diagonal(&Vector3::from(fa.s_diag));
-        schur = 0.5 * (schur + schur.transpose());
+        let mut schur = Matrix3::zeros();
+        for f in 0..NS {
+            for g in 0..NS {
+                schur[(f, g)] = 0.5 * (w[f][g] + w[g][f]);
+            }
+            schur[(f, f)] += fa.s_diag[f];
+        }
         match cholesky3(&schur) {
             Some(l) => {
                 fa.schur = l;
@@ -1039,51 +1182,95 @@ impl Ipm {
     /// target`, that is `rho` lowered by `(dt_aff dlambda_aff - target) / t`.
     #[inline(never)]
     fn corrector_rhs(&mut self, target: f64) {
-        let n = self.horizon;
-        for k in 0..=n {
-            self.corr.x[k] = self.pred.x[k] - self.aff_sum.x[k] + target * self.inv_t_sum.x[k];
-            if k < n {
-                self.corr.u[k] = self.pred.u[k] - self.aff_sum.u[k] + target * self.inv_t_sum.u[k];
+        for ((c, p), (a, i)) in self
+            .corr
+            .z
+            .iter_mut()
+            .zip(&self.pred.z)
+            .zip(self.aff_sum.z.iter().zip(&self.inv_t_sum.z))
+        {
+            for e in 0..NXU {
+                c[e] = p[e] - a[e] + target * i[e];
             }
         }
-        self.corr.s = self.pred.s - self.aff_sum.s + target * self.inv_t_sum.s;
+        for f in 0..NS {
+            self.corr.s[f] = self.pred.s[f] - self.aff_sum.s[f] + target * self.inv_t_sum.s[f];
+        }
     }
 
     /// Back-substitution of the factorisation for the predictor's or the corrector's right-hand side:
-    /// `(dx, du, dsigma, dpi)`.
+    /// `(dz, dsigma, dpi)`.
     #[inline(never)]
-    fn substitute(&mut self, qp: &OcpQp, corrector: bool) {
+    fn substitute(&mut self, corrector: bool) {
         let n = self.horizon;
         let rhs = if corrector { &self.corr } else { &self.pred };
         let fa = &self.factor;
         let d = &mut self.dir;
         // Backward: the value function's gradient p_k and the slacks' linear term.
-        d.pvec[n] = rhs.x[n];
-        let mut w = Vector3::zeros();
+        let mut pnext: C6 = lanes::from_array(&head6(&rhs.z[n]));
+        let mut w = rhs.s;
         for k in (0..n).rev() {
-            let c = &self.res_e[k];
-            let v = fa.p[k + 1] * c + d.pvec[k + 1];
-            let hu = rhs.u[k] + qp.b[k].tr_mul(&v);
-            let l = &fa.chol[k];
-            let (y0, y1) = lower_solve2(l, hu[0], hu[1]);
-            let (k0, k1) = upper_solve2(l, -y0, -y1);
-            d.kff[k] = Vector2::new(k0, k1);
-            if k > 0 {
-                d.pvec[k] = rhs.x[k] + qp.a[k].tr_mul(&v) + fa.gain[k].tr_mul(&hu);
+            let c: C6 = lanes::from_array(&self.res_e[k]);
+            // v = P c + p, then [hx; hu] = rhs + [A B]' v.
+            let mut v = pnext;
+            let p = &fa.p[k + 1];
+            for l in 0..NX {
+                lanes::axpy(&mut v, broadcast(&c, l), &p[l]);
             }
-            w += fa.m[k + 1].tr_mul(c) + fa.gain_s[k].tr_mul(&hu);
+            d.pvec[k + 1] = lanes::to_array(&pnext);
+            let mut hz: C8 = lanes::from_array(&rhs.z[k]);
+            let abt = &self.abt[k];
+            for l in 0..NX {
+                lanes::axpy(&mut hz, broadcast(&v, l), &abt[l]);
+            }
+            let (hu0, hu1) = (hz[3].lo(), hz[3].hi());
+            let (k0, k1) = neg_solve2(&fa.chol[k], hu0, hu1);
+            d.kff[k] = [k0, k1];
+            let [g0, g1] = &fa.gain[k];
+            let (a, b) = (F2::splat(hu0), F2::splat(hu1));
+            for i in 0..3 {
+                pnext[i] = hz[i].add(g0[i].mul(a)).add(g1[i].mul(b));
+            }
+            let m = &fa.m[k + 1];
+            let [s0, s1] = &fa.gain_s[k];
+            for f in 0..NS {
+                w[f] += lanes::dot(&m[f], &c) + s0[f] * hu0 + s1[f] * hu1;
+            }
         }
-        d.dsigma = -cholesky3_solve(&fa.schur, &(rhs.s + w));
+        let ds = cholesky3_solve(&fa.schur, &w);
+        let dsigma = [-ds[0], -ds[1], -ds[2]];
+        d.dsigma = dsigma;
 
         // Forward: inputs by the gains, states by the dynamics, multipliers by the value gradients.
-        d.dx[0] = Vector6::zeros();
+        let mut dx: C6 = [F2::zero(); 3];
         for k in 0..n {
-            let du = fa.gain[k] * d.dx[k] + d.kff[k] + fa.gain_s[k] * d.dsigma;
-            let next = qp.a[k] * d.dx[k] + qp.b[k] * du + self.res_e[k];
-            d.dpi[k] = fa.p[k + 1] * next + d.pvec[k + 1] + fa.m[k + 1] * d.dsigma;
-            d.du[k] = du;
-            d.dx[k + 1] = next;
+            let [g0, g1] = &fa.gain[k];
+            let [s0, s1] = &fa.gain_s[k];
+            let du0 = lanes::dot(g0, &dx) + d.kff[k][0] + dot(s0, &dsigma);
+            let du1 = lanes::dot(g1, &dx) + d.kff[k][1] + dot(s1, &dsigma);
+            let x: V6 = lanes::to_array(&dx);
+            d.dz[k] = [x[0], x[1], x[2], x[3], x[4], x[5], du0, du1];
+            let acol = &self.acol[k];
+            let mut next: C6 = lanes::from_array(&self.res_e[k]);
+            for j in 0..NX {
+                lanes::axpy(&mut next, broadcast(&dx, j), &acol[j]);
+            }
+            lanes::axpy(&mut next, F2::splat(du0), &acol[NX]);
+            lanes::axpy(&mut next, F2::splat(du1), &acol[NX + 1]);
+            let mut dpi: C6 = lanes::from_array(&d.pvec[k + 1]);
+            let p = &fa.p[k + 1];
+            for l in 0..NX {
+                lanes::axpy(&mut dpi, broadcast(&next, l), &p[l]);
+            }
+            let m = &fa.m[k + 1];
+            for f in 0..NS {
+                lanes::axpy(&mut dpi, F2::splat(dsigma[f]), &m[f]);
+            }
+            d.dpi[k] = lanes::to_array(&dpi);
+            dx = next;
         }
+        let x: V6 = lanes::to_array(&dx);
+        d.dz[n] = [x[0], x[1], x[2], x[3], x[4], x[5], 0.0, 0.0];
     }
 
     /// After the predictor's back-substitution: `dt = -r_t - G dz`, `dlambda = -lambda - w dt`, the largest
@@ -1093,20 +1280,15 @@ impl Ipm {
     fn recover_predictor(&mut self) -> StepInfo {
         let n = self.horizon;
         let ds = self.dir.dsigma;
-        let dsigma = [ds[0], ds[1], ds[2], 0.0];
+        let dsigma: V4 = [ds[0], ds[1], ds[2], 0.0];
         let s = &mut self.sides;
         let mut ratio = 1.0_f64;
         let (mut s1, mut s2) = (0.0, 0.0);
-        let mut aff_s = [0.0; NS + 1];
+        let mut aff_s: V4 = [0.0; NS + 1];
         for k in 0..=n {
-            let du = if k < n {
-                self.dir.du[k]
-            } else {
-                Vector2::zeros()
-            };
-            let dz = stage_vector(&self.dir.dx[k], &du);
+            let dz = &self.dir.dz[k];
             let st = self.stages[k];
-            let mut aff_z = [0.0; NXU];
+            let mut aff_z: V8 = [0.0; NXU];
             let (mut stage_ratio, mut stage_s1, mut stage_s2) = (0.0_f64, 0.0, 0.0);
             macro_rules! side {
                 ($sd:expr, $dg:expr) => {{
@@ -1139,21 +1321,15 @@ impl Ipm {
             }
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
-                let c = g.coef;
                 let f = usize::from(g.slack) & 3;
-                let v = side!(sd, dot8(&c, &dz) - dsigma[f]);
-                for e in 0..NXU {
-                    aff_z[e] += c[e] * v;
-                }
+                let v = side!(sd, dot(&g.coef, dz) - dsigma[f]);
+                axpy(&mut aff_z, v, &g.coef);
                 aff_s[f] -= v;
             }
             ratio = max_plain(ratio, stage_ratio);
             s1 += stage_s1;
             s2 += stage_s2;
-            self.aff_sum.x[k] = Vector6::new(aff_z[0], aff_z[1], aff_z[2], aff_z[3], aff_z[4], aff_z[5]);
-            if k < n {
-                self.aff_sum.u[k] = Vector2::new(aff_z[6], aff_z[7]);
-            }
+            self.aff_sum.z[k] = aff_z;
         }
         let sl = &mut self.slack;
         for f in 0..NS {
@@ -1176,16 +1352,11 @@ impl Ipm {
     fn recover_corrector(&mut self, target: f64) -> f64 {
         let n = self.horizon;
         let ds = self.dir.dsigma;
-        let dsigma = [ds[0], ds[1], ds[2], 0.0];
+        let dsigma: V4 = [ds[0], ds[1], ds[2], 0.0];
         let s = &mut self.sides;
         let mut ratio = 1.0_f64;
         for k in 0..=n {
-            let du = if k < n {
-                self.dir.du[k]
-            } else {
-                Vector2::zeros()
-            };
-            let dz = stage_vector(&self.dir.dx[k], &du);
+            let dz = &self.dir.dz[k];
             let st = self.stages[k];
             let mut stage_ratio = 0.0_f64;
             macro_rules! side {
@@ -1212,7 +1383,7 @@ impl Ipm {
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
                 let f = usize::from(g.slack) & 3;
-                side!(sd, dot8(&g.coef, &dz) - dsigma[f]);
+                side!(sd, dot(&g.coef, dz) - dsigma[f]);
             }
             ratio = max_plain(ratio, stage_ratio);
         }
@@ -1232,9 +1403,7 @@ impl Ipm {
     /// a finite `dz` and finite residuals, `dt` and `dlambda` are finite or overflow into the ratio).
     fn direction_is_finite(&self) -> bool {
         let d = &self.dir;
-        let sum = d.dx.iter().map(|v| nonfinite(v.as_slice())).sum::<f64>()
-            + d.du.iter().map(|v| nonfinite(v.as_slice())).sum::<f64>()
-            + nonfinite(d.dsigma.as_slice());
+        let sum = d.dz.iter().map(|v| nonfinite(v)).sum::<f64>() + nonfinite(&d.dsigma);
         sum == 0.0
     }
 }

@@ -47,6 +47,7 @@
 //! allocates nothing.
 
 pub mod ipm;
+mod lanes;
 pub mod ocp;
 
 pub use ipm::{Ipm, IpmInfo, IpmSettings, IpmStatus, IpmTimings};
