@@ -404,18 +404,40 @@ fn neg_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
     ((-y0 - l[1] * x1) * l[3], x1)
 }
 
-/// `(P + P') / 2` of a 6x6 matrix of columns, by 2x2 blocks.
+/// Column `j` of `S = H + [A B]' P [A B]` down to row pair `PAIRS - 1` (the pair of its diagonal).
 #[inline(always)]
-fn symmetrize(p: &[C6; NX]) -> [C6; NX] {
-    let half = F2::splat(0.5);
-    let mut out = [[F2::zero(); 3]; NX];
+fn s_column<const PAIRS: usize>(s: &mut [C8; NXU], j: usize, h: &[V8; NXU], abt: &[C8; NX], p: &[C6; NX]) {
+    let mut x: C6 = [F2::zero(); 3];
+    for l in 0..NX {
+        lanes::axpy(&mut x, broadcast(&abt[l], j), &p[l]);
+    }
+    let hj = &h[j];
+    let mut col = [F2::zero(); PAIRS];
+    for i in 0..PAIRS {
+        col[i] = F2::new(hj[2 * i], hj[2 * i + 1]);
+    }
+    for l in 0..NX {
+        let a = broadcast(&x, l);
+        for i in 0..PAIRS {
+            col[i] = col[i].add(a.mul(abt[l][i]));
+        }
+    }
+    s[j][..PAIRS].copy_from_slice(&col);
+}
+
+/// A symmetric 6x6 matrix of columns from its upper triangle (by 2x2 blocks: the row pairs down to each
+/// column's diagonal).
+#[inline(always)]
+fn mirror_upper(p: &[C6; NX]) -> [C6; NX] {
+    let mut out = *p;
     for bj in 0..3 {
-        for bi in 0..3 {
-            // Block (bi, bj): columns 2 bj, 2 bj + 1, rows 2 bi, 2 bi + 1; its transpose from block (bj, bi).
-            let (c0, c1) = (p[2 * bi][bj], p[2 * bi + 1][bj]);
-            let (t0, t1) = (c0.join_lo(c1), c0.join_hi(c1));
-            out[2 * bj][bi] = p[2 * bj][bi].add(t0).mul(half);
-            out[2 * bj + 1][bi] = p[2 * bj + 1][bi].add(t1).mul(half);
+        // Diagonal block: its lower entry from its upper one.
+        out[2 * bj][bj] = p[2 * bj][bj].join_lo(p[2 * bj + 1][bj]);
+        for bi in 0..bj {
+            // Block (bj, bi) below the diagonal is the transpose of block (bi, bj).
+            let (c0, c1) = (p[2 * bj][bi], p[2 * bj + 1][bi]);
+            out[2 * bi][bj] = c0.join_lo(c1);
+            out[2 * bi + 1][bj] = c0.join_hi(c1);
         }
     }
     out
@@ -645,6 +667,9 @@ impl Ipm {
                 && ratio.is_finite();
             let alpha = (settings.max_step_fraction / ratio).min(1.0);
             timings.solve_us += micros(started);
+            if trace {
+                eprintln!("   alpha_aff {alpha_aff:.3e} centering {centering:.3e} alpha {alpha:.3e}");
+            }
             if !finite || alpha < 1e-12 {
                 if trace {
                     eprintln!("step failed");
@@ -694,6 +719,8 @@ impl Ipm {
                 self.acol[k][NX + j] = lanes::from_array(&b.data.0[j]);
             }
         }
+        // assemble writes only the diagonal and input blocks where a stage has no general side.
+        self.factor.h.fill([[0.0; NXU]; NXU]);
         self.x[0] = qp.x0;
         self.x[1..].fill(Vector6::zeros());
         self.u.fill(Vector2::zeros());
@@ -852,11 +879,15 @@ impl Ipm {
             let mut rho_z: V8 = [0.0; NXU];
             let mut inv_z: V8 = [0.0; NXU];
             let mut diag: V8 = [0.0; NXU];
-            let mut cross = [[0.0; NS + 1]; NXU];
+            let mut cross = [[0.0; NXU]; NS + 1];
             let (mut huu00, mut huu01, mut huu11) = (0.0, 0.0, 0.0);
             let (mut worst, mut gap, mut value) = (0.0_f64, 0.0, 0.0);
+            // Only general sides fill the off-diagonal blocks (zero from the start of the solve otherwise).
+            let has_general = st.general < st.end;
             let h = &mut self.factor.h[k];
-            *h = [[0.0; NXU]; NXU];
+            if has_general {
+                *h = [[0.0; NXU]; NXU];
+            }
 
             // One side's update, residual and barrier terms; gives (lambda, w, rho, 1/t) for the sums.
             macro_rules! side {
@@ -897,7 +928,7 @@ impl Ipm {
                 inv_z[var] += c * inv_t;
                 let wc = w * c;
                 diag[var] += wc * c;
-                cross[var][f] -= wc;
+                cross[f][var] -= wc;
                 lam_s[f] -= lam;
                 rho_s[f] -= rho;
                 inv_s[f] -= inv_t;
@@ -928,7 +959,7 @@ impl Ipm {
                 for e in 0..NXU {
                     let wc = w * c[e];
                     axpy(&mut h[e], wc, c);
-                    cross[e][f] -= wc;
+                    cross[f][e] -= wc;
                 }
                 lam_s[f] -= lam;
                 rho_s[f] -= rho;
@@ -941,21 +972,18 @@ impl Ipm {
 
             // The stage's barrier Hessian and cross term.
             let q = v6(&qp.q[k]);
+            let base = |v: f64| if has_general { v } else { 0.0 };
             for i in 0..NX {
-                h[i][i] += q[i] + diag[i];
+                h[i][i] = base(h[i][i]) + q[i] + diag[i];
             }
             if k < n {
-                h[NX][NX] += qp.r[k][0] + diag[NX] + huu00;
-                h[NX + 1][NX] += huu01;
-                h[NX][NX + 1] += huu01;
-                h[NX + 1][NX + 1] += qp.r[k][1] + diag[NX + 1] + huu11;
+                h[NX][NX] = base(h[NX][NX]) + qp.r[k][0] + diag[NX] + huu00;
+                h[NX + 1][NX] = base(h[NX + 1][NX]) + huu01;
+                h[NX][NX + 1] = base(h[NX][NX + 1]) + huu01;
+                h[NX + 1][NX + 1] = base(h[NX + 1][NX + 1]) + qp.r[k][1] + diag[NX + 1] + huu11;
             }
             let hs = &mut self.factor.hs[k];
-            for f in 0..NS {
-                for e in 0..NXU {
-                    hs[f][e] = cross[e][f];
-                }
-            }
+            hs.copy_from_slice(&cross[..NS]);
 
             // Stationarity, dynamics, objective and the certificate's terms: ray = E'pi + G'lambda,
             // r = grad + ray.
@@ -1081,18 +1109,17 @@ impl Ipm {
             let (p, m) = (&fa.p[k + 1], &fa.m[k + 1]);
             // X = P [A B] (columns), S = H + [A B]' X, T = Hs + [A B]' M: every product runs along
             // columns of P, M or rows of [A B], two lanes at a time.
+            // S is symmetric: column j is computed down to the row pair of its diagonal only.
             let mut s = [[F2::zero(); 4]; NXU];
-            for j in 0..NXU {
-                let mut x: C6 = [F2::zero(); 3];
-                for l in 0..NX {
-                    lanes::axpy(&mut x, broadcast(&abt[l], j), &p[l]);
-                }
-                let mut col: C8 = lanes::from_array(&fa.h[k][j]);
-                for l in 0..NX {
-                    lanes::axpy(&mut col, broadcast(&x, l), &abt[l]);
-                }
-                s[j] = col;
-            }
+            let h = &fa.h[k];
+            s_column::<1>(&mut s, 0, h, abt, p);
+            s_column::<1>(&mut s, 1, h, abt, p);
+            s_column::<2>(&mut s, 2, h, abt, p);
+            s_column::<2>(&mut s, 3, h, abt, p);
+            s_column::<3>(&mut s, 4, h, abt, p);
+            s_column::<3>(&mut s, 5, h, abt, p);
+            s_column::<4>(&mut s, 6, h, abt, p);
+            s_column::<4>(&mut s, 7, h, abt, p);
             let mut t = [[F2::zero(); 4]; NS];
             for f in 0..NS {
                 let mut col: C8 = lanes::from_array(&fa.hs[k][f]);
@@ -1135,7 +1162,7 @@ impl Ipm {
                 ks0[f] = (-a - l[1] * g1) * l[3];
             }
             if k > 0 {
-                // P = S_xx - Y'Y, symmetrised, M = T_x - Y'Ys.
+                // P = S_xx - Y'Y (upper triangle, mirrored: exactly symmetric), M = T_x - Y'Ys.
                 let mut pk = [[F2::zero(); 3]; NX];
                 for j in 0..NX {
                     let (a, b) = (broadcast(&y0, j), broadcast(&y1, j));
@@ -1143,7 +1170,8 @@ impl Ipm {
                         pk[j][i] = s[j][i].sub(y0[i].mul(a)).sub(y1[i].mul(b));
                     }
                 }
-                fa.p[k] = symmetrize(&pk);
+                // (Entries below the diagonal's row pair are garbage until mirrored.)
+                fa.p[k] = mirror_upper(&pk);
                 let mk = &mut fa.m[k];
                 for f in 0..NS {
                     let (a, b) = (F2::splat(ys0[f]), F2::splat(ys1[f]));
