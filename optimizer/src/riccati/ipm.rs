@@ -42,7 +42,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 
 use super::lanes::{self, Col, F2, broadcast};
-use super::ocp::{NS, NU, NX, NXU, OcpQp, QpDataError};
+use super::ocp::{NS, NU, NX, NXU, OcpQp, QpDataError, Row};
 
 
 /// Slack index of a hard side: a fourth slot that holds zero (values) or is discarded (sums), so the
@@ -137,12 +137,14 @@ type V4 = [f64; NS + 1];
 type C6 = Col<3>;
 type C8 = Col<4>;
 
-/// Where a stage's sides lie in the side arrays: `[boxes, inputs)` box sides, `[inputs, general)` input
-/// sides, `[general, end)` general sides, whose coefficients start at `coef` in the general arrays.
+/// Where a stage's sides lie: `[boxes, boxes_end)` its pairs of box sides, `[inputs, inputs_end)` its
+/// pairs of input sides, `[general, end)` its general sides (coefficients from `coef` on).
 #[derive(Debug, Clone, Copy, Default)]
 struct StageSides {
     boxes: usize,
+    boxes_end: usize,
     inputs: usize,
+    inputs_end: usize,
     general: usize,
     end: usize,
     coef: usize,
@@ -167,14 +169,6 @@ struct Side {
     aff: f64,
 }
 
-/// A box side's value `coef * z[var] - sigma[slack]` (`slack` = `HARD`: none).
-#[derive(Debug, Clone, Copy, Default)]
-struct BoxSide {
-    coef: f64,
-    var: u8,
-    slack: u8,
-}
-
 /// A general side's value `coef' z - sigma[slack]`.
 #[derive(Debug, Clone, Copy, Default)]
 struct GeneralSide {
@@ -182,14 +176,11 @@ struct GeneralSide {
     slack: u8,
 }
 
-/// Every side's numbers, and per kind the data of its value: box and input sides indexed like the sides,
-/// general sides compact (a stage's first in [`StageSides::coef`]).
+/// The general sides' numbers and the data of their value (coefficients compact: a stage's first in
+/// [`StageSides::coef`]).
 #[derive(Debug, Clone)]
 struct Sides {
     side: Vec<Side>,
-    boxes: Vec<BoxSide>,
-    /// Input sides' value `d[0] u[0] + d[1] u[1]`.
-    inputs: Vec<[f64; NU]>,
     general: Vec<GeneralSide>,
 }
 
@@ -197,10 +188,61 @@ impl Sides {
     fn new(capacity: usize) -> Self {
         Self {
             side: vec![Side::default(); capacity],
-            boxes: vec![BoxSide::default(); capacity],
-            inputs: vec![[0.0; NU]; capacity],
             general: vec![GeneralSide::default(); capacity],
         }
+    }
+}
+
+/// Sides in pairs, in structure-of-arrays form so that the passes treat two sides per instruction (fields
+/// as in [`Side`]). Input sides (hard, coefficients on the inputs only: the rows of `U(mu)` and the `Fx`
+/// step limit) have the value `d0 u[0] + d1 u[1]`, and a stage with an odd number of them is padded with
+/// the redundant side `0 <= 1`. Box pairs are the two sides of a row on one variable with both bounds
+/// finite (the soft `s`, `d`, `vx` windows): value `d0 z[var] - sigma[slack]` with `d0 = [c, -c]`.
+#[derive(Debug, Clone)]
+struct InputSides {
+    h: Vec<[f64; 2]>,
+    t: Vec<[f64; 2]>,
+    lam: Vec<[f64; 2]>,
+    res: Vec<[f64; 2]>,
+    inv_t: Vec<[f64; 2]>,
+    inv_lam: Vec<[f64; 2]>,
+    w: Vec<[f64; 2]>,
+    dt: Vec<[f64; 2]>,
+    dl: Vec<[f64; 2]>,
+    aff: Vec<[f64; 2]>,
+    d0: Vec<[f64; 2]>,
+    d1: Vec<[f64; 2]>,
+}
+
+impl InputSides {
+    fn new(pairs: usize) -> Self {
+        let zeros = vec![[0.0; 2]; pairs];
+        Self {
+            h: zeros.clone(),
+            t: zeros.clone(),
+            lam: zeros.clone(),
+            res: zeros.clone(),
+            inv_t: zeros.clone(),
+            inv_lam: zeros.clone(),
+            w: zeros.clone(),
+            dt: zeros.clone(),
+            dl: zeros.clone(),
+            aff: zeros.clone(),
+            d0: zeros.clone(),
+            d1: zeros,
+        }
+    }
+
+    /// Start side `i` at the cold start: bound `h`, coefficients `d`, slack `t` and multiplier `lam`.
+    fn set(&mut self, i: usize, h: f64, d: [f64; 2], t: f64, lam: f64) {
+        let (p, l) = (i / 2, i % 2);
+        self.h[p][l] = h;
+        self.d0[p][l] = d[0];
+        self.d1[p][l] = d[1];
+        self.t[p][l] = t;
+        self.lam[p][l] = lam;
+        self.dt[p][l] = 0.0;
+        self.dl[p][l] = 0.0;
     }
 }
 
@@ -472,6 +514,10 @@ pub struct Ipm {
     acol: Vec<[C6; NXU]>,
     stages: Vec<StageSides>,
     sides: Sides,
+    inputs: InputSides,
+    boxes: InputSides,
+    /// Per box pair: the variable (index in `[x; u]`) and the slack (`HARD`: none).
+    box_var: Vec<[u8; 2]>,
     /// Number of sides in use (rows' sides and the three slacks').
     side_count: usize,
     slack: SlackSides,
@@ -505,6 +551,9 @@ impl Ipm {
             acol: vec![[[F2::zero(); 3]; NXU]; n],
             stages: vec![StageSides::default(); n + 1],
             sides: Sides::new(sides),
+            inputs: InputSides::new((n + 1) * (capacity + 1)),
+            boxes: InputSides::new((n + 1) * capacity),
+            box_var: vec![[0, HARD]; (n + 1) * capacity],
             side_count: NS,
             slack: SlackSides::default(),
             pred: Rhs::new(n),
@@ -730,6 +779,8 @@ impl Ipm {
         let mu0 = settings.initial_mu;
         let s = &mut self.sides;
         let mut j = 0;
+        let mut i = 0;
+        let mut nb = 0;
         let mut coef_at = 0;
         let mut bounds = 0.0_f64;
         // At z = 0 only stage 0's state is nonzero.
@@ -747,12 +798,37 @@ impl Ipm {
             let rows = qp.rows(k);
             let z = if k == 0 { z0 } else { [0.0; NXU] };
             let mut stage = StageSides {
-                boxes: j,
                 coef: coef_at,
+                inputs: i / 2,
                 ..StageSides::default()
             };
-            // Box sides: one nonzero coefficient.
-            for row in rows.iter().filter(|r| r.nnz == 1) {
+            // Input sides: hard, coefficients on the inputs only.
+            let input_row = |r: &&Row| r.slack.is_none() && r.nnz >= 1 && r.nz[0] >= NX as u8;
+            for row in rows.iter().filter(input_row) {
+                if row.lower > row.upper {
+                    return Err(IpmStatus::Infeasible);
+                }
+                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
+                    if bound.is_finite() {
+                        let t = bound.max(floor);
+                        let d = [sign * row.coef[NX], sign * row.coef[NX + 1]];
+                        self.inputs.set(i, bound, d, t, mu0 / t);
+                        bounds = bounds.max(bound.abs());
+                        i += 1;
+                    }
+                }
+            }
+            if i % 2 == 1 {
+                // The redundant side 0 <= 1 completes the pair.
+                let t = 1.0_f64.max(floor);
+                self.inputs.set(i, 1.0, [0.0; 2], t, mu0 / t);
+                i += 1;
+            }
+            stage.inputs_end = i / 2;
+            // Box pairs: one nonzero coefficient, both bounds finite.
+            stage.boxes = nb;
+            let box_row = |r: &&Row| r.nnz == 1 && !input_row(r) && r.lower.is_finite() && r.upper.is_finite();
+            for row in rows.iter().filter(box_row) {
                 if row.slack.is_none() && row.lower > row.upper {
                     return Err(IpmStatus::Infeasible);
                 }
@@ -760,40 +836,19 @@ impl Ipm {
                 let c = row.coef[usize::from(var)];
                 let slack = row.slack.map_or(HARD, |f| f as u8);
                 let a = c * z[usize::from(var)];
-                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
-                    if bound.is_finite() {
-                        s.boxes[j] = BoxSide {
-                            coef: sign * c,
-                            var,
-                            slack,
-                        };
-                        s.side[j] = start(bound, sign * a);
-                        bounds = bounds.max(bound.abs());
-                        j += 1;
-                    }
+                self.box_var[nb] = [var, slack];
+                for (l, (sign, bound)) in [(1.0, row.upper), (-1.0, -row.lower)].into_iter().enumerate() {
+                    let t = (bound - sign * a).max(floor);
+                    self.boxes.set(2 * nb + l, bound, [sign * c, 0.0], t, mu0 / t);
+                    bounds = bounds.max(bound.abs());
                 }
+                nb += 1;
             }
-            stage.inputs = j;
-            // Input sides: hard, coefficients on the inputs only.
-            for row in rows.iter().filter(|r| r.nnz > 1 && r.slack.is_none() && r.nz[0] >= NX as u8) {
-                if row.lower > row.upper {
-                    return Err(IpmStatus::Infeasible);
-                }
-                for (sign, bound) in [(1.0, row.upper), (-1.0, -row.lower)] {
-                    if bound.is_finite() {
-                        s.inputs[j] = [sign * row.coef[NX], sign * row.coef[NX + 1]];
-                        s.side[j] = start(bound, 0.0);
-                        bounds = bounds.max(bound.abs());
-                        j += 1;
-                    }
-                }
-            }
+            stage.boxes_end = nb;
             stage.general = j;
-            // General sides: the rest (several coefficients with a state among them, or softened, or none).
-            for row in rows
-                .iter()
-                .filter(|r| r.nnz == 0 || (r.nnz > 1 && (r.slack.is_some() || r.nz[0] < NX as u8)))
-            {
+            // General sides: the rest (several coefficients with a state among them, or softened, or none,
+            // or one coefficient and one bound).
+            for row in rows.iter().filter(|r| !input_row(r) && !box_row(r)) {
                 if row.slack.is_none() && row.lower > row.upper {
                     return Err(IpmStatus::Infeasible);
                 }
@@ -816,7 +871,7 @@ impl Ipm {
             stage.end = j;
             self.stages[k] = stage;
         }
-        self.side_count = j + NS;
+        self.side_count = j + i + 2 * nb + NS;
         self.slack = SlackSides {
             t: [floor; NS],
             lam: [mu0 / floor; NS],
@@ -917,36 +972,117 @@ impl Ipm {
                 }};
             }
 
-            let range = st.boxes..st.inputs;
-            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
-                let var = usize::from(b.var) & 7;
-                let f = usize::from(b.slack) & 3;
-                let c = b.coef;
-                let (lam, w, rho, inv_t) = side!(sd, c * z[var] - sigma[f]);
-                lam_z[var] += c * lam;
-                rho_z[var] += c * rho;
-                inv_z[var] += c * inv_t;
-                let wc = w * c;
-                diag[var] += wc * c;
-                cross[f][var] -= wc;
-                lam_s[f] -= lam;
-                rho_s[f] -= rho;
-                inv_s[f] -= inv_t;
-                w_s[f] += w;
+            {
+                // Box pairs [upper, lower] of one variable's row.
+                let bx = &mut self.boxes;
+                let r = st.boxes..st.boxes_end;
+                let count = r.len();
+                let (ih, cs, idt, idl) = (&bx.h[r.clone()], &bx.d0[r.clone()], &bx.dt[r.clone()], &bx.dl[r.clone()]);
+                let (it, il, ires) = (&mut bx.t[r.clone()], &mut bx.lam[r.clone()], &mut bx.res[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&mut bx.inv_t[r.clone()], &mut bx.inv_lam[r.clone()], &mut bx.w[r.clone()]);
+                let vars = &self.box_var[r];
+                let (a2, one) = (F2::splat(alpha), F2::splat(1.0));
+                let zero = F2::zero();
+                let (mut worst2, mut gap2, mut value2) = (zero, zero, zero);
+                for p in 0..count {
+                    let (var, f) = (usize::from(vars[p][0]) & 7, usize::from(vars[p][1]) & 3);
+                    let (mut t, mut lam) = (F2::from(it[p]), F2::from(il[p]));
+                    if step {
+                        t = t.add(a2.mul(F2::from(idt[p])));
+                        lam = lam.add(a2.mul(F2::from(idl[p])));
+                        it[p] = t.into();
+                        il[p] = lam.into();
+                    }
+                    let c2 = F2::from(cs[p]);
+                    let r = c2.mul(F2::splat(z[var])).sub(F2::splat(sigma[f])).add(t).sub(F2::from(ih[p]));
+                    ires[p] = r.into();
+                    worst2 = worst2.max(r.abs());
+                    let lt = lam.mul(t);
+                    gap2 = gap2.add(lt);
+                    value2 = value2.add(lam.mul(r).sub(lt));
+                    let q = one.div(lt);
+                    let inv_t = lam.mul(q);
+                    let w = lam.mul(inv_t);
+                    iinv_t[p] = inv_t.into();
+                    iinv_l[p] = t.mul(q).into();
+                    iw[p] = w.into();
+                    let rho = w.mul(r).sub(lam);
+                    // G' v for the pair: c (v_up - v_lo) on the variable, -(v_up + v_lo) on the slack.
+                    let c = cs[p][0];
+                    lam_z[var] += c * (lam.lo() - lam.hi());
+                    rho_z[var] += c * (rho.lo() - rho.hi());
+                    inv_z[var] += c * (inv_t.lo() - inv_t.hi());
+                    let wsum = lanes::sum(w);
+                    diag[var] += c * c * wsum;
+                    cross[f][var] -= c * (w.lo() - w.hi());
+                    lam_s[f] -= lanes::sum(lam);
+                    rho_s[f] -= lanes::sum(rho);
+                    inv_s[f] -= lanes::sum(inv_t);
+                    w_s[f] += wsum;
+                }
+                worst = max_plain(worst, max_plain(worst2.lo(), worst2.hi()));
+                gap += lanes::sum(gap2);
+                value += lanes::sum(value2);
             }
-            let range = st.inputs..st.general;
-            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
-                let (lam, w, rho, inv_t) = side!(sd, d0 * z[NX] + d1 * z[NX + 1]);
-                lam_z[NX] += d0 * lam;
-                lam_z[NX + 1] += d1 * lam;
-                rho_z[NX] += d0 * rho;
-                rho_z[NX + 1] += d1 * rho;
-                inv_z[NX] += d0 * inv_t;
-                inv_z[NX + 1] += d1 * inv_t;
-                let wd0 = w * d0;
-                huu00 += wd0 * d0;
-                huu01 += wd0 * d1;
-                huu11 += w * d1 * d1;
+            {
+                // Input sides, two at a time.
+                let inp = &mut self.inputs;
+                let r = st.inputs..st.inputs_end;
+                let count = r.len();
+                let (ih, d0s, d1s, idt, idl) = (&inp.h[r.clone()], &inp.d0[r.clone()], &inp.d1[r.clone()], &inp.dt[r.clone()], &inp.dl[r.clone()]);
+                let (it, il, ires) = (&mut inp.t[r.clone()], &mut inp.lam[r.clone()], &mut inp.res[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&mut inp.inv_t[r.clone()], &mut inp.inv_lam[r.clone()], &mut inp.w[r]);
+                let (u0, u1) = (F2::splat(z[NX]), F2::splat(z[NX + 1]));
+                let (a2, one) = (F2::splat(alpha), F2::splat(1.0));
+                let zero = F2::zero();
+                let (mut worst2, mut gap2, mut value2) = (zero, zero, zero);
+                let (mut l0, mut l1, mut r0, mut r1, mut i0, mut i1) = (zero, zero, zero, zero, zero, zero);
+                let (mut h00, mut h01, mut h11) = (zero, zero, zero);
+                for p in 0..count {
+                    let (mut t, mut lam) = (F2::from(it[p]), F2::from(il[p]));
+                    if step {
+                        t = t.add(a2.mul(F2::from(idt[p])));
+                        lam = lam.add(a2.mul(F2::from(idl[p])));
+                        it[p] = t.into();
+                        il[p] = lam.into();
+                    }
+                    let (d0, d1) = (F2::from(d0s[p]), F2::from(d1s[p]));
+                    let r = d0.mul(u0).add(d1.mul(u1)).add(t).sub(F2::from(ih[p]));
+                    ires[p] = r.into();
+                    worst2 = worst2.max(r.abs());
+                    let lt = lam.mul(t);
+                    gap2 = gap2.add(lt);
+                    value2 = value2.add(lam.mul(r).sub(lt));
+                    let q = one.div(lt);
+                    let inv_t = lam.mul(q);
+                    let w = lam.mul(inv_t);
+                    iinv_t[p] = inv_t.into();
+                    iinv_l[p] = t.mul(q).into();
+                    iw[p] = w.into();
+                    let rho = w.mul(r).sub(lam);
+                    l0 = l0.add(d0.mul(lam));
+                    l1 = l1.add(d1.mul(lam));
+                    r0 = r0.add(d0.mul(rho));
+                    r1 = r1.add(d1.mul(rho));
+                    i0 = i0.add(d0.mul(inv_t));
+                    i1 = i1.add(d1.mul(inv_t));
+                    let wd0 = w.mul(d0);
+                    h00 = h00.add(wd0.mul(d0));
+                    h01 = h01.add(wd0.mul(d1));
+                    h11 = h11.add(w.mul(d1).mul(d1));
+                }
+                worst = max_plain(worst, max_plain(worst2.lo(), worst2.hi()));
+                gap += lanes::sum(gap2);
+                value += lanes::sum(value2);
+                lam_z[NX] += lanes::sum(l0);
+                lam_z[NX + 1] += lanes::sum(l1);
+                rho_z[NX] += lanes::sum(r0);
+                rho_z[NX + 1] += lanes::sum(r1);
+                inv_z[NX] += lanes::sum(i0);
+                inv_z[NX + 1] += lanes::sum(i1);
+                huu00 += lanes::sum(h00);
+                huu01 += lanes::sum(h01);
+                huu11 += lanes::sum(h11);
             }
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
@@ -1016,21 +1152,37 @@ impl Ipm {
                     ray[i] -= prev[i];
                 }
             }
-            let first = if k > 0 { 0 } else { NX };
-            let last = if k < n { NXU } else { NX };
-            let mut r_z = [0.0; NXU];
-            for i in first..last {
-                let r = grad[i] + ray[i];
-                r_z[i] = r;
-                out.stationarity = max_plain(out.stationarity, r.abs());
-                out.stationarity_scale = max_plain(out.stationarity_scale, max_plain(grad[i].abs(), ray[i].abs()));
-                out.ray = max_plain(out.ray, ray[i].abs());
-                out.ray_value -= z[i] * ray[i];
+            if k == 0 {
+                // x_0 is fixed: no stationarity in it.
+                for i in 0..NX {
+                    grad[i] = 0.0;
+                    ray[i] = 0.0;
+                }
             }
-            let pred = &mut self.pred.z[k];
-            for i in 0..NXU {
-                pred[i] = r_z[i] + rho_z[i];
+            // (At k = N the input entries are zero: no input, no input rows.)
+            let (g8, y8): (C8, C8) = (lanes::from_array(&grad), lanes::from_array(&ray));
+            let mut r8 = g8;
+            let mut scale8 = [F2::zero(); 4];
+            let mut ray_abs = [F2::zero(); 4];
+            let mut r_abs = [F2::zero(); 4];
+            let rho8: C8 = lanes::from_array(&rho_z);
+            let mut pred8 = rho8;
+            for i in 0..4 {
+                r8[i] = g8[i].add(y8[i]);
+                pred8[i] = r8[i].add(rho8[i]);
+                r_abs[i] = r8[i].abs();
+                ray_abs[i] = y8[i].abs();
+                scale8[i] = g8[i].abs().max(ray_abs[i]);
             }
+            self.pred.z[k] = lanes::to_array(&pred8);
+            let hmax = |v: [F2; 4]| {
+                let m = v[0].max(v[1]).max(v[2].max(v[3]));
+                max_plain(m.lo(), m.hi())
+            };
+            out.stationarity = max_plain(out.stationarity, hmax(r_abs));
+            out.stationarity_scale = max_plain(out.stationarity_scale, hmax(scale8));
+            out.ray = max_plain(out.ray, hmax(ray_abs));
+            out.ray_value -= dot(&z, &ray);
             self.inv_t_sum.z[k] = inv_z;
             if k < n {
                 // r_e = A x + B u + c - x_{k+1}, along the columns of A and B.
@@ -1332,20 +1484,67 @@ impl Ipm {
                     a * inv_t
                 }};
             }
-            let range = st.boxes..st.inputs;
-            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
-                let var = usize::from(b.var) & 7;
-                let f = usize::from(b.slack) & 3;
-                let c = b.coef;
-                let v = side!(sd, c * dz[var] - dsigma[f]);
-                aff_z[var] += c * v;
-                aff_s[f] -= v;
+            {
+                // Box pairs.
+                let bx = &mut self.boxes;
+                let r = st.boxes..st.boxes_end;
+                let count = r.len();
+                let (cs, it, il, ires) = (&bx.d0[r.clone()], &bx.t[r.clone()], &bx.lam[r.clone()], &bx.res[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&bx.inv_t[r.clone()], &bx.inv_lam[r.clone()], &bx.w[r.clone()]);
+                let iaff = &mut bx.aff[r.clone()];
+                let vars = &self.box_var[r];
+                let zero = F2::zero();
+                let (mut ratio2, mut s1_2, mut s2_2) = (zero, zero, zero);
+                for p in 0..count {
+                    let (var, f) = (usize::from(vars[p][0]) & 7, usize::from(vars[p][1]) & 3);
+                    let c2 = F2::from(cs[p]);
+                    let (lam, inv_t) = (F2::from(il[p]), F2::from(iinv_t[p]));
+                    let dg = c2.mul(F2::splat(dz[var])).sub(F2::splat(dsigma[f]));
+                    let dt = zero.sub(F2::from(ires[p])).sub(dg);
+                    let dl = zero.sub(lam).sub(F2::from(iw[p]).mul(dt));
+                    ratio2 = ratio2.max(zero.sub(dt).mul(inv_t).max(zero.sub(dl).mul(F2::from(iinv_l[p]))));
+                    s1_2 = s1_2.add(lam.mul(dt).add(F2::from(it[p]).mul(dl)));
+                    let a = dt.mul(dl);
+                    s2_2 = s2_2.add(a);
+                    iaff[p] = a.into();
+                    let v = a.mul(inv_t);
+                    aff_z[var] += cs[p][0] * (v.lo() - v.hi());
+                    aff_s[f] -= lanes::sum(v);
+                }
+                stage_ratio = max_plain(stage_ratio, max_plain(ratio2.lo(), ratio2.hi()));
+                stage_s1 += lanes::sum(s1_2);
+                stage_s2 += lanes::sum(s2_2);
             }
-            let range = st.inputs..st.general;
-            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
-                let v = side!(sd, d0 * dz[NX] + d1 * dz[NX + 1]);
-                aff_z[NX] += d0 * v;
-                aff_z[NX + 1] += d1 * v;
+            {
+                // Input sides, two at a time.
+                let inp = &mut self.inputs;
+                let r = st.inputs..st.inputs_end;
+                let count = r.len();
+                let (d0s, d1s, it, il, ires) = (&inp.d0[r.clone()], &inp.d1[r.clone()], &inp.t[r.clone()], &inp.lam[r.clone()], &inp.res[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
+                let iaff = &mut inp.aff[r];
+                let (du0, du1) = (F2::splat(dz[NX]), F2::splat(dz[NX + 1]));
+                let zero = F2::zero();
+                let (mut ratio2, mut s1_2, mut s2_2, mut a0, mut a1) = (zero, zero, zero, zero, zero);
+                for p in 0..count {
+                    let (d0, d1) = (F2::from(d0s[p]), F2::from(d1s[p]));
+                    let (lam, inv_t) = (F2::from(il[p]), F2::from(iinv_t[p]));
+                    let dt = zero.sub(F2::from(ires[p])).sub(d0.mul(du0).add(d1.mul(du1)));
+                    let dl = zero.sub(lam).sub(F2::from(iw[p]).mul(dt));
+                    ratio2 = ratio2.max(zero.sub(dt).mul(inv_t).max(zero.sub(dl).mul(F2::from(iinv_l[p]))));
+                    s1_2 = s1_2.add(lam.mul(dt).add(F2::from(it[p]).mul(dl)));
+                    let a = dt.mul(dl);
+                    s2_2 = s2_2.add(a);
+                    iaff[p] = a.into();
+                    let v = a.mul(inv_t);
+                    a0 = a0.add(d0.mul(v));
+                    a1 = a1.add(d1.mul(v));
+                }
+                stage_ratio = max_plain(stage_ratio, max_plain(ratio2.lo(), ratio2.hi()));
+                stage_s1 += lanes::sum(s1_2);
+                stage_s2 += lanes::sum(s2_2);
+                aff_z[NX] += lanes::sum(a0);
+                aff_z[NX + 1] += lanes::sum(a1);
             }
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {
@@ -1398,15 +1597,56 @@ impl Ipm {
                     stage_ratio = max_plain(stage_ratio, max_plain(-dt * inv_t, -dl * sd.inv_lam));
                 }};
             }
-            let range = st.boxes..st.inputs;
-            for (sd, b) in s.side[range.clone()].iter_mut().zip(&s.boxes[range]) {
-                let var = usize::from(b.var) & 7;
-                let f = usize::from(b.slack) & 3;
-                side!(sd, b.coef * dz[var] - dsigma[f]);
+            {
+                // Box pairs.
+                let bx = &mut self.boxes;
+                let r = st.boxes..st.boxes_end;
+                let count = r.len();
+                let (cs, il, ires, iaff) = (&bx.d0[r.clone()], &bx.lam[r.clone()], &bx.res[r.clone()], &bx.aff[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&bx.inv_t[r.clone()], &bx.inv_lam[r.clone()], &bx.w[r.clone()]);
+                let (idt, idl) = (&mut bx.dt[r.clone()], &mut bx.dl[r.clone()]);
+                let vars = &self.box_var[r];
+                let (zero, target2) = (F2::zero(), F2::splat(target));
+                let mut ratio2 = zero;
+                for p in 0..count {
+                    let (var, f) = (usize::from(vars[p][0]) & 7, usize::from(vars[p][1]) & 3);
+                    let inv_t = F2::from(iinv_t[p]);
+                    let dg = F2::from(cs[p]).mul(F2::splat(dz[var])).sub(F2::splat(dsigma[f]));
+                    let dt = zero.sub(F2::from(ires[p])).sub(dg);
+                    let dl = zero
+                        .sub(F2::from(il[p]))
+                        .sub(F2::from(iaff[p]).sub(target2).mul(inv_t))
+                        .sub(F2::from(iw[p]).mul(dt));
+                    idt[p] = dt.into();
+                    idl[p] = dl.into();
+                    ratio2 = ratio2.max(zero.sub(dt).mul(inv_t).max(zero.sub(dl).mul(F2::from(iinv_l[p]))));
+                }
+                stage_ratio = max_plain(stage_ratio, max_plain(ratio2.lo(), ratio2.hi()));
             }
-            let range = st.inputs..st.general;
-            for (sd, &[d0, d1]) in s.side[range.clone()].iter_mut().zip(&s.inputs[range]) {
-                side!(sd, d0 * dz[NX] + d1 * dz[NX + 1]);
+            {
+                // Input sides, two at a time.
+                let inp = &mut self.inputs;
+                let r = st.inputs..st.inputs_end;
+                let count = r.len();
+                let (d0s, d1s, il, ires, iaff) = (&inp.d0[r.clone()], &inp.d1[r.clone()], &inp.lam[r.clone()], &inp.res[r.clone()], &inp.aff[r.clone()]);
+                let (iinv_t, iinv_l, iw) = (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
+                let (idt, idl) = (&mut inp.dt[r.clone()], &mut inp.dl[r]);
+                let (du0, du1) = (F2::splat(dz[NX]), F2::splat(dz[NX + 1]));
+                let (zero, target2) = (F2::zero(), F2::splat(target));
+                let mut ratio2 = zero;
+                for p in 0..count {
+                    let (d0, d1) = (F2::from(d0s[p]), F2::from(d1s[p]));
+                    let inv_t = F2::from(iinv_t[p]);
+                    let dt = zero.sub(F2::from(ires[p])).sub(d0.mul(du0).add(d1.mul(du1)));
+                    let dl = zero
+                        .sub(F2::from(il[p]))
+                        .sub(F2::from(iaff[p]).sub(target2).mul(inv_t))
+                        .sub(F2::from(iw[p]).mul(dt));
+                    idt[p] = dt.into();
+                    idl[p] = dl.into();
+                    ratio2 = ratio2.max(zero.sub(dt).mul(inv_t).max(zero.sub(dl).mul(F2::from(iinv_l[p]))));
+                }
+                stage_ratio = max_plain(stage_ratio, max_plain(ratio2.lo(), ratio2.hi()));
             }
             let general = &s.general[st.coef..st.coef + (st.end - st.general)];
             for (sd, g) in s.side[st.general..st.end].iter_mut().zip(general) {

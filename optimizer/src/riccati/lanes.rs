@@ -9,8 +9,8 @@
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 mod imp {
     use core::arch::x86_64::{
-        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_mul_pd, _mm_set_pd, _mm_set1_pd, _mm_setzero_pd, _mm_sub_pd,
-        _mm_unpackhi_pd, _mm_unpacklo_pd,
+        __m128d, _mm_add_pd, _mm_andnot_pd, _mm_cvtsd_f64, _mm_div_pd, _mm_max_pd, _mm_mul_pd, _mm_set_pd,
+        _mm_set1_pd, _mm_setzero_pd, _mm_sub_pd, _mm_unpackhi_pd, _mm_unpacklo_pd,
     };
 
     #[derive(Debug, Clone, Copy)]
@@ -82,6 +82,22 @@ mod imp {
             // SAFETY: SSE2 is enabled at compile time (`cfg` above; every x86-64 CPU has it).
             unsafe { F2(_mm_mul_pd(self.0, o.0)) }
         }
+        #[inline(always)]
+        pub fn div(self, o: Self) -> Self {
+            // SAFETY: SSE2 is enabled at compile time (`cfg` above; every x86-64 CPU has it).
+            unsafe { F2(_mm_div_pd(self.0, o.0)) }
+        }
+        /// Lane by lane `if self > o { self } else { o }` (`maxpd`: the second operand when unordered).
+        #[inline(always)]
+        pub fn max(self, o: Self) -> Self {
+            // SAFETY: SSE2 is enabled at compile time (`cfg` above; every x86-64 CPU has it).
+            unsafe { F2(_mm_max_pd(self.0, o.0)) }
+        }
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            // SAFETY: SSE2 is enabled at compile time (`cfg` above; every x86-64 CPU has it).
+            unsafe { F2(_mm_andnot_pd(_mm_set1_pd(-0.0), self.0)) }
+        }
     }
 }
 
@@ -140,6 +156,19 @@ mod imp {
         pub fn mul(self, o: Self) -> Self {
             F2([self.0[0] * o.0[0], self.0[1] * o.0[1]])
         }
+        #[inline(always)]
+        pub fn div(self, o: Self) -> Self {
+            F2([self.0[0] / o.0[0], self.0[1] / o.0[1]])
+        }
+        #[inline(always)]
+        pub fn max(self, o: Self) -> Self {
+            let m = |a: f64, b: f64| if a > b { a } else { b };
+            F2([m(self.0[0], o.0[0]), m(self.0[1], o.0[1])])
+        }
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            F2([self.0[0].abs(), self.0[1].abs()])
+        }
     }
 }
 
@@ -150,6 +179,26 @@ impl Default for F2 {
     fn default() -> Self {
         F2::zero()
     }
+}
+
+impl From<[f64; 2]> for F2 {
+    #[inline(always)]
+    fn from(v: [f64; 2]) -> Self {
+        F2::new(v[0], v[1])
+    }
+}
+
+impl From<F2> for [f64; 2] {
+    #[inline(always)]
+    fn from(v: F2) -> Self {
+        [v.lo(), v.hi()]
+    }
+}
+
+/// The sum of both lanes.
+#[inline(always)]
+pub fn sum(v: F2) -> f64 {
+    v.lo() + v.hi()
 }
 
 /// A column of `2 N` numbers.
