@@ -432,6 +432,10 @@ pub struct RiccatiSettings {
     /// Least initial slack `t` of a side (at the linearisation point, a side closer to its bound than this
     /// starts at this distance). Default 1.
     pub initial_slack_floor: f64,
+    /// Polish the solution on its active set after the interior point (a few regularised, refined Newton
+    /// steps with the active sides as equalities; kept only when it is feasible and optimal to the
+    /// tolerances). Default off for the RTI step; the converged SQP's QPs always polish.
+    pub polish: bool,
 }
 
 impl Default for RiccatiSettings {
@@ -448,6 +452,7 @@ impl Default for RiccatiSettings {
             max_step_fraction: 0.995,
             initial_mu: 1.0,
             initial_slack_floor: 1.0,
+            polish: false,
         }
     }
 }
@@ -491,6 +496,7 @@ impl RiccatiSettings {
             max_step_fraction: self.max_step_fraction,
             initial_mu: self.initial_mu,
             initial_slack_floor: self.initial_slack_floor,
+            polish: self.polish,
         }
     }
 }

@@ -31,7 +31,7 @@ fn main() {
     let mut riccati = RiccatiSettings::default();
     let mut verbose = false;
     let mut clarabel_refine = true;
-    let (mut c_gap, mut c_feas) = (1e-9, 1e-10);
+    let (mut c_gap, mut c_feas, mut c_reg, mut c_eq) = (1e-9, 1e-10, 1e-8, true);
     let mut only: Option<usize> = None;
     for arg in std::env::args().skip(1) {
         let Some((key, value)) = arg.split_once('=') else {
@@ -45,10 +45,14 @@ fn main() {
             "initial_mu" => riccati.initial_mu = v,
             "initial_slack_floor" => riccati.initial_slack_floor = v,
             "max_iter" => riccati.max_iter = v as u32,
+            "max_step_fraction" => riccati.max_step_fraction = v,
+            "polish" => riccati.polish = v != 0.0,
             "verbose" => verbose = v != 0.0,
             "clarabel_refine" => clarabel_refine = v != 0.0,
             "clarabel_gap" => c_gap = v,
             "clarabel_feas" => c_feas = v,
+            "clarabel_reg" => c_reg = v,
+            "clarabel_equilibrate" => c_eq = v != 0.0,
             "only" => only = Some(v as usize),
             _ => panic!("unknown key {key}"),
         }
@@ -61,6 +65,8 @@ fn main() {
         tol_gap_abs: c_gap,
         tol_gap_rel: c_gap,
         tol_feas: c_feas,
+        static_regularization_constant: c_reg,
+        equilibrate: c_eq,
         iterative_refinement: clarabel_refine,
         max_iter: 200,
         ..SolverSettings::default()

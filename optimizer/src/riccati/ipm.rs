@@ -63,6 +63,8 @@ pub struct IpmSettings {
     pub max_step_fraction: f64,
     pub initial_mu: f64,
     pub initial_slack_floor: f64,
+    /// After the interior point: polish the solution on its active set (see [`Ipm::polish`]).
+    pub polish: bool,
 }
 
 /// How a solve ended.
@@ -733,6 +735,14 @@ impl Ipm {
         };
         info.status = status;
         info.iterations = iterations;
+        if settings.polish && matches!(status, IpmStatus::Solved | IpmStatus::AlmostSolved) {
+            let started = Instant::now();
+            if let Some(objective) = self.polish(qp, &scales, settings) {
+                info.objective = objective;
+                info.gap = 0.0;
+            }
+            timings.solve_us += micros(started);
+        }
         info.timings = timings;
         info
     }
@@ -1673,6 +1683,186 @@ impl Ipm {
         let d = &self.dir;
         let sum = d.dz.iter().map(|v| nonfinite(v)).sum::<f64>() + nonfinite(&d.dsigma);
         sum == 0.0
+    }
+}
+
+/// The regularisation of the polish's active rows (`W = 1 / POLISH_DELTA`).
+const POLISH_DELTA: f64 = 1e-6;
+/// Refinement steps of the polish per active set, and active sets tried.
+const POLISH_STEPS: usize = 3;
+const POLISH_ROUNDS: usize = 8;
+
+impl Ipm {
+    /// Zero every side's `dt_aff dlambda_aff` (a corrector recovery then gives the affine direction).
+    fn zero_aff(&mut self) {
+        self.inputs.aff.fill([0.0; 2]);
+        self.boxes.aff.fill([0.0; 2]);
+        for sd in &mut self.sides.side {
+            sd.aff = 0.0;
+        }
+        self.slack.aff = [0.0; NS];
+    }
+
+    /// Every side's `(t, lambda, dlambda)`, in storage order.
+    fn for_each_side(&mut self, mut f: impl FnMut(&mut f64, &mut f64, f64)) {
+        let n = self.horizon;
+        let last = self.stages[n];
+        for (set, count) in [(&mut self.inputs, last.inputs_end), (&mut self.boxes, last.boxes_end)] {
+            for p in 0..count {
+                for l in 0..2 {
+                    f(&mut set.t[p][l], &mut set.lam[p][l], set.dl[p][l]);
+                }
+            }
+        }
+        for sd in &mut self.sides.side[..last.end] {
+            f(&mut sd.t, &mut sd.lam, sd.dl);
+        }
+        let sl = &mut self.slack;
+        for i in 0..NS {
+            f(&mut sl.t[i], &mut sl.lam[i], sl.dl[i]);
+        }
+    }
+
+    /// Polish the interior point's solution on its active set (the sides with `lambda > t`), as OSQP
+    /// does: Newton steps on the equality-constrained QP with the active sides as equalities, regularised
+    /// (`W = 1 / delta`, `delta` = 1e-8) and refined, so the residuals the interior point leaves (whose
+    /// effect along nearly flat directions of the objective is their size over the curvature) vanish. A
+    /// side the polished point violates joins the active set, an active side whose multiplier turns
+    /// negative leaves it, and the polish repeats (at most `POLISH_ROUNDS` times). The polished point is
+    /// kept only when it is at least as good: stationarity and dynamics within the tolerance, every
+    /// inactive side satisfied, every active multiplier nonnegative. Returns its objective, or `None`
+    /// (the interior point's solution stays).
+    fn polish(&mut self, qp: &OcpQp, scales: &Scales, settings: &IpmSettings) -> Option<f64> {
+        self.save_backup();
+        // Active sides: t = delta lambda (so w = 1 / delta and rho = (g - h) / delta, whatever the sign of
+        // lambda); inactive sides: lambda = INACTIVE (w, rho ~ 1e-200), t = 1.
+        const INACTIVE: f64 = 1e-200;
+        self.for_each_side(|t, lam, _| {
+            if *lam > *t {
+                *t = POLISH_DELTA * *lam;
+            } else {
+                *lam = INACTIVE;
+                *t = 1.0;
+            }
+        });
+        let trace = trace();
+        let tol = settings.tol_feas * scales.bounds;
+        let mut res = self.assemble(qp, None);
+        let mut accepted = false;
+        for round in 0..POLISH_ROUNDS {
+            if !self.factorize() {
+                break;
+            }
+            let mut finite = true;
+            for step in 0..POLISH_STEPS {
+                if trace {
+                    eprintln!(
+                        "polish {round}.{step}: stat {:.2e} eq {:.2e} obj {:.12e}",
+                        res.stationarity, res.equality, res.objective
+                    );
+                }
+                self.substitute(false);
+                if !self.direction_is_finite() {
+                    finite = false;
+                    break;
+                }
+                self.zero_aff();
+                let _ = self.recover_corrector(0.0);
+                // Full step; the active multipliers move, the inactive stay at ~0.
+                let n = self.horizon;
+                for k in 0..n {
+                    for i in 0..NX {
+                        self.x[k + 1][i] += self.dir.dz[k + 1][i];
+                    }
+                    self.u[k][0] += self.dir.dz[k][NX];
+                    self.u[k][1] += self.dir.dz[k][NX + 1];
+                    axpy(&mut self.pi[k], 1.0, &self.dir.dpi[k]);
+                }
+                for f in 0..NS {
+                    self.sigma[f] += self.dir.dsigma[f];
+                }
+                self.for_each_side(|t, lam, dl| {
+                    if *lam != INACTIVE {
+                        *lam += dl;
+                        *t = POLISH_DELTA * *lam;
+                    }
+                });
+                res = self.assemble(qp, None);
+            }
+            if !finite {
+                break;
+            }
+            // The active set: violated inactive sides join (`res - t = g - h` for them), active sides with
+            // a negative multiplier leave.
+            let (mut joined, mut left) = (0, 0);
+            let mut sides = self.side_values();
+            for (t, lam, r) in sides.iter_mut() {
+                if *lam == INACTIVE {
+                    if *r - *t > tol {
+                        *lam = 1.0;
+                        *t = POLISH_DELTA;
+                        joined += 1;
+                    }
+                } else if *lam < 0.0 {
+                    *lam = INACTIVE;
+                    *t = 1.0;
+                    left += 1;
+                }
+            }
+            if trace {
+                eprintln!("polish {round}: {joined} sides joined, {left} left the active set");
+            }
+            if joined + left == 0 {
+                accepted = res.stationarity.is_finite()
+                    && res.stationarity <= settings.tol_feas * scales.gradient.max(res.stationarity_scale)
+                    && res.equality <= settings.tol_feas * scales.equality;
+                break;
+            }
+            let mut it = sides.into_iter();
+            self.for_each_side(|t, lam, _| {
+                if let Some((t1, lam1, _)) = it.next() {
+                    *t = t1;
+                    *lam = lam1;
+                }
+            });
+            res = self.assemble(qp, None);
+        }
+        if trace {
+            eprintln!(
+                "polish {}: stat {:.2e} eq {:.2e} obj {:.12e}",
+                if accepted { "accepted" } else { "refused" },
+                res.stationarity,
+                res.equality,
+                res.objective
+            );
+        }
+        if accepted {
+            Some(res.objective)
+        } else {
+            self.restore_backup();
+            None
+        }
+    }
+
+    /// Every side's `(t, lambda, r_t)`, in the order of [`Ipm::for_each_side`].
+    fn side_values(&mut self) -> Vec<(f64, f64, f64)> {
+        let n = self.horizon;
+        let last = self.stages[n];
+        let mut out = Vec::with_capacity(self.side_count);
+        for (set, count) in [(&self.inputs, last.inputs_end), (&self.boxes, last.boxes_end)] {
+            for p in 0..count {
+                for l in 0..2 {
+                    out.push((set.t[p][l], set.lam[p][l], set.res[p][l]));
+                }
+            }
+        }
+        for sd in &self.sides.side[..last.end] {
+            out.push((sd.t, sd.lam, sd.res));
+        }
+        for f in 0..NS {
+            out.push((self.slack.t[f], self.slack.lam[f], self.slack.res[f]));
+        }
+        out
     }
 }
 

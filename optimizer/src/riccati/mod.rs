@@ -231,11 +231,14 @@ impl QpSolver for RiccatiQp {
             Precision::Rti => self.rti,
             // Tight, but within what the last iterations' conditioning allows (at 1e-10 the ill-conditioned
             // final steps spoil the stationarity residual before the gap gets there).
+            // and polished on the active set: the SQP's fixed-point test compares successive QP solutions,
+            // which the interior point alone leaves uncertain along nearly flat directions.
             Precision::Sqp => IpmSettings {
                 tol_gap_abs: 1e-9,
                 tol_gap_rel: 1e-9,
                 tol_feas: 1e-9,
                 max_iter: self.rti.max_iter.max(100),
+                polish: true,
                 ..self.rti
             },
         };
