@@ -408,11 +408,13 @@ pub struct RiccatiSettings {
     /// Iteration limit. Default 50: the closed-loop QPs take 9-20 iterations at the default tolerances; a
     /// solve that needs more is a failure (the warm start is applied), which bounds the step's time.
     pub max_iter: u32,
-    /// Absolute duality-gap tolerance `sum lambda t`, in units of the objective. Default 1e-9 (the SSS-MPC
-    /// objective is often below 1e-2, where 1e-8 left it 1.4e-8 from Clarabel's tight optimum).
+    /// Absolute duality-gap tolerance `sum lambda t`, in units of the objective. Default 1e-8 (the
+    /// loosest the agreement test, issue 11, allows; the SSS-MPC objective is often below 1e-2).
     pub tol_gap_abs: f64,
-    /// Duality gap relative to `|objective|` (objective without constants). Default 1e-8: the objective is
-    /// then within 1e-8 relative of the optimum (J is of order 1-20), at 1-2 iterations more than 1e-4.
+    /// Duality gap relative to `|objective|` (objective without constants). Default 1e-6, the stated
+    /// objective tolerance (the loosest issue 11 allows): on the 257 closed-loop test QPs the objective is
+    /// within 4.3e-7 of Clarabel's tight optimum, at 13.9 iterations on average against 15.0 with 1e-8
+    /// (crate documentation).
     pub tol_gap_rel: f64,
     /// Stationarity, dynamics and inequality residuals, relative. Default 1e-9.
     pub tol_feas: f64,
@@ -442,8 +444,8 @@ impl Default for RiccatiSettings {
     fn default() -> Self {
         Self {
             max_iter: 50,
-            tol_gap_abs: 1e-9,
-            tol_gap_rel: 1e-8,
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-6,
             tol_feas: 1e-9,
             reduced_tol_gap_abs: 5e-5,
             reduced_tol_gap_rel: 5e-5,
