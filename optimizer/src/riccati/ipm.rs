@@ -272,8 +272,11 @@ struct Factor {
     /// Value function `1/2 x'P x + x'M sigma + ...` per stage (`P` symmetric).
     p: Vec<[C6; NX]>,
     m: Vec<[C6; NS]>,
-    /// Input pivot `R + B'PB + ... = L L'`: `l00, l10, l11, 1 / l00, 1 / l11`.
+    /// Input pivot `R + B'PB + ... = L L'`: `l00, l10, l11, 1 / l00, 1 / l11`, and its inverse
+    /// `[h00, h01, h11]` (the back-substitution's feedforward term in two independent products instead of
+    /// two chained triangular solves).
     chol: Vec<[f64; 5]>,
+    pivot_inv: Vec<[f64; 3]>,
     /// `du = K dx + K^s dsigma + k`: the rows of `K` and of `K^s`.
     gain: Vec<[C6; NU]>,
     gain_s: Vec<[V3; NU]>,
@@ -439,13 +442,34 @@ fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 5]> {
     Some([l00, l10, l11, i00, 1.0 / l11])
 }
 
-/// `-(L L')^-1 b` for the factor of [`cholesky2`].
+
+/// `a x` for a column.
 #[inline(always)]
-fn neg_solve2(l: &[f64; 5], b0: f64, b1: f64) -> (f64, f64) {
-    let y0 = b0 * l[3];
-    let y1 = (b1 - l[1] * y0) * l[4];
-    let x1 = -y1 * l[4];
-    ((-y0 - l[1] * x1) * l[3], x1)
+fn mul_col<const N: usize>(a: F2, x: &Col<N>) -> Col<N> {
+    let mut out = [F2::zero(); N];
+    for i in 0..N {
+        out[i] = a.mul(x[i]);
+    }
+    out
+}
+
+#[inline(always)]
+fn add_col<const N: usize>(a: &Col<N>, b: &Col<N>) -> Col<N> {
+    let mut out = [F2::zero(); N];
+    for i in 0..N {
+        out[i] = a[i].add(b[i]);
+    }
+    out
+}
+
+/// `sum_{l < 6} term(l)`, summed pairwise (three levels instead of a chain of five additions).
+#[inline(always)]
+fn sum6<const N: usize>(term: impl Fn(usize) -> Col<N>) -> Col<N> {
+    let t: [Col<N>; 6] = std::array::from_fn(term);
+    let a = add_col(&t[0], &t[1]);
+    let b = add_col(&t[2], &t[3]);
+    let c = add_col(&t[4], &t[5]);
+    add_col(&add_col(&a, &b), &c)
 }
 
 /// Column `j` of `S = H + [A B]' P [A B]` down to row pair `PAIRS - 1` (the pair of its diagonal).
@@ -570,6 +594,7 @@ impl Ipm {
                 p: vec![[[F2::zero(); 3]; NX]; n + 1],
                 m: vec![[[F2::zero(); 3]; NS]; n + 1],
                 chol: vec![[1.0, 0.0, 1.0, 1.0, 1.0]; n],
+                pivot_inv: vec![[1.0, 0.0, 1.0]; n],
                 gain: vec![[[F2::zero(); 3]; NU]; n],
                 gain_s: vec![[[0.0; NS]; NU]; n],
                 schur: Matrix3::identity(),
@@ -1350,6 +1375,9 @@ impl Ipm {
             fa.gain[k] = [k0, k1];
             fa.gain_s[k] = [ks0, ks1];
             fa.chol[k] = l;
+            // (L L')^-1 = L'^-1 L^-1 with L^-1 = [i00 0; -l10 i00 i11, i11].
+            let m10 = -l[1] * l[3] * l[4];
+            fa.pivot_inv[k] = [l[3] * l[3] + m10 * m10, m10 * l[4], l[4] * l[4]];
         }
         // The slacks' Schur complement: their own (diagonal) Hessian plus what the stages contribute.
         let mut schur = Matrix3::zeros();
@@ -1389,7 +1417,9 @@ impl Ipm {
     }
 
     /// Back-substitution of the factorisation for the predictor's or the corrector's right-hand side:
-    /// `(dz, dsigma, dpi)`.
+    /// `(dz, dsigma, dpi)`. Both sweeps are chains from stage to stage; the sums are arranged so that
+    /// only a few dependent operations per stage lie on the chain (pairwise sums; whatever does not depend
+    /// on the previous stage is summed first).
     #[inline(never)]
     fn substitute(&mut self, corrector: bool) {
         let n = self.horizon;
@@ -1401,30 +1431,26 @@ impl Ipm {
         let mut w = rhs.s;
         for k in (0..n).rev() {
             let c: C6 = lanes::from_array(&self.res_e[k]);
-            // v = P c + p, then [hx; hu] = rhs + [A B]' v.
-            let mut v = pnext;
+            // v = P c + p (P c off the chain), then [hx; hu] = rhs + [A B]' v.
             let p = &fa.p[k + 1];
-            for l in 0..NX {
-                lanes::axpy(&mut v, broadcast(&c, l), &p[l]);
-            }
+            let pc = sum6(|l| mul_col(broadcast(&c, l), &p[l]));
+            let v = add_col(&pc, &pnext);
             d.pvec[k + 1] = lanes::to_array(&pnext);
-            let mut hz: C8 = lanes::from_array(&rhs.z[k]);
             let abt = &self.abt[k];
-            for l in 0..NX {
-                lanes::axpy(&mut hz, broadcast(&v, l), &abt[l]);
-            }
+            let av = sum6(|l| mul_col(broadcast(&v, l), &abt[l]));
+            let hz = add_col(&av, &lanes::from_array(&rhs.z[k]));
             let (hu0, hu1) = (hz[3].lo(), hz[3].hi());
-            let (k0, k1) = neg_solve2(&fa.chol[k], hu0, hu1);
-            d.kff[k] = [k0, k1];
+            let h = &fa.pivot_inv[k];
+            d.kff[k] = [-(h[0] * hu0 + h[1] * hu1), -(h[1] * hu0 + h[2] * hu1)];
             let [g0, g1] = &fa.gain[k];
             let (a, b) = (F2::splat(hu0), F2::splat(hu1));
             for i in 0..3 {
-                pnext[i] = hz[i].add(g0[i].mul(a)).add(g1[i].mul(b));
+                pnext[i] = hz[i].add(g0[i].mul(a).add(g1[i].mul(b)));
             }
             let m = &fa.m[k + 1];
             let [s0, s1] = &fa.gain_s[k];
             for f in 0..NS {
-                w[f] += lanes::dot(&m[f], &c) + s0[f] * hu0 + s1[f] * hu1;
+                w[f] += lanes::dot(&m[f], &c) + (s0[f] * hu0 + s1[f] * hu1);
             }
         }
         let ds = cholesky3_solve(&fa.schur, &w);
@@ -1436,27 +1462,24 @@ impl Ipm {
         for k in 0..n {
             let [g0, g1] = &fa.gain[k];
             let [s0, s1] = &fa.gain_s[k];
-            let du0 = lanes::dot(g0, &dx) + d.kff[k][0] + dot(s0, &dsigma);
-            let du1 = lanes::dot(g1, &dx) + d.kff[k][1] + dot(s1, &dsigma);
+            let du0 = lanes::dot(g0, &dx) + (d.kff[k][0] + dot(s0, &dsigma));
+            let du1 = lanes::dot(g1, &dx) + (d.kff[k][1] + dot(s1, &dsigma));
             let x: V6 = lanes::to_array(&dx);
             d.dz[k] = [x[0], x[1], x[2], x[3], x[4], x[5], du0, du1];
             let acol = &self.acol[k];
-            let mut next: C6 = lanes::from_array(&self.res_e[k]);
-            for j in 0..NX {
-                lanes::axpy(&mut next, broadcast(&dx, j), &acol[j]);
-            }
-            lanes::axpy(&mut next, F2::splat(du0), &acol[NX]);
-            lanes::axpy(&mut next, F2::splat(du1), &acol[NX + 1]);
-            let mut dpi: C6 = lanes::from_array(&d.pvec[k + 1]);
+            let ax = sum6(|j| mul_col(broadcast(&dx, j), &acol[j]));
+            let e: C6 = lanes::from_array(&self.res_e[k]);
+            let mut bu = mul_col(F2::splat(du0), &acol[NX]);
+            lanes::axpy(&mut bu, F2::splat(du1), &acol[NX + 1]);
+            let next = add_col(&add_col(&ax, &e), &bu);
             let p = &fa.p[k + 1];
-            for l in 0..NX {
-                lanes::axpy(&mut dpi, broadcast(&next, l), &p[l]);
-            }
+            let pn = sum6(|l| mul_col(broadcast(&next, l), &p[l]));
+            let mut dpi: C6 = lanes::from_array(&d.pvec[k + 1]);
             let m = &fa.m[k + 1];
             for f in 0..NS {
                 lanes::axpy(&mut dpi, F2::splat(dsigma[f]), &m[f]);
             }
-            d.dpi[k] = lanes::to_array(&dpi);
+            d.dpi[k] = lanes::to_array(&add_col(&pn, &dpi));
             dx = next;
         }
         let x: V6 = lanes::to_array(&dx);
