@@ -151,10 +151,17 @@ fn the_riccati_solver_agrees_with_clarabel_on_closed_loop_qps() {
             .step(&x0, &f.warm, &scene, &polytope);
         let rp = optimizer(QpSolverKind::Riccati, f.objective, polished_riccati())
             .step(&x0, &f.warm, &scene, &polytope);
-        assert!(ct.status.is_solved() && rp.status.is_solved(), "{what}: {:?} {:?}", ct.status, rp.status);
+        assert!(
+            ct.status.is_solved() && rp.status.is_solved(),
+            "{what}: {:?} {:?}",
+            ct.status,
+            rp.status
+        );
         let (states, inputs) = plan_difference(&rp, &ct);
         assert!(states <= 1e-5, "{what}: states differ by {states}");
-        let slacks = (0..3).map(|i| (rp.slack[i] - ct.slack[i]).abs()).fold(0.0, f64::max);
+        let slacks = (0..3)
+            .map(|i| (rp.slack[i] - ct.slack[i]).abs())
+            .fold(0.0, f64::max);
         assert!(slacks <= 1e-5, "{what}: slacks differ by {slacks}");
         if inputs > 1e-5 {
             // Along a direction the objective does not resolve (see the module documentation).

@@ -57,7 +57,10 @@ fn main() {
             _ => panic!("unknown key {key}"),
         }
     }
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../optimizer/tests/data/qp_fixtures.bin");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../optimizer/tests/data/qp_fixtures.bin"
+    );
     let fixtures = QpFixture::decode(&std::fs::read(path).expect("fixture file")).expect("fixtures");
     let vehicle = VehicleParams::default();
     let limits = ActuatorLimits::default();
@@ -94,7 +97,10 @@ fn main() {
             if c.status != r.status {
                 mismatched += 1;
             }
-            println!("QP {n}: Clarabel {:?}, Riccati {:?} ({} it)", c.status, r.status, r.iterations);
+            println!(
+                "QP {n}: Clarabel {:?}, Riccati {:?} ({} it)",
+                c.status, r.status, r.iterations
+            );
             continue;
         }
         iterations.push(r.iterations);
@@ -112,12 +118,27 @@ fn main() {
                 }
             }
         }
-        let ds = (0..3).map(|i| (r.slack[i] - c.slack[i]).abs()).fold(0.0, f64::max);
+        let ds = (0..3)
+            .map(|i| (r.slack[i] - c.slack[i]).abs())
+            .fold(0.0, f64::max);
         let du0 = (r.input - c.input).amax();
         if verbose {
             println!(
                 "QP {n:3} ic {} mu {:.2} strat {} tick {:3}: it {:2} (clarabel {:2}) obj {:.3e} rel, dx {:.1e} du {:.1e} kN du0 {:.2e} N ds {:.1e}; J {:.6e} {:?} {:?}",
-                f.initial_condition, f.mu_act, f.strategy, f.tick, r.iterations, c.iterations, d_obj / scale, dx, du, du0, ds, c.objective, c.status, r.status
+                f.initial_condition,
+                f.mu_act,
+                f.strategy,
+                f.tick,
+                r.iterations,
+                c.iterations,
+                d_obj / scale,
+                dx,
+                du,
+                du0,
+                ds,
+                c.objective,
+                c.status,
+                r.status
             );
         }
         w_obj = w_obj.max(d_obj / scale);

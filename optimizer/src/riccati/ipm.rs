@@ -44,7 +44,6 @@ use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 use super::lanes::{self, Col, F2, broadcast};
 use super::ocp::{NS, NU, NX, NXU, OcpQp, QpDataError, Row};
 
-
 /// Slack index of a hard side: a fourth slot that holds zero (values) or is discarded (sums), so the
 /// loops index instead of branching.
 const HARD: u8 = NS as u8;
@@ -444,7 +443,6 @@ fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 5]> {
     Some([l00, l10, l11, i00, 1.0 / l11])
 }
 
-
 /// `a x` for a column.
 #[inline(always)]
 fn mul_col<const N: usize>(a: F2, x: &Col<N>) -> Col<N> {
@@ -736,7 +734,8 @@ impl Ipm {
             let alpha_aff = ap_aff.min(ad_aff);
             let mu = res.gap / sides;
             let mu_aff =
-                (res.gap + ap_aff * predictor.s1t + ad_aff * predictor.s1l + ap_aff * ad_aff * predictor.s2) / sides;
+                (res.gap + ap_aff * predictor.s1t + ad_aff * predictor.s1l + ap_aff * ad_aff * predictor.s2)
+                    / sides;
             let centering = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
             let target = centering * mu;
             // Corrector.
@@ -752,7 +751,9 @@ impl Ipm {
             let alpha = alpha_p.min(alpha_d);
             timings.solve_us += micros(started);
             if trace {
-                eprintln!("   alpha_aff {alpha_aff:.3e} centering {centering:.3e} alpha {alpha_p:.3e} / {alpha_d:.3e}");
+                eprintln!(
+                    "   alpha_aff {alpha_aff:.3e} centering {centering:.3e} alpha {alpha_p:.3e} / {alpha_d:.3e}"
+                );
             }
             if !finite || alpha < 1e-12 {
                 if trace {
@@ -801,7 +802,16 @@ impl Ipm {
         for k in 0..n {
             let (a, b) = (&qp.a[k], &qp.b[k]);
             for l in 0..NX {
-                let row = [a[(l, 0)], a[(l, 1)], a[(l, 2)], a[(l, 3)], a[(l, 4)], a[(l, 5)], b[(l, 0)], b[(l, 1)]];
+                let row = [
+                    a[(l, 0)],
+                    a[(l, 1)],
+                    a[(l, 2)],
+                    a[(l, 3)],
+                    a[(l, 4)],
+                    a[(l, 5)],
+                    b[(l, 0)],
+                    b[(l, 1)],
+                ];
                 self.abt[k][l] = lanes::from_array(&row);
             }
             for j in 0..NX {
@@ -870,7 +880,8 @@ impl Ipm {
             stage.inputs_end = i / 2;
             // Box pairs: one nonzero coefficient, both bounds finite.
             stage.boxes = nb;
-            let box_row = |r: &&Row| r.nnz == 1 && !input_row(r) && r.lower.is_finite() && r.upper.is_finite();
+            let box_row =
+                |r: &&Row| r.nnz == 1 && !input_row(r) && r.lower.is_finite() && r.upper.is_finite();
             for row in rows.iter().filter(box_row) {
                 if row.slack.is_none() && row.lower > row.upper {
                     return Err(IpmStatus::Infeasible);
@@ -1021,9 +1032,22 @@ impl Ipm {
                 let bx = &mut self.boxes;
                 let r = st.boxes..st.boxes_end;
                 let count = r.len();
-                let (ih, cs, idt, idl) = (&bx.h[r.clone()], &bx.d0[r.clone()], &bx.dt[r.clone()], &bx.dl[r.clone()]);
-                let (it, il, ires) = (&mut bx.t[r.clone()], &mut bx.lam[r.clone()], &mut bx.res[r.clone()]);
-                let (iinv_t, iinv_l, iw) = (&mut bx.inv_t[r.clone()], &mut bx.inv_lam[r.clone()], &mut bx.w[r.clone()]);
+                let (ih, cs, idt, idl) = (
+                    &bx.h[r.clone()],
+                    &bx.d0[r.clone()],
+                    &bx.dt[r.clone()],
+                    &bx.dl[r.clone()],
+                );
+                let (it, il, ires) = (
+                    &mut bx.t[r.clone()],
+                    &mut bx.lam[r.clone()],
+                    &mut bx.res[r.clone()],
+                );
+                let (iinv_t, iinv_l, iw) = (
+                    &mut bx.inv_t[r.clone()],
+                    &mut bx.inv_lam[r.clone()],
+                    &mut bx.w[r.clone()],
+                );
                 let vars = &self.box_var[r];
                 let (a2, ad2, one) = (F2::splat(alpha), F2::splat(alpha_d), F2::splat(1.0));
                 let zero = F2::zero();
@@ -1038,7 +1062,11 @@ impl Ipm {
                         il[p] = lam.into();
                     }
                     let c2 = F2::from(cs[p]);
-                    let r = c2.mul(F2::splat(z[var])).sub(F2::splat(sigma[f])).add(t).sub(F2::from(ih[p]));
+                    let r = c2
+                        .mul(F2::splat(z[var]))
+                        .sub(F2::splat(sigma[f]))
+                        .add(t)
+                        .sub(F2::from(ih[p]));
                     ires[p] = r.into();
                     worst2 = worst2.max(r.abs());
                     let lt = lam.mul(t);
@@ -1073,9 +1101,23 @@ impl Ipm {
                 let inp = &mut self.inputs;
                 let r = st.inputs..st.inputs_end;
                 let count = r.len();
-                let (ih, d0s, d1s, idt, idl) = (&inp.h[r.clone()], &inp.d0[r.clone()], &inp.d1[r.clone()], &inp.dt[r.clone()], &inp.dl[r.clone()]);
-                let (it, il, ires) = (&mut inp.t[r.clone()], &mut inp.lam[r.clone()], &mut inp.res[r.clone()]);
-                let (iinv_t, iinv_l, iw) = (&mut inp.inv_t[r.clone()], &mut inp.inv_lam[r.clone()], &mut inp.w[r]);
+                let (ih, d0s, d1s, idt, idl) = (
+                    &inp.h[r.clone()],
+                    &inp.d0[r.clone()],
+                    &inp.d1[r.clone()],
+                    &inp.dt[r.clone()],
+                    &inp.dl[r.clone()],
+                );
+                let (it, il, ires) = (
+                    &mut inp.t[r.clone()],
+                    &mut inp.lam[r.clone()],
+                    &mut inp.res[r.clone()],
+                );
+                let (iinv_t, iinv_l, iw) = (
+                    &mut inp.inv_t[r.clone()],
+                    &mut inp.inv_lam[r.clone()],
+                    &mut inp.w[r],
+                );
                 let (u0, u1) = (F2::splat(z[NX]), F2::splat(z[NX + 1]));
                 let (a2, ad2, one) = (F2::splat(alpha), F2::splat(alpha_d), F2::splat(1.0));
                 let zero = F2::zero();
@@ -1534,12 +1576,18 @@ impl Ipm {
                 let bx = &mut self.boxes;
                 let r = st.boxes..st.boxes_end;
                 let count = r.len();
-                let (cs, it, il, ires) = (&bx.d0[r.clone()], &bx.t[r.clone()], &bx.lam[r.clone()], &bx.res[r.clone()]);
+                let (cs, it, il, ires) = (
+                    &bx.d0[r.clone()],
+                    &bx.t[r.clone()],
+                    &bx.lam[r.clone()],
+                    &bx.res[r.clone()],
+                );
                 let (iinv_t, iinv_l, iw) = (&bx.inv_t[r.clone()], &bx.inv_lam[r.clone()], &bx.w[r.clone()]);
                 let iaff = &mut bx.aff[r.clone()];
                 let vars = &self.box_var[r];
                 let zero = F2::zero();
-                let (mut ratio_t2, mut ratio_l2, mut s1t_2, mut s1l_2, mut s2_2) = (zero, zero, zero, zero, zero);
+                let (mut ratio_t2, mut ratio_l2, mut s1t_2, mut s1l_2, mut s2_2) =
+                    (zero, zero, zero, zero, zero);
                 for p in 0..count {
                     let (var, f) = (usize::from(vars[p][0]) & 7, usize::from(vars[p][1]) & 3);
                     let c2 = F2::from(cs[p]);
@@ -1569,12 +1617,20 @@ impl Ipm {
                 let inp = &mut self.inputs;
                 let r = st.inputs..st.inputs_end;
                 let count = r.len();
-                let (d0s, d1s, it, il, ires) = (&inp.d0[r.clone()], &inp.d1[r.clone()], &inp.t[r.clone()], &inp.lam[r.clone()], &inp.res[r.clone()]);
-                let (iinv_t, iinv_l, iw) = (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
+                let (d0s, d1s, it, il, ires) = (
+                    &inp.d0[r.clone()],
+                    &inp.d1[r.clone()],
+                    &inp.t[r.clone()],
+                    &inp.lam[r.clone()],
+                    &inp.res[r.clone()],
+                );
+                let (iinv_t, iinv_l, iw) =
+                    (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
                 let iaff = &mut inp.aff[r];
                 let (du0, du1) = (F2::splat(dz[NX]), F2::splat(dz[NX + 1]));
                 let zero = F2::zero();
-                let (mut ratio_t2, mut ratio_l2, mut s1t_2, mut s1l_2, mut s2_2) = (zero, zero, zero, zero, zero);
+                let (mut ratio_t2, mut ratio_l2, mut s1t_2, mut s1l_2, mut s2_2) =
+                    (zero, zero, zero, zero, zero);
                 let (mut a0, mut a1) = (zero, zero);
                 for p in 0..count {
                     let (d0, d1) = (F2::from(d0s[p]), F2::from(d1s[p]));
@@ -1667,7 +1723,12 @@ impl Ipm {
                 let bx = &mut self.boxes;
                 let r = st.boxes..st.boxes_end;
                 let count = r.len();
-                let (cs, il, ires, iaff) = (&bx.d0[r.clone()], &bx.lam[r.clone()], &bx.res[r.clone()], &bx.aff[r.clone()]);
+                let (cs, il, ires, iaff) = (
+                    &bx.d0[r.clone()],
+                    &bx.lam[r.clone()],
+                    &bx.res[r.clone()],
+                    &bx.aff[r.clone()],
+                );
                 let (iinv_t, iinv_l, iw) = (&bx.inv_t[r.clone()], &bx.inv_lam[r.clone()], &bx.w[r.clone()]);
                 let (idt, idl) = (&mut bx.dt[r.clone()], &mut bx.dl[r.clone()]);
                 let vars = &self.box_var[r];
@@ -1695,8 +1756,15 @@ impl Ipm {
                 let inp = &mut self.inputs;
                 let r = st.inputs..st.inputs_end;
                 let count = r.len();
-                let (d0s, d1s, il, ires, iaff) = (&inp.d0[r.clone()], &inp.d1[r.clone()], &inp.lam[r.clone()], &inp.res[r.clone()], &inp.aff[r.clone()]);
-                let (iinv_t, iinv_l, iw) = (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
+                let (d0s, d1s, il, ires, iaff) = (
+                    &inp.d0[r.clone()],
+                    &inp.d1[r.clone()],
+                    &inp.lam[r.clone()],
+                    &inp.res[r.clone()],
+                    &inp.aff[r.clone()],
+                );
+                let (iinv_t, iinv_l, iw) =
+                    (&inp.inv_t[r.clone()], &inp.inv_lam[r.clone()], &inp.w[r.clone()]);
                 let (idt, idl) = (&mut inp.dt[r.clone()], &mut inp.dl[r]);
                 let (du0, du1) = (F2::splat(dz[NX]), F2::splat(dz[NX + 1]));
                 let (zero, target2) = (F2::zero(), F2::splat(target));
@@ -1768,7 +1836,10 @@ impl Ipm {
     fn for_each_side(&mut self, mut f: impl FnMut(&mut f64, &mut f64, f64)) {
         let n = self.horizon;
         let last = self.stages[n];
-        for (set, count) in [(&mut self.inputs, last.inputs_end), (&mut self.boxes, last.boxes_end)] {
+        for (set, count) in [
+            (&mut self.inputs, last.inputs_end),
+            (&mut self.boxes, last.boxes_end),
+        ] {
             for p in 0..count {
                 for l in 0..2 {
                     f(&mut set.t[p][l], &mut set.lam[p][l], set.dl[p][l]);
