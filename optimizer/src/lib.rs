@@ -14,28 +14,75 @@
 //! limit one two-sided hard row, the `s`, `d`, `vx` windows soft rows on one state each; rows in `(s, d,
 //! dpsi)` fit unchanged). The slacks are eliminated by a 3x3 Schur complement carried through the
 //! recursion (the value function is affine-quadratic in sigma), not appended as states: appending makes every
-//! stage product 9x9 instead of 6x6 (about 3.4 times the flops of `A'PA`) for the same banded result.
-//! Stage blocks are nalgebra `SMatrix` of compile-time sizes; faer is not used: its kernels are built for
-//! large blocks, this QP's blocks are 6x6, 6x2 and 8x8, and faer dispatches SIMD kernels at run time (pulp),
-//! which would make a solve's bits depend on the CPU. It was not measured here (it is not in the lock file);
-//! partial condensing (where faer would do real work) was not tried, because the measured cost is not in
-//! the factorisation (below). Every buffer is sized when the optimizer is built; a solve allocates nothing.
+//! stage product 9x9 instead of 6x6 (about 3.4 times the flops of `A'PA`) for the same banded result. One
+//! factorisation per iteration serves the predictor's and the corrector's back-substitution; primal and
+//! dual step lengths are separate. Every buffer is sized when the optimizer is built; a solve allocates
+//! nothing.
 //!
-//! Tolerances (defaults of [`RiccatiSettings`]): duality gap `sum lambda t <= max(1e-9, 1e-8 |f|)` with `f`
-//! the QP's objective in deviations from the warm start; stationarity, dynamics and inequality residuals
-//! 1e-9 relative (stationarity relative to its largest term, as Clarabel's); reduced tolerances 5e-5 gap,
-//! 1e-6 feasibility for `AlmostSolved`; the last iterate that met the reduced tolerances is kept and
-//! returned if a later iteration fails numerically (the barrier weights reach 1e13-1e15 in the last
+//! Where the time goes, and the layout that follows from it (measured with callgrind and `perf record -e
+//! cpu-clock` on `benches/src/bin/rti_profile.rs`, the `rti_step` scene; the VM has no hardware counters).
+//! Before this layout a step cost 11.9 M instructions (16 iterations, 745 k each) and 794 µs: the rows
+//! were arrays of structs with a dense 8-vector each, every pass recomputed `C x + D u` with eight
+//! multiplies and bounds checks, and seven passes per iteration went over 870 rows. Now the rows are sorted
+//! by kind when a solve starts: input rows (hard, on `u` only: `U(mu)` and the step limit) and two-sided
+//! box rows (the soft windows) as *pairs of sides* in structure-of-arrays form, processed two sides per
+//! SSE2 instruction, and general rows (dense, any mix of states and inputs, hard or soft). Three passes per
+//! iteration remain, each fused with the stage-level work (update + residuals + barrier Hessian +
+//! predictor right-hand side; predictor recovery with the sums that give the corrector's right-hand side
+//! without another pass; corrector recovery). The dense stage products (`P [A B]`, `S = H + [A B]'P[A
+//! B]` down to the diagonal, the gains) run on columns of two-lane pairs (`riccati/lanes.rs`: SSE2
+//! intrinsics on x86-64, which every x86-64 CPU has, so nothing is dispatched at run time; plain pairs
+//! elsewhere; additions and multiplications only, never fused, so both give the same bits): nalgebra's
+//! generic fixed-size products had stayed mostly scalar (factorisation 161 k -> 90 k instructions per
+//! iteration). Per iteration now: step update and residuals 31 %, factorisation 23 %, the two
+//! back-substitutions 16 %, the two recoveries 17 % of the time. Figures: docs/PERFORMANCE.md.
+//!
+//! faer is not used, by measurement (`cargo run --release --manifest-path benches/faer_probe/Cargo.toml`,
+//! kept out of the workspace's lock file). The place where it could do real work is partial condensing
+//! (HPIPM's option): `M` stages condensed into one block of `6 + 2 M` variables, factorised densely. At
+//! those sizes (8-16) faer's in-place Cholesky and solve cost 1.45 times nalgebra's fixed-size ones
+//! (callgrind: 7.3 k against 5.0 k instructions on average over `n = 8..16`; wall clock, machine loaded:
+//! 0.50-1.35 µs against 0.30-1.18 µs), and its 6 x n product matches nalgebra's (0.9 k against 1.05 k
+//! instructions) only through kernels that pulp picks at run time (AVX2 or AVX-512 with FMA here), which
+//! makes the bits depend on the CPU: pinning it to scalar code loses that. Condensing would also make each
+//! stage's three soft state rows dense rows over the block's inputs, and the per-side bookkeeping is over
+//! half of an iteration while the factorisation is 23 %. So the stage blocks stay fixed-size (nalgebra
+//! types at the interface, two-lane kernels inside).
+//!
+//! Tolerances (defaults of [`RiccatiSettings`]): duality gap `sum lambda t <= max(1e-8, 1e-6 |f|)` with `f`
+//! the QP's objective in deviations from the warm start (the stated objective tolerance: 1e-6 relative or
+//! 1e-8 absolute, the loosest issue 11 allows; 1e-8 relative took 15.0 iterations on average on the test
+//! QPs against 13.9, before separate step lengths took it to 12.4); stationarity, dynamics and inequality
+//! residuals 1e-9 relative (stationarity relative to its largest term, as Clarabel's); reduced tolerances
+//! 5e-5 gap, 1e-6 feasibility for `AlmostSolved`; the last iterate that met the reduced tolerances is kept
+//! and returned if a later iteration fails numerically (the barrier weights reach 1e13-1e15 in the last
 //! iterations and can spoil a step). Infeasibility: a dual ray `||E'pi + G'lambda|| <= 1e-9 (-(e'pi +
 //! h'lambda))` while the primal is not feasible, or a hard row with `lower > upper`.
 //!
+//! Polish (`RiccatiSettings::polish`, always on for the converged SQP's QPs): after the interior point,
+//! Newton steps on the equality-constrained QP of the active sides (`lambda > t`), regularised (`W =
+//! 1e6`) and refined, sides joining or leaving the active set until it is consistent; kept only if the KKT
+//! conditions hold to tolerance. It matters where the objective is nearly flat: the inputs are weighted
+//! 2e-4 per kN^2, so an interior point stopped at a residual `eps` can sit `eps / 2e-4` from the optimum
+//! along late inputs at low speed; the polish brings the KKT residuals to 1e-13..1e-15.
+//!
 //! Agreement (`tests/agreement.rs`, 257 QPs of closed-loop ticks, fixture file written by
-//! `cargo run --release -p benches --bin qp_fixtures`): against Clarabel at gap 1e-9 / feasibility 1e-10
-//! with refinement, the objective agrees to 5.2e-8 relative, the slacks to 1.9e-8, `u*_0` to 0.08 N; states
-//! and inputs along the horizon to 1.7e-3 and 25 N only (issue 11 asks 1e-5 in the scaled variables: not
-//! met; the differences are along nearly flat directions of the objective). Riccati takes 15 iterations
-//! (median, 21 at most) there. Speed: docs/PERFORMANCE.md (2.2x faster than Clarabel, short of the 0.4 ms
-//! budget).
+//! `cargo run --release -p benches --bin qp_fixtures`; 2026-12-16): the production solver against Clarabel
+//! at gap 1e-9 with refinement: the same outcomes, objective within 4.5e-7 relative, `u*_0` within 0.14 N,
+//! 12 iterations (median, 20 at most). The solutions, which at those tolerances differ by up to 1.5e-3 m
+//! (Clarabel at gap 1e-9 is itself up to 4.8e-4 m and 8 N from the optimum), with both converged further
+//! (polished Riccati; Clarabel at 1e-13 with refinement): states within 5.6e-6, slacks 3e-12, inputs 1e-5
+//! kN except on 38 QPs along directions the objective does not resolve (at most 8.3e-5 kN = 0.08 N, with
+//! the objectives equal to 1e-11 relative; Clarabel's inputs there move by 1.2e-4 kN or more when only its
+//! static regularisation changes).
+//!
+//! Converged SQP with Riccati (`tests/sqp.rs`, the dry R = 100 m curve braking in lane): without the
+//! polish it ended at the 300-QP limit with its last step at 6e-13. A step that small taken with
+//! Levenberg-Marquardt damping is confirmed by an undamped QP before the SQP reports convergence, and the
+//! undamped QPs' solutions still moved: at the interior point's own tolerances its solutions are uncertain
+//! by up to 1e-3 m along the flat directions (the agreement figures above), far above the SQP's 1e-6.
+//! Polished, the same run converges in 75 QPs (Clarabel, whose SQP settings are gap 1e-10 with
+//! refinement: 77), and in 4-5 QPs on the straight road.
 //!
 //! The problem ([`OptimizerConfig`]: horizon, bound widths, obstacle clearance, objective) is kept apart
 //! from the solver ([`SolverSettings`]: Clarabel's tolerances and switches). An [`Optimizer`] is built once
@@ -109,7 +156,8 @@
 //!
 //! # Performance
 //!
-//! Same run, benchmark scene (N = 50, R = 100 m curve at 15 m/s, mu = 0.55, obstacle 15 m ahead, active
+//! (Clarabel's figures from before the Riccati solver; both solvers' current ones are in
+//! docs/PERFORMANCE.md.) Same run, benchmark scene (N = 50, R = 100 m curve at 15 m/s, mu = 0.55, obstacle 15 m ahead, active
 //! lateral slack; 13 interior-point iterations): one RTI step `rti_step/step` 2.05 ms median
 //! (linearise 3.3 µs, build 11 µs, solve 2.24 ms), above the 1.2 ms budget; after the `Fx` step limit added
 //! 2 rows per stage, 1.98 ms with 11 iterations (2026-12-12 21:15 UTC, docs/PERFORMANCE.md), and 2.06 ms

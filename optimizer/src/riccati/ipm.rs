@@ -1832,8 +1832,8 @@ impl Ipm {
         self.slack.aff = [0.0; NS];
     }
 
-    /// Every side's `(t, lambda, dlambda)`, in storage order.
-    fn for_each_side(&mut self, mut f: impl FnMut(&mut f64, &mut f64, f64)) {
+    /// Every side's `(t, lambda, dlambda, r_t)`, in storage order.
+    fn for_each_side(&mut self, mut f: impl FnMut(&mut f64, &mut f64, f64, f64)) {
         let n = self.horizon;
         let last = self.stages[n];
         for (set, count) in [
@@ -1842,16 +1842,16 @@ impl Ipm {
         ] {
             for p in 0..count {
                 for l in 0..2 {
-                    f(&mut set.t[p][l], &mut set.lam[p][l], set.dl[p][l]);
+                    f(&mut set.t[p][l], &mut set.lam[p][l], set.dl[p][l], set.res[p][l]);
                 }
             }
         }
         for sd in &mut self.sides.side[..last.end] {
-            f(&mut sd.t, &mut sd.lam, sd.dl);
+            f(&mut sd.t, &mut sd.lam, sd.dl, sd.res);
         }
         let sl = &mut self.slack;
         for i in 0..NS {
-            f(&mut sl.t[i], &mut sl.lam[i], sl.dl[i]);
+            f(&mut sl.t[i], &mut sl.lam[i], sl.dl[i], sl.res[i]);
         }
     }
 
@@ -1869,7 +1869,7 @@ impl Ipm {
         // Active sides: t = delta lambda (so w = 1 / delta and rho = (g - h) / delta, whatever the sign of
         // lambda); inactive sides: lambda = INACTIVE (w, rho ~ 1e-200), t = 1.
         const INACTIVE: f64 = 1e-200;
-        self.for_each_side(|t, lam, _| {
+        self.for_each_side(|t, lam, _, _| {
             if *lam > *t {
                 *t = POLISH_DELTA * *lam;
             } else {
@@ -1913,7 +1913,7 @@ impl Ipm {
                 for f in 0..NS {
                     self.sigma[f] += self.dir.dsigma[f];
                 }
-                self.for_each_side(|t, lam, dl| {
+                self.for_each_side(|t, lam, dl, _| {
                     if *lam != INACTIVE {
                         *lam += dl;
                         *t = POLISH_DELTA * *lam;
@@ -1927,10 +1927,9 @@ impl Ipm {
             // The active set: violated inactive sides join (`res - t = g - h` for them), active sides with
             // a negative multiplier leave.
             let (mut joined, mut left) = (0, 0);
-            let mut sides = self.side_values();
-            for (t, lam, r) in sides.iter_mut() {
+            self.for_each_side(|t, lam, _, r| {
                 if *lam == INACTIVE {
-                    if *r - *t > tol {
+                    if r - *t > tol {
                         *lam = 1.0;
                         *t = POLISH_DELTA;
                         joined += 1;
@@ -1940,7 +1939,7 @@ impl Ipm {
                     *t = 1.0;
                     left += 1;
                 }
-            }
+            });
             if trace {
                 eprintln!("polish {round}: {joined} sides joined, {left} left the active set");
             }
@@ -1950,13 +1949,6 @@ impl Ipm {
                     && res.equality <= settings.tol_feas * scales.equality;
                 break;
             }
-            let mut it = sides.into_iter();
-            self.for_each_side(|t, lam, _| {
-                if let Some((t1, lam1, _)) = it.next() {
-                    *t = t1;
-                    *lam = lam1;
-                }
-            });
             res = self.assemble(qp, None);
         }
         if trace {
@@ -1974,27 +1966,6 @@ impl Ipm {
             self.restore_backup();
             None
         }
-    }
-
-    /// Every side's `(t, lambda, r_t)`, in the order of [`Ipm::for_each_side`].
-    fn side_values(&mut self) -> Vec<(f64, f64, f64)> {
-        let n = self.horizon;
-        let last = self.stages[n];
-        let mut out = Vec::with_capacity(self.side_count);
-        for (set, count) in [(&self.inputs, last.inputs_end), (&self.boxes, last.boxes_end)] {
-            for p in 0..count {
-                for l in 0..2 {
-                    out.push((set.t[p][l], set.lam[p][l], set.res[p][l]));
-                }
-            }
-        }
-        for sd in &self.sides.side[..last.end] {
-            out.push((sd.t, sd.lam, sd.res));
-        }
-        for f in 0..NS {
-            out.push((self.slack.t[f], self.slack.lam[f], self.slack.res[f]));
-        }
-        out
     }
 }
 

@@ -237,7 +237,11 @@ pub fn from_array<const N: usize, const M: usize>(v: &[f64; M]) -> Col<N> {
 #[inline(always)]
 pub fn broadcast<const N: usize>(c: &Col<N>, i: usize) -> F2 {
     let v = c[i / 2];
-    if i.is_multiple_of(2) { v.dup_lo() } else { v.dup_hi() }
+    if i.is_multiple_of(2) {
+        v.dup_lo()
+    } else {
+        v.dup_hi()
+    }
 }
 
 /// `sum_i a_i b_i` (lane-wise products summed per lane, then the two lanes).

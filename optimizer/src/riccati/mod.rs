@@ -10,8 +10,9 @@
 //! rows in `u` (`D` = the normal, upper bound only), the `Fx` step limit is one two-sided hard row on `Fx`,
 //! and the soft `s`, `d`, `vx` windows are two-sided rows on one state each, softened by `sigma_s`,
 //! `sigma_d`, `sigma_vx`. Rows in `(s, d, dpsi)` (a heading-aware obstacle row) are rows with three
-//! nonzero coefficients: nothing in the solver changes for them. The solver stores each row's nonzero
-//! pattern, so a bound on one variable costs one multiply-add where a dense row costs eight.
+//! nonzero coefficients: nothing in the solver changes for them. When a solve starts the rows are sorted
+//! by kind ([`ipm`]): hard rows on the inputs only and two-sided rows on one variable are kept as pairs of
+//! sides (two per SIMD instruction), everything else as general rows with dense coefficients.
 //!
 //! # One iteration
 //!
@@ -39,9 +40,15 @@
 //! one 3 x 3 Cholesky per iteration; the value function above is exactly what the augmented recursion would
 //! compute, without the identity dynamics of `sigma`.
 //!
-//! Dense blocks: the stage blocks are nalgebra `SMatrix` of sizes fixed at compile time (6 x 6, 6 x 2,
-//! 2 x 6, 8 x 8, 6 x 3), so every product is unrolled straight-line code for the build target's baseline
-//! instruction set: no runtime CPU dispatch, and the same bits on any x86-64 machine.
+//! Dense blocks: the data come in as nalgebra `SMatrix` of sizes fixed at compile time (6 x 6, 6 x 2);
+//! inside, the stage products run on columns of two-lane pairs (`lanes`: SSE2, part of the x86-64
+//! baseline, chosen at compile time; two scalars elsewhere; never fused), straight-line code with no
+//! runtime CPU dispatch and the same bits on any machine. faer is not used (measured: crate
+//! documentation).
+//!
+//! Polish ([`IpmSettings::polish`]): after the interior point, regularised and refined Newton steps on the
+//! QP with the active sides as equalities (see [`Ipm`]'s `polish`), for solutions accurate along the
+//! nearly flat directions of the objective (the converged SQP, the agreement test).
 //!
 //! Every buffer is sized when the solver is built for a horizon ([`OcpQp::new`], [`Ipm::new`]); a solve
 //! allocates nothing.
