@@ -252,7 +252,7 @@ fn step_limit_rows(config: &OptimizerConfig) -> usize {
 impl Optimizer {
     /// Validate the configuration and build the QP pattern and the Clarabel solver for horizon N, with nominal
     /// data (a straight run at 15 m/s on a straight road, `mu = 0.8`) so every allocation happens here. With
-    /// [`QpRefresh::Update`] Clarabel's equilibration is computed from these nominal data once.
+    /// [`QpRefresh::Update`](crate::QpRefresh::Update) Clarabel's equilibration is computed from these nominal data once.
     pub fn new(
         config: OptimizerConfig,
         settings: SolverSettings,

@@ -62,7 +62,7 @@ pub struct IpmSettings {
     pub max_step_fraction: f64,
     pub initial_mu: f64,
     pub initial_slack_floor: f64,
-    /// After the interior point: polish the solution on its active set (see [`Ipm::polish`]).
+    /// After the interior point: polish the solution on its active set (the `polish` step of [`Ipm`]).
     pub polish: bool,
 }
 
