@@ -1,4 +1,7 @@
-//! The Riccati interior point on its own: infeasibility, refusals, determinism.
+//! The Riccati interior point on its own: infeasibility, refusals, determinism, no allocation.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 
 use nalgebra::{Matrix6, Matrix6x2, Vector2, Vector6};
 use optimizer::RiccatiSettings;
@@ -100,4 +103,72 @@ fn bad_data_are_refused_and_solves_are_bit_identical() {
     assert_eq!((x, u, s), (ipm.x.clone(), ipm.u.clone(), ipm.sigma));
     let row = 0.3 * ipm.x[3][0] + ipm.x[3][1] + 2.0 * ipm.x[3][2];
     assert!(row >= 0.2 - ipm.sigma[1] - 1e-7, "{row}");
+}
+
+thread_local! {
+    /// Allocations made by this thread (the test harness runs tests on several threads).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// The system allocator, counting allocations per thread.
+struct Counting;
+
+// SAFETY: forwards to the system allocator; the count is a thread-local cell with a const initialiser,
+// which never allocates.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        // SAFETY: the caller's contract, passed on.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: the caller's contract, passed on.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Counting = Counting;
+
+#[test]
+fn a_solve_allocates_nothing() {
+    let mut qp = small_qp(8);
+    // Rows of every kind: an input row (with the step-limit-like box on Fx), a general row in (s, d, dpsi).
+    let mut coef = [0.0; 8];
+    coef[6] = 0.5;
+    coef[7] = 1.0;
+    qp.set_row(3, 1, Row::new(coef, f64::NEG_INFINITY, 0.3, None))
+        .unwrap();
+    qp.set_row(3, 2, Row::single(7, -0.2, 0.2, None)).unwrap();
+    let mut coef = [0.0; 8];
+    coef[0] = 0.3;
+    coef[1] = 1.0;
+    coef[2] = 2.0;
+    qp.set_row(3, 3, Row::new(coef, 0.2, f64::INFINITY, Some(1)))
+        .unwrap();
+    qp.set_row_count(3, 4).unwrap();
+    let mut ipm = Ipm::new(8, 4);
+    // The counter counts.
+    let before = ALLOCATIONS.with(Cell::get);
+    let probe = std::hint::black_box(vec![1u8; 16]);
+    assert!(ALLOCATIONS.with(Cell::get) > before && probe.len() == 16);
+    for polish in [false, true] {
+        let settings = optimizer::riccati::IpmSettings {
+            polish,
+            ..RiccatiSettings::default().to_settings()
+        };
+        // (The first solve reads the trace switch from the environment once per process.)
+        assert_eq!(ipm.solve(&qp, &settings).status, IpmStatus::Solved);
+        let before = ALLOCATIONS.with(Cell::get);
+        let info = ipm.solve(&qp, &settings);
+        let after = ALLOCATIONS.with(Cell::get);
+        assert_eq!(info.status, IpmStatus::Solved);
+        assert_eq!(
+            after - before,
+            0,
+            "polish {polish}: {} allocations",
+            after - before
+        );
+    }
 }
