@@ -547,9 +547,8 @@ pub struct Ipm {
     /// Number of sides in use (rows' sides and the three slacks').
     side_count: usize,
     slack: SlackSides,
-    /// Predictor and corrector right-hand sides.
+    /// The predictor's right-hand side.
     pred: Rhs,
-    corr: Rhs,
     /// Per stage `G' T^-1` and `G' (dt dlambda / t)` (the corrector's right-hand side is the predictor's
     /// minus the second plus the centring target times the first).
     inv_t_sum: Rhs,
@@ -583,7 +582,6 @@ impl Ipm {
             side_count: NS,
             slack: SlackSides::default(),
             pred: Rhs::new(n),
-            corr: Rhs::new(n),
             inv_t_sum: Rhs::new(n),
             aff_sum: Rhs::new(n),
             res_e: vec![[0.0; NX]; n],
@@ -725,7 +723,7 @@ impl Ipm {
 
             let started = Instant::now();
             // Predictor (affine scaling).
-            self.substitute(false);
+            self.substitute(None);
             let predictor_finite = self.direction_is_finite();
             let predictor = self.recover_predictor();
             // Separate primal (z, t) and dual (lambda, pi) step lengths: on the closed-loop test QPs 12.4
@@ -739,8 +737,7 @@ impl Ipm {
             let centering = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
             let target = centering * mu;
             // Corrector.
-            self.corrector_rhs(target);
-            self.substitute(true);
+            self.substitute(Some(target));
             let (ratio_t, ratio_l) = self.recover_corrector(target);
             let finite = predictor_finite
                 && self.direction_is_finite()
@@ -1447,39 +1444,41 @@ impl Ipm {
         }
     }
 
-    /// The corrector's right-hand side: the predictor's with `r_c = lambda t + dt_aff dlambda_aff -
-    /// target`, that is `rho` lowered by `(dt_aff dlambda_aff - target) / t`.
-    #[inline(never)]
-    fn corrector_rhs(&mut self, target: f64) {
-        for ((c, p), (a, i)) in self
-            .corr
-            .z
-            .iter_mut()
-            .zip(&self.pred.z)
-            .zip(self.aff_sum.z.iter().zip(&self.inv_t_sum.z))
-        {
-            for e in 0..NXU {
-                c[e] = p[e] - a[e] + target * i[e];
-            }
-        }
-        for f in 0..NS {
-            self.corr.s[f] = self.pred.s[f] - self.aff_sum.s[f] + target * self.inv_t_sum.s[f];
-        }
-    }
-
     /// Back-substitution of the factorisation for the predictor's or the corrector's right-hand side:
     /// `(dz, dsigma, dpi)`. Both sweeps are chains from stage to stage; the sums are arranged so that
     /// only a few dependent operations per stage lie on the chain (pairwise sums; whatever does not depend
     /// on the previous stage is summed first).
     #[inline(never)]
-    fn substitute(&mut self, corrector: bool) {
+    fn substitute(&mut self, corrector: Option<f64>) {
         let n = self.horizon;
-        let rhs = if corrector { &self.corr } else { &self.pred };
+        // The corrector's right-hand side is the predictor's with `r_c = lambda t + dt_aff dlambda_aff -
+        // target`, that is `rho` lowered by `(dt_aff dlambda_aff - target) / t`: per stage the predictor's
+        // minus `G' (dt_aff dlambda_aff / t)` plus `target G' T^-1`.
+        let target = corrector.unwrap_or(0.0);
+        let (pred, aff, inv) = (&self.pred, &self.aff_sum, &self.inv_t_sum);
+        let rhs_z = |k: usize| -> C8 {
+            let p: C8 = lanes::from_array(&pred.z[k]);
+            if corrector.is_none() {
+                return p;
+            }
+            let (a, i): (C8, C8) = (lanes::from_array(&aff.z[k]), lanes::from_array(&inv.z[k]));
+            let t = F2::splat(target);
+            let mut out = p;
+            for e in 0..4 {
+                out[e] = p[e].sub(a[e]).add(t.mul(i[e]));
+            }
+            out
+        };
         let fa = &self.factor;
         let d = &mut self.dir;
         // Backward: the value function's gradient p_k and the slacks' linear term.
-        let mut pnext: C6 = lanes::from_array(&head6(&rhs.z[n]));
-        let mut w = rhs.s;
+        let mut pnext: C6 = [rhs_z(n)[0], rhs_z(n)[1], rhs_z(n)[2]];
+        let mut w = pred.s;
+        if corrector.is_some() {
+            for f in 0..NS {
+                w[f] = pred.s[f] - aff.s[f] + target * inv.s[f];
+            }
+        }
         for k in (0..n).rev() {
             let c: C6 = lanes::from_array(&self.res_e[k]);
             // v = P c + p (P c off the chain), then [hx; hu] = rhs + [A B]' v.
@@ -1489,7 +1488,7 @@ impl Ipm {
             d.pvec[k + 1] = lanes::to_array(&pnext);
             let abt = &self.abt[k];
             let av = sum6(|l| mul_col(broadcast(&v, l), &abt[l]));
-            let hz = add_col(&av, &lanes::from_array(&rhs.z[k]));
+            let hz = add_col(&av, &rhs_z(k));
             let (hu0, hu1) = (hz[3].lo(), hz[3].hi());
             let h = &fa.pivot_inv[k];
             d.kff[k] = [-(h[0] * hu0 + h[1] * hu1), -(h[1] * hu0 + h[2] * hu1)];
@@ -1893,7 +1892,7 @@ impl Ipm {
                         res.stationarity, res.equality, res.objective
                     );
                 }
-                self.substitute(false);
+                self.substitute(None);
                 if !self.direction_is_finite() {
                     finite = false;
                     break;
