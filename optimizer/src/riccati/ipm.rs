@@ -17,23 +17,29 @@
 //!
 //! # Layout and passes
 //!
-//! When a solve starts, the rows are sorted per stage by kind into flat arrays (structure of arrays, one
-//! `f64` slice per quantity, stage by stage): *box* sides (one nonzero coefficient, on a state or an
-//! input, hard or soft: the `s`, `d`, `vx` windows and the `Fx` step limit), *input* sides (hard, only
-//! input coefficients: the rows of `U(mu)`), and *general* sides (anything else: dense 8-vectors, hard or
-//! soft, such as a heading-aware obstacle row in `(s, d, dpsi)`). A box side costs one multiply where a
-//! dense row costs eight, an input side two.
+//! When a solve starts, the rows are sorted per stage by kind: *input* sides (hard rows with input
+//! coefficients only: the rows of `U(mu)` and the `Fx` step limit; value `d0 u[0] + d1 u[1]`) and *box
+//! pairs* (the two sides of a row on one variable with both bounds finite: the soft `s`, `d`, `vx`
+//! windows; value `+-c z[var] - sigma[f]`) are kept as pairs of sides in structure-of-arrays form
+//! (`InputSides`), so every pass treats two sides per SSE2 instruction (`lanes`); a stage with an odd
+//! number of input sides is padded with the redundant side `0 <= 1`. *General* sides (anything else:
+//! dense 8-vectors, hard or soft, such as a heading-aware obstacle row in `(s, d, dpsi)`, or a one-sided
+//! row on one variable) are one `Side` each. A box side costs one multiply where a dense row costs
+//! eight, an input side two.
 //!
 //! One iteration makes three passes over the sides, each fused with the stage-level work:
 //!
-//! 1. *assemble*: take the previous step (`t += alpha dt`, ...), the residual `r_t`, complementarity,
-//!    the barrier weight `w = lambda / t`, the predictor's right-hand side `rho = w r_t - lambda`, and per
-//!    stage the sums `G'lambda`, `G'W G` (the barrier Hessian), `G'rho` and `G' T^-1`, then the stage's
+//! 1. *assemble*: take the previous step (`t += alpha_p dt`, `lambda += alpha_d dlambda`, ...), the
+//!    residual `r_t`, complementarity, the barrier weight `w = lambda / t` (one division per side for
+//!    `1 / t` and `1 / lambda`), the predictor's right-hand side `rho = w r_t - lambda`, and per stage the
+//!    sums `G'lambda`, `G'W G` (the barrier Hessian), `G'rho` and `G' T^-1`, then the stage's
 //!    stationarity and dynamics residuals and the objective;
 //! 2. after the factorisation and the predictor's back-substitution, *predictor recovery*: `dt`, `dlambda`,
-//!    the step to the boundary, the complementarity after that step, and `G' (dt dlambda / t)`, which with
-//!    `G' T^-1` gives the corrector's right-hand side stage by stage without another pass;
-//! 3. after the corrector's back-substitution, *corrector recovery*: `dt`, `dlambda` and the step length.
+//!    the primal and dual steps to the boundary, the complementarity after them, and `G' (dt dlambda /
+//!    t)`, which with `G' T^-1` gives the corrector's right-hand side stage by stage inside its
+//!    back-substitution, without another pass;
+//! 3. after the corrector's back-substitution, *corrector recovery*: `dt`, `dlambda` and the primal and
+//!    dual step lengths (separate: `z`, `t` move by `alpha_p`, `lambda`, `pi` by `alpha_d`).
 //!
 //! The matrix part of the recursion is factored once per iteration and used by both back-substitutions.
 
