@@ -74,6 +74,7 @@ impl RunOutcome {
             timing,
         );
         let mut summary = summary;
+        summary.qp_solver = scenario.optimizer.qp_solver;
         summary.failure = failure;
         summary.signal = ending.signal;
         summary.faults = ending.faults;

@@ -607,7 +607,10 @@ impl Stage for OptimizerStage {
         out.status = status_code(result.status) as u32;
         out.iterations = result.iterations;
         out.fallback = u32::from(result.applied_fallback);
-        out.qp_solver = QpSolverCode::Clarabel as u32;
+        out.qp_solver = match result.qp_solver {
+            optimizer::QpSolverKind::Riccati => QpSolverCode::Riccati,
+            optimizer::QpSolverKind::Clarabel => QpSolverCode::Clarabel,
+        } as u32;
         out.slack = result.slack;
         out.cost = result.cost;
         Ok(())

@@ -106,6 +106,9 @@ pub struct RunSummary {
     pub mu_act: f64,
     pub mode: Mode,
     pub clock: Clock,
+    /// The optimizer's QP solver (`optimizer.qp_solver`, `--qp-solver`).
+    #[serde(default)]
+    pub qp_solver: optimizer::QpSolverKind,
     /// Realised closed-loop cost J_cl = sum_t q(x_t, u_t) + sigma_t' beta sigma_t.
     pub j_cl: f64,
     /// The slack part of J_cl, sum_t sigma_t' beta sigma_t.
@@ -182,6 +185,7 @@ impl RunSummary {
             mu_act,
             mode,
             clock,
+            qp_solver: optimizer::QpSolverKind::default(),
             j_cl: records.iter().map(|r| r.stage_cost).sum(),
             j_cl_slack: records.iter().map(|r| r.slack_cost).sum(),
             accident: collision || off_road,
@@ -232,12 +236,13 @@ impl RunSummary {
             format!("not stopped after {:.1} s", self.duration_s)
         };
         format!(
-            "{} {} mu_act={:.2} [{} {}]: {outcome}, J_cl={:.3}, {} ticks, min clearance {:.2} m, cycle p50 {:.0} us p99 {:.0} us",
+            "{} {} mu_act={:.2} [{} {} {}]: {outcome}, J_cl={:.3}, {} ticks, min clearance {:.2} m, cycle p50 {:.0} us p99 {:.0} us",
             self.scenario,
             self.strategy,
             self.mu_act,
             self.mode,
             self.clock,
+            self.qp_solver.name(),
             self.j_cl,
             self.ticks,
             self.min_clearance_m,

@@ -102,6 +102,31 @@ struct ScenarioFlags {
     /// Lateral offset of that obstacle, m (positive left).
     #[arg(long, allow_negative_numbers = true)]
     obstacle_d: Option<f64>,
+    #[command(flatten)]
+    qp: QpSolverFlag,
+}
+
+/// The QP solver of the optimizer (replaces the scenario's `optimizer.qp_solver`).
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct QpSolverFlag {
+    /// The QP solver: riccati (the structured interior point, default) or clarabel (the reference).
+    #[arg(long, value_parser = qp_solver_parser)]
+    qp_solver: Option<optimizer::QpSolverKind>,
+}
+
+impl QpSolverFlag {
+    fn apply(self, scenario: &mut Scenario) {
+        if let Some(kind) = self.qp_solver {
+            scenario.optimizer.qp_solver = kind;
+        }
+    }
+}
+
+fn qp_solver_parser(text: &str) -> Result<optimizer::QpSolverKind, String> {
+    optimizer::QpSolverKind::from_name(text).ok_or_else(|| {
+        let names: Vec<&str> = optimizer::QpSolverKind::ALL.iter().map(|k| k.name()).collect();
+        format!("`{text}` is not a QP solver; one of: {}", names.join(", "))
+    })
 }
 
 #[derive(clap::Args, Debug)]
@@ -130,6 +155,8 @@ struct CompareArgs {
     /// True road friction, uniform (default: the scenario's).
     #[arg(long)]
     mu_act: Option<f64>,
+    #[command(flatten)]
+    qp: QpSolverFlag,
     #[arg(long, default_value_t = 0)]
     jobs: usize,
     /// Write runs.csv and summary.json into this folder.
@@ -141,6 +168,8 @@ struct CompareArgs {
 
 #[derive(clap::Args, Debug)]
 struct LocalMinimaArgs {
+    #[command(flatten)]
+    qp: QpSolverFlag,
     /// Write summary.json and local_minima.svg into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -169,6 +198,8 @@ struct MonteCarloArgs {
     /// conditions, roads and obstacles are the study's).
     #[arg(long)]
     base: Option<String>,
+    #[command(flatten)]
+    qp: QpSolverFlag,
     /// Write runs.csv, summary.json and table.txt into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -334,6 +365,7 @@ fn main() -> ExitCode {
 fn scenario_of(args: &ScenarioFlags) -> Result<Scenario, Failure> {
     use model::error::check;
     let mut scenario = Scenario::load(&args.scenario)?;
+    args.qp.apply(&mut scenario);
     if let Some(mu) = args.mu_act {
         check::friction("--mu-act", mu)?;
         scenario.friction = plant::FrictionMap::uniform(mu);
@@ -459,7 +491,8 @@ fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
     if let Some(s) = shard {
         tracing::info!(shard = s.index, of = s.count, "Monte Carlo shard");
     }
-    let base = base_scenario(args.base.as_deref())?;
+    let mut base = base_scenario(args.base.as_deref())?;
+    args.qp.apply(&mut base);
     let specs = table_specs(&base, args.runs_per_cell, args.seed, shard);
     tracing::info!(runs = specs.len(), jobs = args.jobs, "Monte Carlo study");
     let started = std::time::Instant::now();
@@ -514,6 +547,7 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
         return Err(Failure::usage("--runs must be at least 1"));
     }
     let mut base = Scenario::load(&args.scenario)?;
+    args.qp.apply(&mut base);
     if let Some(mu) = args.mu_act {
         model::error::check::friction("--mu-act", mu)?;
         base.friction = plant::FrictionMap::uniform(mu);
@@ -531,7 +565,8 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
 }
 
 fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
-    let scenario = studies::experiments::local_minima_scenario();
+    let mut scenario = studies::experiments::local_minima_scenario();
+    args.qp.apply(&mut scenario);
     let outcome = studies::experiments::local_minima(&scenario)?;
     if let Some(dir) = &args.out {
         write_json(dir, "summary.json", &outcome.result)?;

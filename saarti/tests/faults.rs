@@ -26,7 +26,16 @@ fn saarti() -> Command {
 /// `saarti run --mode ipc` on the tight curve (short runs) with `extra` flags, writing into `dir`.
 fn run_ipc(ns: &str, dir: &Path, extra: &[&str]) -> Output {
     saarti()
-        .args(["run", "--mode", "ipc", "--scenario", "tight-10", "--namespace", ns, "--json"])
+        .args([
+            "run",
+            "--mode",
+            "ipc",
+            "--scenario",
+            "tight-10",
+            "--namespace",
+            ns,
+            "--json",
+        ])
         .arg("--out")
         .arg(dir)
         .args(extra)
@@ -36,9 +45,10 @@ fn run_ipc(ns: &str, dir: &Path, extra: &[&str]) -> Output {
 
 fn summary(out: &Output) -> serde_json::Value {
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let line = stdout.lines().last().unwrap_or_else(|| {
-        panic!("no output; stderr: {}", String::from_utf8_lossy(&out.stderr))
-    });
+    let line = stdout
+        .lines()
+        .last()
+        .unwrap_or_else(|| panic!("no output; stderr: {}", String::from_utf8_lossy(&out.stderr)));
     serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
 }
 
@@ -62,7 +72,9 @@ fn records(dir: &Path) -> Vec<csv::StringRecord> {
 /// The deterministic columns of the records (everything but the stage timings, which records.csv does not
 /// hold anyway).
 fn fingerprint(rows: &[csv::StringRecord]) -> Vec<String> {
-    rows.iter().map(|r| r.iter().collect::<Vec<_>>().join(",")).collect()
+    rows.iter()
+        .map(|r| r.iter().collect::<Vec<_>>().join(","))
+        .collect()
 }
 
 fn assert_clean(ns: &str) {
@@ -104,13 +116,20 @@ fn a_killed_or_terminated_stage_is_restarted_and_a_lockstep_run_records_what_the
             assert_eq!(s["end"], "stopped", "{fault}");
             assert!(s["restarts"].as_u64().unwrap() >= 1, "{fault}: {s}");
             let f = &s["faults"][0];
-            assert_eq!((f["kind"].as_str(), f["stage"].as_str()), (Some(signal), Some(stage)), "{fault}");
+            assert_eq!(
+                (f["kind"].as_str(), f["stage"].as_str()),
+                (Some(signal), Some(stage)),
+                "{fault}"
+            );
             let (at, detected, recovered) = (
                 f["at_tick"].as_u64().unwrap(),
                 f["detected_tick"].as_u64().unwrap(),
                 f["recovered_tick"].as_u64().unwrap(),
             );
-            assert!(detected <= at + 2, "{fault}: detected at {detected}, injected at {at}");
+            assert!(
+                detected <= at + 2,
+                "{fault}: detected at {detected}, injected at {at}"
+            );
             assert!(recovered >= detected, "{fault}");
             assert!(stderr.contains(stage), "the stage is named: {stderr}");
             let got = fingerprint(&records(&dir));
@@ -126,7 +145,11 @@ fn in_realtime_a_dead_stage_is_restarted_and_the_plant_is_commanded_at_every_tic
         let (ns, dir) = unique("rt");
         let fault = format!("kill:{stage}@0.5");
         let out = run_ipc(&ns, &dir, &["--clock", "realtime", "--inject", &fault]);
-        assert!(out.status.success(), "{fault}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{fault}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let s = summary(&out);
         assert!(s["restarts"].as_u64().unwrap() >= 1, "{fault}: {s}");
         assert!(s["faults"][0]["detected_tick"].is_u64(), "{fault}: {s}");
@@ -139,12 +162,21 @@ fn in_realtime_a_dead_stage_is_restarted_and_the_plant_is_commanded_at_every_tic
 #[test]
 fn a_stalled_stage_is_detected_within_two_ticks_and_restarted() {
     let want = reference();
-    for (stage, pause) in [("sampler", "0.5"), ("checker", "3"), ("optimizer", "0.5"), ("publisher", "3")] {
+    for (stage, pause) in [
+        ("sampler", "0.5"),
+        ("checker", "3"),
+        ("optimizer", "0.5"),
+        ("publisher", "3"),
+    ] {
         let (ns, dir) = unique("st");
         let fault = format!("stall:{stage}@0.6+{pause}");
         let started = Instant::now();
         let out = run_ipc(&ns, &dir, &["--inject", &fault]);
-        assert!(out.status.success(), "{fault}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{fault}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let s = summary(&out);
         assert_eq!(s["faults"][0]["kind"], "stall");
         assert!(s["restarts"].as_u64().unwrap() >= 1, "{fault}: {s}");
@@ -161,7 +193,12 @@ fn a_stalled_stage_is_detected_within_two_ticks_and_restarted() {
 fn a_dead_plant_fails_the_run_with_every_tick_before_it_recorded() {
     let (ns, dir) = unique("pl");
     let out = run_ipc(&ns, &dir, &["--inject", "kill:plant@0.8"]);
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&out);
     assert_eq!(s["end"], "failed");
     assert!(s["failure"].as_str().unwrap().contains("plant"), "{s}");
@@ -174,8 +211,17 @@ fn a_dead_plant_fails_the_run_with_every_tick_before_it_recorded() {
 #[test]
 fn with_on_failure_stop_a_dead_stage_ends_the_run_with_the_ticks_so_far() {
     let (ns, dir) = unique("stop");
-    let out = run_ipc(&ns, &dir, &["--inject", "kill:checker@0.8", "--on-failure", "stop"]);
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run_ipc(
+        &ns,
+        &dir,
+        &["--inject", "kill:checker@0.8", "--on-failure", "stop"],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&out);
     assert_eq!(s["end"], "failed");
     assert!(s["failure"].as_str().unwrap().contains("checker"), "{s}");
@@ -208,7 +254,16 @@ fn a_corrupt_message_on_any_service_is_refused_and_the_run_is_unchanged() {
 
 fn spawn_run(ns: &str, dir: &Path, clock: &str) -> Child {
     saarti()
-        .args(["run", "--mode", "ipc", "--scenario", "curve-15", "--namespace", ns, "--json"])
+        .args([
+            "run",
+            "--mode",
+            "ipc",
+            "--scenario",
+            "curve-15",
+            "--namespace",
+            ns,
+            "--json",
+        ])
         .args(["--clock", clock])
         .arg("--out")
         .arg(dir)
@@ -222,7 +277,10 @@ fn spawn_run(ns: &str, dir: &Path, clock: &str) -> Child {
 fn wait_for_ticks(dir: &Path, ticks: usize) {
     let started = Instant::now();
     while std::fs::read_to_string(dir.join("records.csv")).map_or(0, |t| t.lines().count()) <= ticks {
-        assert!(started.elapsed() < Duration::from_secs(30), "the run did not start");
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the run did not start"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -257,8 +315,10 @@ fn children_of(parent: u32) -> Vec<u32> {
 }
 
 fn alive(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .is_ok_and(|s| s.rsplit_once(')').is_some_and(|(_, r)| !r.trim_start().starts_with('Z')))
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        s.rsplit_once(')')
+            .is_some_and(|(_, r)| !r.trim_start().starts_with('Z'))
+    })
 }
 
 #[test]
@@ -269,7 +329,12 @@ fn sigint_and_sigterm_to_the_runner_stop_the_run_cleanly_with_its_records() {
         wait_for_ticks(&dir, 5);
         signal(child.id(), sig);
         let out = child.wait_with_output().unwrap();
-        assert_eq!(out.status.code(), Some(code), "SIG{sig}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(code),
+            "SIG{sig}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let s = summary(&out);
         assert_eq!(s["end"], "interrupted");
         let rows = records(&dir);
@@ -292,7 +357,10 @@ fn when_the_runner_is_killed_its_stages_end_within_a_second_and_leave_nothing() 
     let _ = child.wait();
     let killed = Instant::now();
     while stages.iter().any(|p| alive(*p)) {
-        assert!(killed.elapsed() < Duration::from_secs(1), "stages outlive their runner");
+        assert!(
+            killed.elapsed() < Duration::from_secs(1),
+            "stages outlive their runner"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
     // the records up to the kill are on disk
@@ -328,8 +396,14 @@ fn a_foreign_service_in_the_namespace_is_refused_before_the_run() {
     let out = run_ipc(&ns, &dir, &[]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("namespace in use") && stderr.contains("plant/state"), "{stderr}");
-    assert!(stderr.contains("not created by a saarti runner"), "the owner is named: {stderr}");
+    assert!(
+        stderr.contains("namespace in use") && stderr.contains("plant/state"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("not created by a saarti runner"),
+        "the owner is named: {stderr}"
+    );
 }
 
 #[test]
@@ -347,7 +421,10 @@ fn a_stage_opens_only_its_runs_services() {
     let stage = stage.for_run(&other);
     let err = stage.inbox::<msg::PlantStateMsg>().err().expect("refused");
     let text = err.to_string();
-    assert!(text.contains("does not belong to this run") && text.contains(run.run_id()), "{text}");
+    assert!(
+        text.contains("does not belong to this run") && text.contains(run.run_id()),
+        "{text}"
+    );
     // the run's own stage opens it
     let (own, _) = transport::Endpoint::open(&namespace, "sampler", transport::WaitMode::Event).unwrap();
     assert!(own.for_run(&run).inbox::<msg::PlantStateMsg>().is_ok());

@@ -145,7 +145,12 @@ fn bad_study_flags_are_usage_errors() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("runs.csv"));
+    // merge reads each shard's manifest first, and names the file it misses
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("nothing-here") && stderr.contains("manifest.json"),
+        "{stderr}"
+    );
 }
 
 /// `saarti montecarlo` with the environment of a scheduler's task (and nothing of the runner's own).
@@ -267,7 +272,8 @@ fn shards_from_slurm_and_kubernetes_merge_into_the_single_process_table_byte_for
         let leftovers: Vec<_> = std::fs::read_dir(&shards[0])
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-            .filter(|n| !STUDY_FILES.contains(&n.as_str()))
+            // a shard's folder holds the study's files and its manifest (what merge checks)
+            .filter(|n| !STUDY_FILES.contains(&n.as_str()) && n != "manifest.json")
             .collect();
         assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     }

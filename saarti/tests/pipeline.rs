@@ -249,6 +249,7 @@ fn child_pid(stage: &str, ns: &Namespace) -> Option<u32> {
 
 #[test]
 fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
+    // (with the default `--on-failure restart` the supervisor restarts it instead: tests/faults.rs)
     let ns = unique_namespace("die");
     let runner = Command::new(env!("CARGO_BIN_EXE_saarti"))
         .args([
@@ -257,6 +258,8 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
             "ipc",
             "--clock",
             "realtime",
+            "--on-failure",
+            "stop",
             "--namespace",
             ns.as_str(),
         ])
@@ -274,7 +277,7 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
     let out = runner.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_ne!(out.status.code(), Some(0), "{stderr}");
-    assert!(stderr.contains("`checker`"), "{stderr}");
+    assert!(stderr.contains("the run failed: checker exited"), "{stderr}");
     // the dead checker's resources are cleaned up at the next start, and the namespace works again
     let sc = scenario(Preset::Tight10, 0.95);
     let again = run(&sc, &options(Mode::Ipc, ns.clone())).unwrap();

@@ -469,13 +469,15 @@ fn late_slow_and_dropped_subscribers_never_block_the_publisher() {
         }
         t
     };
-    // The late reader is handed the history (the last message) once the publisher looks for new
-    // subscribers (iceoryx2 does that on send or update_connections, not when the subscriber connects); the
-    // slow one kept the newest samples that fit its queue, the older ones were overwritten (safe overflow).
+    // The late reader is handed the history (the newest messages that fit both the history and its queue)
+    // once the publisher looks for new subscribers (iceoryx2 does that on send or update_connections, not
+    // when the subscriber connects); the slow one kept the newest samples that fit its queue, the older ones
+    // were overwritten (safe overflow).
+    let qos = Topic::PlantState.qos();
     assert_eq!(drain(&late), [] as [u64; 0]);
     outbox.update_connections().unwrap();
-    assert_eq!(drain(&late), [299]);
-    let qos = Topic::PlantState.qos();
+    let handed = qos.history.min(qos.subscriber_buffer) as u64;
+    assert_eq!(drain(&late), (300 - handed..300).collect::<Vec<_>>());
     assert_eq!(
         drain(&slow),
         (300 - qos.subscriber_buffer as u64..300).collect::<Vec<_>>()
