@@ -1,6 +1,6 @@
 # The Monte Carlo study of saarti on Kubernetes: an Indexed Job of 8 pods, one shard each
 # (`saarti montecarlo --shard auto`, K from JOB_COMPLETION_INDEX + 1), writing to a shared volume, and a
-# merge Job that waits until every shard's runs.csv is on the volume. See deploy/README.md.
+# merge Job that waits until every shard's manifest.json is on the volume. See deploy/README.md.
 #
 #   kubectl apply -f deploy/kubernetes/montecarlo.yaml
 #   kubectl wait --for=condition=complete job/saarti-montecarlo-merge --timeout=1h
@@ -62,7 +62,7 @@ spec:
     spec:
       restartPolicy: Never
       initContainers:
-        # a shard's runs.csv is renamed into place whole, so its presence means the shard is done
+        # a shard writes its manifest.json last, renamed into place whole, so its presence means the shard is done
         - name: wait-for-shards
           image: registry.example.com/saarti:0.1.0
           command: ["/bin/sh", "-c"]
@@ -70,7 +70,7 @@ spec:
             - { name: SHARDS, value: "8" }
           args:
             - >-
-              until [ "$(ls /study/shard-*/runs.csv 2>/dev/null | wc -l)" -ge "$SHARDS" ]; do sleep 10; done
+              until [ "$(ls /study/shard-*/manifest.json 2>/dev/null | wc -l)" -ge "$SHARDS" ]; do sleep 10; done
           volumeMounts:
             - { name: study, mountPath: /study }
       containers:

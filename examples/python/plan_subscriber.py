@@ -4,9 +4,12 @@
 The payload is read in place from shared memory through a ctypes mirror of the Rust `#[repr(C)]`
 `msg::PlanMsg` (msg/src/plan.rs, model/src/trajectory.rs). iceoryx2 only connects the two sides
 when the type name, size and alignment agree, so a stale mirror is refused when the service is opened;
-`MsgHeader.layout_version` is checked on every plan as well.
+the service's attributes (the run id, the layout version, the payload's type name, size and alignment, set
+by the saarti runner that created it) are checked when it is opened, and `MsgHeader.layout_version` on every
+plan as well.
 
     python plan_subscriber.py [--namespace saarti] [--count N] [--timeout S] [--json [--full]]
+    --attributes also prints the service's attributes (`key=value` lines, sorted) on stdout when it opens
 
 Exit status: 0 when --count plans arrived (or, without --count, when the publisher left or the timeout
 passed after at least one plan), 1 on an error (service missing, layout mismatch, too few plans), 2 on a
@@ -31,6 +34,12 @@ MAX_HORIZON = 64  # model::dynamics::MAX_HORIZON
 LAYOUT_VERSION = 2  # msg::LAYOUT_VERSION
 TYPE_NAME = "saarti::PlanMsg::v2"  # #[type_name] of PlanMsg
 TOPIC = "optimizer/plan"  # msg::Topic::Plan.path()
+# Attribute keys of a saarti service (transport/src/run.rs).
+RUN_ID_KEY = "saarti.run_id"
+LAYOUT_VERSION_KEY = "saarti.layout_version"
+PAYLOAD_KEY = "saarti.payload"
+PAYLOAD_SIZE_KEY = "saarti.payload_size"
+PAYLOAD_ALIGN_KEY = "saarti.payload_align"
 # size_of / align_of on the Rust side (`cargo run -p transport --example plan_publisher -- --layout`).
 RUST_LAYOUT = {
     "MsgHeader": (32, 8),
@@ -240,7 +249,43 @@ def open_ports(iox2, node, name: str, deadline):
     return pubsub, subscriber, listener
 
 
-def run(args) -> int:
+def service_attributes(pubsub) -> dict:
+    """The attributes of an opened service as {key: value} (one value per key for saarti's services)."""
+    return {a.key.to_string(): a.value.to_string() for a in pubsub.attributes.values}
+
+
+def check_attributes(name: str, attributes: dict) -> None:
+    """Refuse a service not created by a saarti runner of this layout, naming what differs."""
+    if RUN_ID_KEY not in attributes:
+        raise Failure(f"{name} has no {RUN_ID_KEY} attribute: it was not created by a saarti runner")
+    expected = {
+        LAYOUT_VERSION_KEY: str(LAYOUT_VERSION),
+        PAYLOAD_KEY: TYPE_NAME,
+        PAYLOAD_SIZE_KEY: str(ctypes.sizeof(PlanMsg)),
+        PAYLOAD_ALIGN_KEY: str(ctypes.alignment(PlanMsg)),
+    }
+    for key, want in expected.items():
+        got = attributes.get(key)
+        if got != want:
+            raise Failure(f"{name}: attribute {key} is {got!r}, this mirror needs {want!r}")
+
+
+def open_service(iox2, args, node_suffix: str):
+    """The node and the opened plan service's ports of `args.namespace`, its attributes checked."""
+    name = f"{args.namespace}/{TOPIC}"
+    node = (
+        iox2.NodeBuilder.new()
+        .name(iox2.NodeName.new(f"{args.namespace}/{node_suffix}"))
+        .create(iox2.ServiceType.Ipc)
+    )
+    deadline = None if args.timeout == 0 else time.monotonic() + args.timeout
+    pubsub, subscriber, listener = open_ports(iox2, node, name, deadline)
+    attributes = service_attributes(pubsub)
+    check_attributes(name, attributes)
+    return node, pubsub, subscriber, listener, attributes
+
+
+def import_iceoryx2():
     try:
         import iceoryx2 as iox2
     except ImportError:
@@ -248,18 +293,24 @@ def run(args) -> int:
             "the iceoryx2 Python package is not installed: pip install -r examples/python/requirements.txt"
         ) from None
     iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+    return iox2
 
+
+def run(args) -> int:
+    iox2 = import_iceoryx2()
     name = f"{args.namespace}/{TOPIC}"
     deadline = lambda: None if args.timeout == 0 else time.monotonic() + args.timeout  # noqa: E731
-    node = (
-        iox2.NodeBuilder.new()
-        .name(iox2.NodeName.new(f"{args.namespace}/py-plan-subscriber"))
-        .create(iox2.ServiceType.Ipc)
-    )
-    pubsub, subscriber, listener = open_ports(iox2, node, name, deadline())
+    _node, pubsub, subscriber, listener, attributes = open_service(iox2, args, "py-plan-subscriber")
     waitset = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)  # handles SIGINT/SIGTERM
     guard = waitset.attach_notification(listener)
-    print(f"plan_subscriber: subscribed to {name}", file=sys.stderr)
+    if args.attributes:
+        for key in sorted(attributes):
+            print(f"{key}={attributes[key]}", flush=True)
+    print(
+        f"plan_subscriber: subscribed to {name} (run {attributes[RUN_ID_KEY]}, layout version "
+        f"{attributes[LAYOUT_VERSION_KEY]})",
+        file=sys.stderr,
+    )
 
     received = 0
     first_tick = last_tick = None
@@ -333,6 +384,9 @@ def main() -> int:
     parser.add_argument("--full", action="store_true", help="with --json: every field, the whole trajectory")
     parser.add_argument("--states", type=int, default=3, help="predicted states per line (default: 3)")
     parser.add_argument("--layout", action="store_true", help="print the ctypes sizes, alignments and exit")
+    parser.add_argument(
+        "--attributes", action="store_true", help="print the plan service's attributes (key=value) when it opens"
+    )
     args = parser.parse_args()
     if args.count is not None and args.count < 1:
         parser.error("--count must be at least 1")

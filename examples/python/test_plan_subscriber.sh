@@ -3,7 +3,9 @@
 # Rust publisher transport/examples/plan_publisher.rs, on a namespace of its own:
 #   1. the ctypes mirror has the Rust sizes and alignments;
 #   2. a mirror with another type name is refused by iceoryx2's type check (exit 1, "layout mismatch");
-#   3. the subscriber receives all COUNT plans, every field bit-identical to what was sent.
+#   3. the subscriber receives all COUNT plans, every field bit-identical to what was sent;
+#   4. the service's attributes read by the Python binding are those the Rust side created it with, and
+#      their layout version is the program's (msg::LAYOUT_VERSION).
 # Environment: SAARTI_PY_VENV (default target/py-venv; created and provisioned if needed), COUNT (20).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -59,4 +61,21 @@ pub=""
 [ "$(wc -l <"$tmp/sent.jsonl")" -eq "$COUNT" ] || fail "the publisher sent $(wc -l <"$tmp/sent.jsonl") plans"
 "$PY" "$HERE/compare_plans.py" "$tmp/received.jsonl" --sent "$tmp/sent.jsonl" 2>"$tmp/compare.err" ||
     fail "received plans differ from the sent ones"
-echo "test_plan_subscriber: ok, $COUNT plans received bit-identical on $ns/optimizer/plan"
+
+# 4. Attributes: what Python reads = what the Rust side creates the service with; the layout version is the
+# program's.
+"$PUB" --namespace "${ns}a" --count 1 --run-id "attr$$" --wait-s 60 >/dev/null 2>"$tmp/attr-publisher.err" &
+pub=$!
+"$PY" "$HERE/plan_subscriber.py" --namespace "${ns}a" --attributes --count 1 --json --timeout 30 \
+    >"$tmp/attr-run.txt" 2>"$tmp/attributes.err" || fail "plan_subscriber.py --attributes failed"
+wait "$pub" || { pub=""; fail "the attribute publisher failed"; }
+pub=""
+grep '^saarti\.' "$tmp/attr-run.txt" >"$tmp/attributes.txt" || fail "no attributes printed"
+"$PUB" --attributes --run-id "attr$$" | sort >"$tmp/created.txt"
+diff "$tmp/attributes.txt" "$tmp/created.txt" >"$tmp/attributes-diff.err" ||
+    fail "the attributes Python reads differ from those the service was created with"
+version="$(sed -n 's/^pub const LAYOUT_VERSION: u32 = \([0-9]*\);/\1/p' msg/src/header.rs)"
+grep -qx "saarti.layout_version=$version" "$tmp/attributes.txt" ||
+    fail "the service's layout version is not the program's ($version)"
+
+echo "test_plan_subscriber: ok, $COUNT plans received bit-identical on $ns/optimizer/plan, attributes checked"

@@ -6,7 +6,8 @@
         [--address ADDRESS | --num-cpus N --object-store-mb M]
 
 Each task runs `saarti montecarlo --shard K/N --jobs 1` in a temporary folder of the node it lands on and
-returns the shard's runs.csv; the driver writes them to OUT/shard-K/ and runs `saarti merge`, which writes
+returns the shard's runs.csv and manifest.json; the driver writes them to OUT/shard-K/ and runs `saarti merge`
+(which refuses shards of different seeds, draws, base scenarios or programs), which writes
 OUT/runs.csv, OUT/summary.json and OUT/table.txt: the table `saarti montecarlo` gives in one process, byte
 for byte (every draw has its own seeded random stream, so the split does not change a number). A shard is
 idempotent, so Ray may retry a task whose worker died (max_retries). Without --address the script starts a
@@ -28,9 +29,15 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 import ray  # noqa: E402
 
 
+# What a shard hands to the merge: its rows and its manifest (seed, draws, base scenario, program, K/N),
+# which `saarti merge` checks.
+SHARD_FILES = ("runs.csv", "manifest.json")
+
+
 @ray.remote(num_cpus=1, max_retries=2)
 def run_shard(saarti, k, n, runs_per_cell, seed, base):
-    """One shard in a fresh folder; its runs.csv as bytes (what the driver needs, wherever the task ran)."""
+    """One shard in a fresh folder; its runs.csv and manifest.json as bytes (what the driver and `saarti
+    merge` need, wherever the task ran)."""
     with tempfile.TemporaryDirectory(prefix=f"saarti-shard-{k}-") as out:
         args = [
             saarti, "montecarlo", "--shard", f"{k}/{n}", "--runs-per-cell", str(runs_per_cell),
@@ -41,7 +48,7 @@ def run_shard(saarti, k, n, runs_per_cell, seed, base):
         done = subprocess.run(args, capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"shard {k}/{n} failed ({done.returncode}): {done.stderr.strip()}")
-        return k, pathlib.Path(out, "runs.csv").read_bytes()
+        return k, {name: pathlib.Path(out, name).read_bytes() for name in SHARD_FILES}
 
 
 def main():
@@ -86,10 +93,11 @@ def main():
 
     out = pathlib.Path(args.out)
     shard_dirs = []
-    for k, rows in sorted(results):
+    for k, files in sorted(results):
         d = out / f"shard-{k}"
         d.mkdir(parents=True, exist_ok=True)
-        (d / "runs.csv").write_bytes(rows)
+        for name, data in files.items():
+            (d / name).write_bytes(data)
         shard_dirs.append(str(d))
     merge = [
         saarti, "merge", *shard_dirs, "--runs-per-cell", str(args.runs_per_cell), "--seed", str(args.seed),

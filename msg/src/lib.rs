@@ -25,6 +25,7 @@
 pub mod bytes;
 mod candidates;
 mod header;
+pub mod layout;
 mod plan;
 mod plant_state;
 mod scene;

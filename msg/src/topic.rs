@@ -76,6 +76,29 @@ impl Topic {
         }
     }
 
+    /// The units and frames of the topic's payload, in one line for the service's `saarti.units` attribute
+    /// (at most 256 bytes, iceoryx2's limit; field by field in docs/PIPELINE.md, "Payload layouts").
+    pub const fn units(self) -> &'static str {
+        match self {
+            Topic::PlantState => {
+                "SI; road frame: state [s m, d m, dpsi rad, psidot rad/s, vx m/s, vy m/s]; forces N; time s; mu 1"
+            }
+            Topic::Scene => {
+                "SI; road frame: s, d m; curvature 1/m; obstacles (s, d, radius) m; U(mu): H [Fyf, Fx] <= h, h in N"
+            }
+            Topic::Candidates => {
+                "SI; each candidate: d_T m, T s, a m/s^2; trajectory states as plant/state, inputs [Fyf N, Fx N]"
+            }
+            Topic::WarmStart => {
+                "SI; candidate as sampler/candidates; cost 1; clearance m; counts of candidates"
+            }
+            Topic::Plan => {
+                "SI; input [Fyf N, Fx N]; trajectory as sampler/candidates; slack [sigma_s m, sigma_d m, sigma_vx m/s]"
+            }
+            Topic::Telemetry => "latencies and compute times in ns (CLOCK_MONOTONIC); counts",
+        }
+    }
+
     /// Position in [`Topic::ALL`].
     pub const fn index(self) -> usize {
         self as usize

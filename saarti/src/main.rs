@@ -13,6 +13,36 @@ use runtime::scenario::Scenario;
 use runtime::summary::End;
 use transport::Namespace;
 
+/// Print on stdout. A reader that went away (a closed pipe: `saarti layouts | head`) ends the program quietly
+/// with the shell's code for SIGPIPE, as Unix tools do, instead of a panic; any other write error is named.
+/// (Everything a command writes to files is written before it prints.)
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = write!(std::io::stdout().lock(), $($arg)*) {
+            stdout_failed(e)
+        }
+    }};
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
+            stdout_failed(e)
+        }
+    }};
+}
+
+fn stdout_failed(error: std::io::Error) -> ! {
+    if error.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(128 + 13);
+    }
+    eprintln!("saarti: cannot write to stdout: {error}");
+    std::process::exit(1)
+}
+
 #[path = "stage_cli.rs"]
 #[allow(dead_code)] // the stage binaries use its `main`; this binary shares its logging set-up
 mod stage_cli;
@@ -44,6 +74,9 @@ enum Command {
     Shm(ShmArgs),
     /// Print a scenario (a preset or a file) with every number, as TOML to start a scenario file from.
     Scenario(ScenarioArgs),
+    /// The byte layout of every payload (offset, size, C type, units of each field) and the attributes
+    /// every service carries: what a reader in C, C++ or Python builds its structs from (Markdown).
+    Layouts,
     /// Record a live pipeline (another process's `run --mode ipc`) into an MCAP file, as an iceoryx2 reader.
     Record(RecordArgs),
     /// Run the planner again on a recording's states and scenes; check every tick's plan bit for bit.
@@ -349,6 +382,7 @@ fn main() -> ExitCode {
         Command::LocalMinima(args) => local_minima(args),
         Command::Shm(args) => shm(args),
         Command::Scenario(args) => scenario(args),
+        Command::Layouts => layouts(),
         Command::Record(args) => record(args),
         Command::Replay(args) => replay(args),
     };
@@ -446,9 +480,9 @@ fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
         tracing::info!(dir = %dir.display(), "wrote records, timings, summary, picture and recording");
     }
     let summary = &outcome.summary;
-    println!("{}", summary.human());
+    outln!("{}", summary.human());
     if args.json {
-        println!("{}", serde_json::to_string(summary)?);
+        outln!("{}", serde_json::to_string(summary)?);
     }
     Ok(match summary.end {
         End::Failed => {
@@ -469,9 +503,9 @@ fn base_scenario(base: Option<&str>) -> Result<Scenario, Failure> {
 }
 
 fn print_table(table: &studies::montecarlo::Table, json: bool) -> Result<(), Failure> {
-    print!("{}", table.render());
+    out!("{}", table.render());
     if json {
-        println!("{}", serde_json::to_string(table)?);
+        outln!("{}", serde_json::to_string(table)?);
     }
     Ok(())
 }
@@ -557,9 +591,9 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
         write_json(dir, "summary.json", &comparison)?;
         studies::output::write_csv(&dir.join("runs.csv"), &rows)?;
     }
-    print!("{}", comparison.render());
+    out!("{}", comparison.render());
     if args.json {
-        println!("{}", serde_json::to_string(&comparison)?);
+        outln!("{}", serde_json::to_string(&comparison)?);
     }
     Ok(())
 }
@@ -572,10 +606,22 @@ fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
         write_json(dir, "summary.json", &outcome.result)?;
         studies::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)?;
     }
-    print!("{}", outcome.result.render());
+    out!("{}", outcome.result.render());
     if args.json {
-        println!("{}", serde_json::to_string(&outcome.result)?);
+        outln!("{}", serde_json::to_string(&outcome.result)?);
     }
+    Ok(())
+}
+
+fn layouts() -> Result<(), Failure> {
+    outln!(
+        "# saarti payload layouts (msg::LAYOUT_VERSION {})\n\nEvery struct is `#[repr(C)]`, little endian on \
+         the machines saarti runs on; bytes between fields are padding.\n",
+        msg::LAYOUT_VERSION
+    );
+    out!("{}", msg::layout::layouts_markdown());
+    outln!("# Service attributes (`<run id>`: the run's random id)\n");
+    out!("{}", transport::service_attributes_markdown());
     Ok(())
 }
 
@@ -583,13 +629,14 @@ fn shm(args: ShmArgs) -> Result<(), Failure> {
     let scenario = Scenario::load(&args.scenario)?;
     let batches = runtime::stages::BatchPlan::of(&scenario);
     let batch = transport::BatchConfig::new(batches.per_batch);
-    println!(
+    outln!(
         "QoS and preallocated shared memory per publisher, {} candidates per tick in batches of {} (namespace <ns>):\n",
-        batches.total, batch.max_slice_len
+        batches.total,
+        batch.max_slice_len
     );
-    print!("{}", transport::qos_table_markdown(batch));
+    out!("{}", transport::qos_table_markdown(batch));
     let total = transport::pipeline_memory(batch);
-    println!(
+    outln!(
         "\ntotal per pipeline (telemetry has one publisher per stage): {total} B ({:.1} MiB)",
         total as f64 / (1024.0 * 1024.0)
     );
@@ -600,7 +647,7 @@ fn scenario(args: ScenarioArgs) -> Result<(), Failure> {
     let scenario = Scenario::load(&args.scenario)?;
     let text =
         toml::to_string(&scenario).map_err(|e| Failure::usage(format!("cannot print the scenario: {e}")))?;
-    print!("{text}");
+    out!("{text}");
     Ok(())
 }
 
@@ -631,7 +678,7 @@ fn record(args: RecordArgs) -> Result<(), Failure> {
             },
         )
     })?;
-    println!(
+    outln!(
         "recorded {} ticks of namespace {} into {}",
         recording.records.len(),
         args.namespace,
@@ -645,7 +692,7 @@ fn replay(args: ReplayArgs) -> Result<(), Failure> {
     let report = studies::replay::replay(&recorded)?;
     let file = args.file.display();
     match &report.first_difference {
-        None => println!(
+        None => outln!(
             "{file}: {} ticks replayed, every warm start and plan reproduced bit for bit{}",
             report.checked,
             if report.unchecked.is_empty() {
@@ -658,7 +705,7 @@ fn replay(args: ReplayArgs) -> Result<(), Failure> {
                 )
             }
         ),
-        Some(d) => println!("{file}: tick {} differs: {}", d.tick, d.what),
+        Some(d) => outln!("{file}: tick {} differs: {}", d.tick, d.what),
     }
     if args.json {
         let value = serde_json::json!({
@@ -671,7 +718,7 @@ fn replay(args: ReplayArgs) -> Result<(), Failure> {
                 "what": d.what,
             })),
         });
-        println!("{}", serde_json::to_string(&value)?);
+        outln!("{}", serde_json::to_string(&value)?);
     }
     match report.first_difference {
         None => Ok(()),

@@ -267,9 +267,20 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    // the runner creates the services before it starts the stages: wait for the checker process itself
     wait_for_services(&ns);
+    let started = std::time::Instant::now();
+    let pid = loop {
+        if let Some(pid) = child_pid("checker", &ns) {
+            break pid;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the checker never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
     std::thread::sleep(Duration::from_millis(200));
-    let pid = child_pid("checker", &ns).expect("the checker runs");
     Command::new("kill")
         .args(["-KILL", &pid.to_string()])
         .status()

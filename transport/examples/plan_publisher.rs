@@ -3,10 +3,12 @@
 //!
 //! ```text
 //! cargo run --release -p transport --example plan_publisher -- --namespace demo --count 20
-//!     [--period-ms 20] [--subscribers 1] [--wait-s 30] [--json] [--layout]
+//!     [--period-ms 20] [--subscribers 1] [--wait-s 30] [--json] [--layout] [--attributes] [--run-id ID]
 //! ```
 //!
 //! - `--layout` prints `size_of`/`align_of` of the payload types (for the Python ctypes mirror) and exits.
+//! - The services are created as a saarti runner creates them, with the run's attributes (`--run-id`, or a
+//!   random id); `--attributes` prints the plan service's attributes as `key=value` lines and exits.
 //! - Waits until `--subscribers` subscribers are connected (at most `--wait-s`), because a subscriber that
 //!   connects after the last send would get only the history (1 plan), and then sends one plan every
 //!   `--period-ms` (4 fit in a subscriber's queue, so a reader may fall behind by 3).
@@ -21,7 +23,7 @@ use std::time::{Duration, Instant};
 use model::Trajectory;
 use msg::{MsgHeader, PlanMsg};
 use serde_json::json;
-use transport::{Endpoint, Namespace, Outbox, WaitMode, shutdown_requested};
+use transport::{BatchConfig, Endpoint, Namespace, Outbox, RunIdentity, WaitMode, shutdown_requested};
 
 struct Args {
     namespace: String,
@@ -31,6 +33,8 @@ struct Args {
     wait: Duration,
     json: bool,
     layout: bool,
+    attributes: bool,
+    run_id: Option<String>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -42,6 +46,8 @@ fn parse() -> Result<Args, String> {
         wait: Duration::from_secs(30),
         json: false,
         layout: false,
+        attributes: false,
+        run_id: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -55,6 +61,8 @@ fn parse() -> Result<Args, String> {
             "--wait-s" => args.wait = Duration::from_secs(number(value()?)?),
             "--json" => args.json = true,
             "--layout" => args.layout = true,
+            "--attributes" => args.attributes = true,
+            "--run-id" => args.run_id = Some(value()?),
             _ => return Err(format!("unknown argument {flag:?}")),
         }
     }
@@ -140,10 +148,33 @@ fn wait_for(outbox: &Outbox<PlanMsg>, limit: Duration, done: impl Fn(usize) -> b
     true
 }
 
+/// The run identity of `--run-id`, or a fresh one.
+fn run_identity(args: &Args) -> Result<RunIdentity, String> {
+    match &args.run_id {
+        Some(id) => RunIdentity::new(id).map_err(|e| e.to_string()),
+        None => Ok(RunIdentity::random()),
+    }
+}
+
+/// `key=value` lines of the attributes the plan service is created with, as plan_subscriber.py prints what
+/// it reads.
+fn print_attributes(run: &RunIdentity) {
+    for (key, value) in run.service_attributes(msg::Topic::Plan, false) {
+        println!("{key}={value}");
+    }
+}
+
 fn run(args: &Args) -> Result<(), String> {
     let namespace = Namespace::new(&args.namespace).map_err(|e| e.to_string())?;
+    let run = run_identity(args)?;
     let (stage, _) =
         Endpoint::open(&namespace, "plan-publisher", WaitMode::Event).map_err(|e| e.to_string())?;
+    // as the runner does: every service of the run created with its attributes, then opened as the run's
+    // (candidate batches of one candidate: this example sends none, and the segment stays small)
+    let _services = stage
+        .create_run_services(&run, BatchConfig::new(1))
+        .map_err(|e| e.to_string())?;
+    let stage = stage.for_run(&run);
     let outbox = stage.outbox::<PlanMsg>().map_err(|e| e.to_string())?;
     eprintln!(
         "plan_publisher: {} open, waiting for {} subscriber(s)",
@@ -196,6 +227,18 @@ fn main() -> ExitCode {
     if args.layout {
         print_layout();
         return ExitCode::SUCCESS;
+    }
+    if args.attributes {
+        return match run_identity(&args) {
+            Ok(run) => {
+                print_attributes(&run);
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("plan_publisher: {e}");
+                ExitCode::from(2)
+            }
+        };
     }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,

@@ -134,7 +134,6 @@ impl Endpoint {
         run: &RunIdentity,
         batch: BatchConfig,
     ) -> Result<RunServices, IpcError> {
-        let spec = run.specifier()?;
         // the event services first: a reader that waits for a publish-subscribe service to appear then finds
         // its event service there too
         let mut events = Vec::new();
@@ -143,16 +142,16 @@ impl Endpoint {
             let builder = event_builder(&self.node, &service_name(&name)?, topic);
             events.push(
                 builder
-                    .create_with_attributes(&spec)
+                    .create_with_attributes(&run.specifier(topic, true)?)
                     .map_err(|e| event_create_error(&name, e))?,
             );
         }
         let fixed: Vec<Box<dyn core::any::Any>> = vec![
-            Box::new(self.create_fixed::<msg::PlantStateMsg>(&spec)?),
-            Box::new(self.create_fixed::<msg::SceneMsg>(&spec)?),
-            Box::new(self.create_fixed::<msg::WarmStartMsg>(&spec)?),
-            Box::new(self.create_fixed::<msg::PlanMsg>(&spec)?),
-            Box::new(self.create_fixed::<msg::TelemetryMsg>(&spec)?),
+            Box::new(self.create_fixed::<msg::PlantStateMsg>(run)?),
+            Box::new(self.create_fixed::<msg::SceneMsg>(run)?),
+            Box::new(self.create_fixed::<msg::WarmStartMsg>(run)?),
+            Box::new(self.create_fixed::<msg::PlanMsg>(run)?),
+            Box::new(self.create_fixed::<msg::TelemetryMsg>(run)?),
         ];
         let name = self.namespace.service_name(Topic::Candidates);
         batch.check(&name)?;
@@ -163,7 +162,7 @@ impl Endpoint {
                 .user_header::<CandidateBatchHeader>(),
             &Topic::Candidates.qos(),
         )
-        .create_with_attributes(&spec)
+        .create_with_attributes(&run.specifier(Topic::Candidates, false)?)
         .map_err(|e| create_error(&name, e))?;
         Ok(RunServices {
             _fixed: fixed,
@@ -174,7 +173,7 @@ impl Endpoint {
 
     fn create_fixed<T: Payload>(
         &self,
-        spec: &iceoryx2::prelude::AttributeSpecifier,
+        run: &RunIdentity,
     ) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, IpcError> {
         let name = self.namespace.service_name(T::TOPIC);
         with_qos(
@@ -183,7 +182,7 @@ impl Endpoint {
                 .publish_subscribe::<T>(),
             &T::TOPIC.qos(),
         )
-        .create_with_attributes(spec)
+        .create_with_attributes(&run.specifier(T::TOPIC, false)?)
         .map_err(|e| create_error(&name, e))
     }
 

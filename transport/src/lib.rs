@@ -130,7 +130,10 @@ pub use port::{Inbox, Loan, Outbox, Received};
 pub use qos::{
     EVENT_ID_MAX, PublisherMemory, memory_table, pipeline_memory, publisher_memory, qos_table_markdown,
 };
-pub use run::{LAYOUT_VERSION_KEY, RUN_ID_KEY, RunIdentity};
+pub use run::{
+    LAYOUT_DOC_KEY, LAYOUT_VERSION_KEY, PAYLOAD_ALIGN_KEY, PAYLOAD_KEY, PAYLOAD_SIZE_KEY, RUN_ID_KEY,
+    RunIdentity, UNITS_KEY, USER_HEADER_KEY, service_attributes_markdown,
+};
 pub use service::Ipc;
 pub use signal::{install_termination_handler, request_shutdown, shutdown_requested, shutdown_signal};
 pub use wait::{Attached, SHUTDOWN_POLL, WaitMode, Waitable, Waiter, Wake};

@@ -10,12 +10,29 @@ use iceoryx2::prelude::{AttributeSpecifier, AttributeVerifier};
 use iceoryx2::service::attribute::{AttributeKey, AttributeSet, AttributeValue};
 use iceoryx2_bb_container::semantic_string::SemanticString as _;
 
+use msg::Topic;
+
 use crate::error::IpcError;
 
 /// Attribute key of the run id.
 pub const RUN_ID_KEY: &str = "saarti.run_id";
 /// Attribute key of the payload layout version (`msg::LAYOUT_VERSION`).
 pub const LAYOUT_VERSION_KEY: &str = "saarti.layout_version";
+/// Attribute key of the payload's iceoryx2 type name (`saarti::PlanMsg::v2`; for an event service, what its
+/// notifications mean).
+pub const PAYLOAD_KEY: &str = "saarti.payload";
+/// Attribute key of the payload's size, bytes (of one candidate for the slices of `sampler/candidates`).
+pub const PAYLOAD_SIZE_KEY: &str = "saarti.payload_size";
+/// Attribute key of the payload's alignment, bytes.
+pub const PAYLOAD_ALIGN_KEY: &str = "saarti.payload_align";
+/// Attribute key of the payload's units and frames ([`msg::Topic::units`]).
+pub const UNITS_KEY: &str = "saarti.units";
+/// Attribute key of the user header of `sampler/candidates`: type name, size and alignment.
+pub const USER_HEADER_KEY: &str = "saarti.user_header";
+/// Attribute key of where the field-by-field layout is documented.
+pub const LAYOUT_DOC_KEY: &str = "saarti.layout_doc";
+/// Where the payloads' field tables are (also printed by `saarti layouts`).
+const LAYOUT_DOC: &str = "docs/PIPELINE.md, section Payload layouts (or: saarti layouts)";
 
 /// The identity of one run: the attributes its services carry.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -64,10 +81,44 @@ impl RunIdentity {
         ]
     }
 
-    /// The attributes the runner creates a service with.
-    pub(crate) fn specifier(&self) -> Result<AttributeSpecifier, IpcError> {
+    /// Every attribute the runner gives `topic`'s publish-subscribe service (`event: false`) or its event
+    /// service (`event: true`): the run's identity, then what a reader in another language needs to find
+    /// its way: the payload's type name, size and alignment, its units, the user header of the candidate
+    /// batches and where the field tables are. At most 8 (iceoryx2's limit).
+    pub fn service_attributes(&self, topic: Topic, event: bool) -> Vec<(&'static str, String)> {
+        let mut pairs: Vec<(&'static str, String)> = self.pairs().into();
+        if event {
+            pairs.push((
+                PAYLOAD_KEY,
+                format!("event: one notification per message on {}", topic.path()),
+            ));
+            return pairs;
+        }
+        let (type_name, size, align) = msg::layout::topic_payload(topic);
+        pairs.push((PAYLOAD_KEY, type_name.to_owned()));
+        pairs.push((PAYLOAD_SIZE_KEY, size.to_string()));
+        pairs.push((PAYLOAD_ALIGN_KEY, align.to_string()));
+        pairs.push((UNITS_KEY, topic.units().to_owned()));
+        if topic == Topic::Candidates {
+            let header = core::mem::size_of::<msg::CandidateBatchHeader>();
+            // SAFETY: `type_name` returns the derive's `#[type_name]` string; no other precondition.
+            let name = unsafe { <msg::CandidateBatchHeader as msg::ZeroCopySend>::type_name() };
+            pairs.push((
+                USER_HEADER_KEY,
+                format!(
+                    "{name}, {header} B, align {}",
+                    core::mem::align_of::<msg::CandidateBatchHeader>()
+                ),
+            ));
+        }
+        pairs.push((LAYOUT_DOC_KEY, LAYOUT_DOC.to_owned()));
+        pairs
+    }
+
+    /// The attributes the runner creates `topic`'s service (or its event service) with.
+    pub(crate) fn specifier(&self, topic: Topic, event: bool) -> Result<AttributeSpecifier, IpcError> {
         let mut spec = AttributeSpecifier::new();
-        for (key, value) in self.pairs() {
+        for (key, value) in self.service_attributes(topic, event) {
             let (key, value) = key_value(key, &value)?;
             spec = spec
                 .define(&key, &value)
@@ -136,4 +187,21 @@ pub(crate) fn owner_of(attributes: &AttributeSet) -> String {
             format!("another application ({})", pairs.join(", "))
         }
     }
+}
+
+/// The attributes of every service of a run as a Markdown table (`<run id>` for the run's id), for
+/// docs/PIPELINE.md and `saarti layouts`.
+pub fn service_attributes_markdown() -> String {
+    let run = RunIdentity {
+        run_id: "<run id>".to_owned(),
+    };
+    let mut out = String::from("| service | attribute | value |\n|---|---|---|\n");
+    for topic in Topic::ALL {
+        for (event, kind) in [(false, "publish-subscribe"), (true, "event")] {
+            for (key, value) in run.service_attributes(topic, event) {
+                out += &format!("| `<ns>/{}` ({kind}) | `{key}` | {value} |\n", topic.path());
+            }
+        }
+    }
+    out
 }
