@@ -1,5 +1,5 @@
 //! `--mode inproc`: the five stage nodes and the recorder in this process, over the in-memory link, polled
-//! in pipeline order on one thread. One pass of polls runs a tick in lockstep; in realtime the loop sleeps
+//! in pipeline order on one thread, a worker of the tick pool ([`crate::threads`]). One pass of polls runs a tick in lockstep; in realtime the loop sleeps
 //! until the plant's next deadline when every node waits.
 
 use std::time::Instant;
@@ -119,6 +119,10 @@ impl InprocPipeline {
     /// over). In lockstep that is one pass: the plant applies the last tick's plan and publishes its new
     /// state, the stages plan for it, and the recorder records the tick that ended.
     pub fn tick(&mut self) -> Result<(), RunError> {
+        crate::threads::on_tick_pool(|| self.tick_here())
+    }
+
+    fn tick_here(&mut self) -> Result<(), RunError> {
         loop {
             let tick = self.plant.state().header.tick;
             let pass = self.pass()?;
@@ -162,7 +166,14 @@ impl InprocPipeline {
 
     /// Run to the end of the scenario, or until SIGINT/SIGTERM (when the process installed the transport's
     /// handler) or a write error of the sink ends it early; every tick recorded so far is kept.
-    pub fn run(mut self) -> Result<(crate::node::Recording, Ending), RunError> {
+    ///
+    /// The loop runs on a worker of the tick pool ([`crate::threads::on_tick_pool`]), so the sampler's and
+    /// the checker's parallel calls start on this thread instead of waking a pool and waiting for it.
+    pub fn run(self) -> Result<(crate::node::Recording, Ending), RunError> {
+        crate::threads::on_tick_pool(move || self.run_here())
+    }
+
+    fn run_here(mut self) -> Result<(crate::node::Recording, Ending), RunError> {
         let mut ending = Ending::default();
         loop {
             if transport::shutdown_requested() {

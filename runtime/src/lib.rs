@@ -11,7 +11,8 @@
 //! - [`process`]: one node in one process; [`launcher`]: starting, watching and stopping the five;
 //! - [`run`]: [`run::run`] and its [`outcome::RunOutcome`] or [`error::RunError`]; [`summary`] the run's
 //!   JSON contract;
-//! - [`scenario`], [`options`]: what a run is asked to do.
+//! - [`scenario`], [`options`]: what a run is asked to do;
+//! - [`threads`]: the rayon pools of the tick path (in process, and per stage process).
 
 pub mod error;
 pub mod fault;
@@ -28,6 +29,7 @@ pub mod run;
 pub mod scenario;
 pub mod stages;
 pub mod summary;
+pub mod threads;
 
 pub use options::{Clock, Mode, OnFailure, RunOptions, Strategy, Waiting};
 pub use run::{RunError, RunOutcome, run, run_with};

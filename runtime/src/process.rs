@@ -73,6 +73,8 @@ pub enum ProcessError {
     Orphaned(u32),
     #[error("the runner did not say go ({0})")]
     NoGo(String),
+    #[error("worker threads: {0}")]
+    Threads(String),
 }
 
 /// Readers a node's services must have, and writers its inputs must have, before it starts.
@@ -317,9 +319,29 @@ where
     result
 }
 
-/// The stage process `stage`: build the stage from the scenario, connect, run until the run is over.
+/// The stage process `stage`: build the stage from the scenario, connect, run until the run is over. The
+/// sampler and the checker run on a worker of their own rayon pool, sized by
+/// [`crate::threads::stage_threads`] (or `SAARTI_SAMPLER_THREADS` / `SAARTI_CHECKER_THREADS`, to measure
+/// other choices); the other stages make no parallel calls and run on the main thread.
 pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), ProcessError> {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let variable = match stage {
+        StageId::Sampler => "SAARTI_SAMPLER_THREADS",
+        StageId::Checker => "SAARTI_CHECKER_THREADS",
+        _ => return run_stage_here(stage, settings),
+    };
+    let threads = match std::env::var(variable) {
+        Ok(text) => text.parse::<usize>().ok().filter(|&n| n >= 1).ok_or_else(|| {
+            ProcessError::Threads(format!("{variable}={text:?} is not a thread count >= 1"))
+        })?,
+        Err(_) => crate::threads::stage_threads(stage, crate::threads::machine_cores()),
+    };
+    let pool = crate::threads::build_pool(stage.name(), threads)
+        .map_err(|e| ProcessError::Threads(format!("cannot start {threads} threads: {e}")))?;
+    pool.install(|| run_stage_here(stage, settings))
+}
+
+fn run_stage_here(stage: StageId, settings: &StageSettings) -> Result<(), ProcessError> {
     let scenario = &settings.scenario;
     let nothing = || Ok(());
     match stage {
