@@ -8,7 +8,10 @@
 //!   candidates are feasible (the counts are printed at the end).
 //!
 //! The check is the fast path as the runtime runs it: the tick's candidates in 4 batches
-//! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them. The
+//! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them, called from a
+//! worker of the tick pool (`runtime::threads::on_tick_pool`) as the in-process loop calls them;
+//! `tick_parallel_outside_pool*` is the same tick called from the benchmark's own thread, as the loop did
+//! before (every parallel call wakes the pool and waits for it). The
 //! reference full check (`check_full`) is measured beside it in the same run, so the two can be compared
 //! on a machine whose load moves between runs.
 //!
@@ -23,6 +26,7 @@ use model::{
     ActuatorLimits, Candidate, CostWeights, Discretization, InputPolytope, Obstacle, Road, RoadConfig, Scene,
     Trajectory, VehicleParams,
 };
+use runtime::threads::on_tick_pool;
 use sampler::{Checker, CheckerConfig, Sampler, SamplerConfig, Selection};
 
 const MU: f64 = 0.55;
@@ -136,32 +140,46 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
     let mut t = setup(obstacle_ds);
     let mut group = c.benchmark_group("sample_check");
     for (mode, parallel) in [("serial", false), ("parallel", true)] {
+        // on a worker of the tick pool, as the runtime calls them (runtime::threads)
         group.bench_function(format!("tick_{mode}{suffix}"), |b| {
-            b.iter(|| {
-                t.prepare();
-                t.generate(parallel);
-                black_box(t.check(parallel))
+            on_tick_pool(|| {
+                b.iter(|| {
+                    t.prepare();
+                    t.generate(parallel);
+                    black_box(t.check(parallel))
+                })
             })
         });
         group.bench_function(format!("tick_{mode}_full_check{suffix}"), |b| {
-            b.iter(|| {
-                t.prepare();
-                t.generate(parallel);
-                black_box(t.check_full(parallel))
+            on_tick_pool(|| {
+                b.iter(|| {
+                    t.prepare();
+                    t.generate(parallel);
+                    black_box(t.check_full(parallel))
+                })
             })
         });
     }
+    // the same tick called from outside the pool, as the runtime did before: each of its nine parallel
+    // calls queues a job, wakes a worker and blocks until it is done
+    group.bench_function(format!("tick_parallel_outside_pool{suffix}"), |b| {
+        b.iter(|| {
+            t.prepare();
+            t.generate(true);
+            black_box(t.check(true))
+        })
+    });
     group.bench_function(format!("prepare{suffix}"), |b| b.iter(|| t.prepare()));
     t.prepare();
     for (mode, parallel) in [("serial", false), ("parallel", true)] {
         group.bench_function(format!("generate_{mode}{suffix}"), |b| {
-            b.iter(|| t.generate(parallel))
+            on_tick_pool(|| b.iter(|| t.generate(parallel)))
         });
         group.bench_function(format!("check_{mode}{suffix}"), |b| {
-            b.iter(|| black_box(t.check(parallel)))
+            on_tick_pool(|| b.iter(|| black_box(t.check(parallel))))
         });
         group.bench_function(format!("check_full_{mode}{suffix}"), |b| {
-            b.iter(|| black_box(t.check_full(parallel)))
+            on_tick_pool(|| b.iter(|| black_box(t.check_full(parallel))))
         });
     }
     group.finish();

@@ -4,7 +4,9 @@
 //!
 //! - `tick/first`: tick 0 of the default scenario (R = 100 m curve at 15 m/s, wet road, obstacle 15 m ahead):
 //!   the friction estimate has not converged, the QP starts from a fresh solver state;
-//! - `tick/mid_run`: tick 5 of the same run (adaptive U(mu), a previous plan among the candidates);
+//! - `tick/mid_run`: tick 5 of the same run (adaptive U(mu), a previous plan among the candidates), with the
+//!   Riccati QP (the default); `tick/mid_run_clarabel` the same tick with Clarabel, the reference;
+//! - every tick runs on a worker of the tick pool, as `saarti run` runs its loop (`runtime::threads`);
 //! - `select/merge_4_batches`: folding the selections of four checked batches into the tick's and copying the
 //!   chosen candidate out, what the checker does after checking.
 //!
@@ -21,7 +23,12 @@ use runtime::scenario::Scenario;
 use runtime::{RunOptions, Strategy};
 
 fn at_tick(ticks: usize) -> InprocPipeline {
-    let scenario = Scenario::default();
+    at_tick_with(ticks, optimizer::QpSolverKind::Riccati)
+}
+
+fn at_tick_with(ticks: usize, qp_solver: optimizer::QpSolverKind) -> InprocPipeline {
+    let mut scenario = Scenario::default();
+    scenario.optimizer.qp_solver = qp_solver;
     let mut lp = InprocPipeline::new(&scenario, &RunOptions::inproc(Strategy::SaaRti))
         .expect("the default scenario is valid");
     for _ in 0..ticks {
@@ -33,19 +40,34 @@ fn at_tick(ticks: usize) -> InprocPipeline {
 fn bench_tick(c: &mut Criterion) {
     let mut group = c.benchmark_group("tick");
     group.sample_size(40).measurement_time(Duration::from_secs(4));
+    // on a worker of the tick pool, where `saarti run` runs its loop (`InprocPipeline::run`)
     group.bench_function("first", |b| {
-        b.iter_batched(
-            || at_tick(0),
-            |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
-            BatchSize::PerIteration,
-        )
+        runtime::threads::on_tick_pool(|| {
+            b.iter_batched(
+                || at_tick(0),
+                |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
+                BatchSize::PerIteration,
+            )
+        })
     });
     group.bench_function("mid_run", |b| {
-        b.iter_batched(
-            || at_tick(5),
-            |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
-            BatchSize::PerIteration,
-        )
+        runtime::threads::on_tick_pool(|| {
+            b.iter_batched(
+                || at_tick(5),
+                |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
+                BatchSize::PerIteration,
+            )
+        })
+    });
+    // the reference QP solver beside the default one
+    group.bench_function("mid_run_clarabel", |b| {
+        runtime::threads::on_tick_pool(|| {
+            b.iter_batched(
+                || at_tick_with(5, optimizer::QpSolverKind::Clarabel),
+                |mut lp| black_box(lp.tick().map(|()| lp.state().header.tick)),
+                BatchSize::PerIteration,
+            )
+        })
     });
     group.finish();
 }

@@ -1,6 +1,6 @@
 //! The header every message starts with, the layout version and the [`Payload`] contract.
 
-use core::fmt::Debug;
+use core::fmt::{Debug, Display};
 
 use crate::topic::Topic;
 use crate::zero_copy::ZeroCopySend;
@@ -153,7 +153,9 @@ impl core::fmt::Display for Invalid {
 
 impl std::error::Error for Invalid {}
 
-/// Checks of the fields of a message, each naming the field it refuses.
+/// Checks of the fields of a message, each naming the field it refuses. Field names are `Display` (pass
+/// `format_args!` for a composed one), formatted only when a check refuses: a valid message is checked
+/// without allocating (the tick path reads every message through these checks).
 pub(crate) struct Checks {
     payload: &'static str,
 }
@@ -171,7 +173,7 @@ impl Checks {
     }
 
     /// Every value finite.
-    pub fn finite(&self, field: &str, values: &[f64]) -> Result<(), Invalid> {
+    pub fn finite(&self, field: impl Display, values: &[f64]) -> Result<(), Invalid> {
         match values.iter().position(|v| !v.is_finite()) {
             None => Ok(()),
             Some(i) => self.refuse(format!("{field}[{i}] is {}", values[i])),
@@ -179,7 +181,7 @@ impl Checks {
     }
 
     /// No value NaN (infinities allowed: an infinite clearance means no obstacle).
-    pub fn not_nan(&self, field: &str, values: &[f64]) -> Result<(), Invalid> {
+    pub fn not_nan(&self, field: impl Display, values: &[f64]) -> Result<(), Invalid> {
         match values.iter().position(|v| v.is_nan()) {
             None => Ok(()),
             Some(i) => self.refuse(format!("{field}[{i}] is NaN")),
@@ -187,7 +189,7 @@ impl Checks {
     }
 
     /// `value` in `lo..=hi`.
-    pub fn count(&self, field: &str, value: u64, lo: u64, hi: u64) -> Result<(), Invalid> {
+    pub fn count(&self, field: impl Display, value: u64, lo: u64, hi: u64) -> Result<(), Invalid> {
         if (lo..=hi).contains(&value) {
             Ok(())
         } else {
@@ -209,9 +211,14 @@ impl Checks {
     }
 
     /// The used part of a trajectory: its length in `1..=MAX_HORIZON` and, with `finite`, finite numbers.
-    pub fn trajectory(&self, field: &str, t: &model::Trajectory, finite: bool) -> Result<(), Invalid> {
+    pub fn trajectory(
+        &self,
+        field: impl Display,
+        t: &model::Trajectory,
+        finite: bool,
+    ) -> Result<(), Invalid> {
         self.count(
-            &format!("{field}.len"),
+            format_args!("{field}.len"),
             u64::from(t.len),
             1,
             model::MAX_HORIZON as u64,
@@ -219,10 +226,10 @@ impl Checks {
         if finite {
             let n = t.len as usize;
             for (k, x) in t.states[..=n].iter().enumerate() {
-                self.finite(&format!("{field}.states[{k}]"), x)?;
+                self.finite(format_args!("{field}.states[{k}]"), x)?;
             }
             for (k, u) in t.inputs[..n].iter().enumerate() {
-                self.finite(&format!("{field}.inputs[{k}]"), u)?;
+                self.finite(format_args!("{field}.inputs[{k}]"), u)?;
             }
         }
         Ok(())

@@ -38,7 +38,7 @@ impl SceneMsg {
             model::MAX_OBSTACLES as u64,
         )?;
         for (i, o) in s.obstacles().iter().enumerate() {
-            c.finite(&format!("scene.obstacles[{i}]"), &[o.s, o.d, o.radius])?;
+            c.finite(format_args!("scene.obstacles[{i}]"), &[o.s, o.d, o.radius])?;
         }
         let road = &s.road;
         c.count(
@@ -50,7 +50,7 @@ impl SceneMsg {
         c.finite("scene.road.d_min, d_max", &[road.d_min, road.d_max])?;
         for (i, p) in road.segments[..road.segment_count as usize].iter().enumerate() {
             c.finite(
-                &format!("scene.road.segments[{i}]"),
+                format_args!("scene.road.segments[{i}]"),
                 &[p.s_start, p.curvature, p.x_start, p.y_start, p.heading_start],
             )?;
         }
@@ -64,7 +64,7 @@ impl SceneMsg {
         c.finite("input_set.mu", &[u.mu, u.semi_axis_fyf, u.semi_axis_fx])?;
         for i in 0..u.rows() {
             let (n, h) = u.row(i);
-            c.finite(&format!("input_set.row[{i}]"), &[n[0], n[1], h])?;
+            c.finite(format_args!("input_set.row[{i}]"), &[n[0], n[1], h])?;
         }
         Ok(())
     }

@@ -65,7 +65,8 @@ impl InprocPipeline {
         let checker = CheckerNode::new(CheckerStage::new(scenario)?);
         let optimizer = OptimizerNode::new(OptimizerStage::new(scenario, options.strategy)?);
         let recorder = Recorder::new(scenario);
-        Ok(Self {
+        let batches = BatchPlan::of(scenario);
+        let pipeline = Self {
             clock: options.clock,
             plant_ports: plant.open(&link)?,
             publisher_ports: publisher.open(&link)?,
@@ -79,7 +80,10 @@ impl InprocPipeline {
             checker,
             optimizer,
             recorder,
-        })
+        };
+        // every message buffer of a tick made now, not on the first ticks
+        link.reserve_samples(batches.count(), batches.per_batch);
+        Ok(pipeline)
     }
 
     fn pass(&mut self) -> Result<Pass, NodeError> {

@@ -45,6 +45,16 @@ pub struct Batch {
     len: usize,
 }
 
+impl Batch {
+    fn new(capacity: usize) -> Self {
+        Self {
+            header: CandidateBatchHeader::default(),
+            candidates: vec![Candidate::zeroed(); capacity].into_boxed_slice(),
+            len: 0,
+        }
+    }
+}
+
 impl Stamped for Batch {
     fn stamp(&mut self, publish_time_ns: u64) {
         self.header.header.publish_time_ns = publish_time_ns;
@@ -87,6 +97,16 @@ impl<S: Stamped> Channel<S> {
         let mut state = self.lock();
         state.queues.push((VecDeque::with_capacity(queue), queue));
         state.queues.len() - 1
+    }
+
+    /// Make samples until the pool has `readers + spare` of them (`readers`: the queues subscribed so far),
+    /// so that publishing finds a free one instead of allocating.
+    fn reserve(&self, spare: usize, make: impl Fn() -> S) {
+        let mut state = self.lock();
+        let want = state.queues.len() + spare;
+        while state.pool.len() < want {
+            state.pool.push(Arc::new(make()));
+        }
     }
 
     /// Fill a free sample (or a new one, `make`) and queue it for every reader.
@@ -146,6 +166,25 @@ pub struct MemLink {
 impl MemLink {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Make, before the first tick, every sample a lockstep tick of the pipeline needs, once every node has
+    /// opened its ports: per topic, one held by each reader plus the one being written (two spare: the
+    /// telemetry topic has a writer per stage), and `batches_per_tick` candidate batches of `batch_len`
+    /// (the checker holds a tick's batches until it finishes the tick, before the next tick's are made).
+    /// The samples are zeroed as they are made, so their pages are touched here too, not on the tick path.
+    pub fn reserve_samples(&self, batches_per_tick: usize, batch_len: usize) {
+        fn small<T: Payload>(link: &MemLink, spare: usize) {
+            link.channel::<Boxed<T>>(T::TOPIC)
+                .reserve(spare, || Boxed(Box::new(T::zeroed())));
+        }
+        small::<msg::PlantStateMsg>(self, 2);
+        small::<msg::SceneMsg>(self, 2);
+        small::<msg::WarmStartMsg>(self, 2);
+        small::<msg::PlanMsg>(self, 2);
+        small::<msg::TelemetryMsg>(self, msg::StageId::ALL.len() + 1);
+        self.channel::<Batch>(Topic::Candidates)
+            .reserve(batches_per_tick, || Batch::new(batch_len));
     }
 
     fn channel<S: Stamped>(&self, topic: Topic) -> Arc<Channel<S>> {
@@ -225,11 +264,7 @@ impl BatchOutlet for MemBatchOutlet {
         }
         let max_len = self.max_len;
         Ok(self.channel.publish(
-            || Batch {
-                header: CandidateBatchHeader::default(),
-                candidates: vec![Candidate::zeroed(); max_len].into_boxed_slice(),
-                len: 0,
-            },
+            || Batch::new(max_len),
             |batch| {
                 batch.len = len;
                 batch.header = CandidateBatchHeader::default();

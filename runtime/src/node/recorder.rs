@@ -64,8 +64,9 @@ pub struct Messages {
 }
 
 impl Messages {
-    /// Ticks the vectors have room for from the start (a run of the paper's scenarios lasts under 100).
-    pub const INITIAL_TICKS: usize = 256;
+    /// Ticks the vectors have room for from the start (a run of the paper's scenarios lasts under 100 ticks,
+    /// one of the Ts = 0.01 s profile under 1000).
+    pub const INITIAL_TICKS: usize = 1024;
 }
 
 impl Messages {
@@ -111,6 +112,30 @@ impl<T> Pending<T> {
     }
 }
 
+/// What one poll read, before it is sorted into the recorder's queues (kept between polls for its
+/// capacity).
+#[derive(Default)]
+struct Drained {
+    states: Vec<PlantStateMsg>,
+    scenes: Vec<(u64, f64)>,
+    warms: Vec<WarmSummary>,
+    plans: Vec<PlanMsg>,
+    telemetry: Vec<TelemetryMsg>,
+}
+
+impl Drained {
+    /// Room for `queue` messages of each service (the recorder's reader queues are this deep).
+    fn with_capacity(queue: usize) -> Self {
+        Self {
+            states: Vec::with_capacity(queue),
+            scenes: Vec::with_capacity(queue),
+            warms: Vec::with_capacity(queue),
+            plans: Vec::with_capacity(queue),
+            telemetry: Vec::with_capacity(queue),
+        }
+    }
+}
+
 /// The fields of a warm start a record keeps (the candidate itself is not needed).
 #[derive(Debug, Clone, Copy)]
 struct WarmSummary {
@@ -135,6 +160,7 @@ pub struct Recorder<L: Link> {
     scenes: Pending<(u64, f64)>,
     warms: Pending<WarmSummary>,
     plans: Pending<PlanMsg>,
+    drained: Drained,
     recording: Recording,
     /// Where each complete record also goes.
     sink: Option<Box<dyn RecordSink>>,
@@ -161,11 +187,20 @@ impl<L: Link> Recorder<L> {
             scenes: Pending::new(queue),
             warms: Pending::new(queue),
             plans: Pending::new(queue),
+            drained: Drained::with_capacity(msg::RECORDER_BUFFER),
             recording: Recording {
                 records: Vec::with_capacity(ticks),
                 timings: Vec::with_capacity(ticks),
                 plans: Vec::with_capacity(ticks),
-                hops_us: std::array::from_fn(|_| Vec::with_capacity(ticks * 2)),
+                // a hop per message a stage used: at most one a tick per control topic, and one per batch
+                hops_us: std::array::from_fn(|i| {
+                    let per_tick = if i == Topic::Candidates.index() {
+                        msg::MAX_BATCHES_PER_TICK
+                    } else {
+                        3
+                    };
+                    Vec::with_capacity(ticks * per_tick)
+                }),
                 final_state: None,
                 end: None,
                 messages: Messages::with_capacity(ticks),
@@ -391,21 +426,27 @@ impl<L: Link> Node<L> for Recorder<L> {
         };
         // every valid message read is also kept whole, for the lossless recording (`saarti replay`)
         let kept = &mut self.recording.messages;
-        let mut states = Vec::new();
+        // this poll's messages, in buffers kept from poll to poll (the tick path allocates nothing)
+        let mut drained = core::mem::take(&mut self.drained);
+        let Drained {
+            states,
+            scenes,
+            warms,
+            plans,
+            telemetry,
+        } = &mut drained;
         while let Some(r) = ports.states.try_receive()? {
             if valid(0, &*r.message) {
                 states.push(*r.message);
                 kept.states.push(*r.message);
             }
         }
-        let mut scenes = Vec::new();
         while let Some(r) = ports.scenes.try_receive()? {
             if valid(1, &*r.message) {
                 scenes.push((r.message.header.tick, r.message.scene.mu));
                 kept.scenes.push(*r.message);
             }
         }
-        let mut warms = Vec::new();
         while let Some(r) = ports.warm_starts.try_receive()? {
             if !valid(2, &*r.message) {
                 continue;
@@ -421,32 +462,31 @@ impl<L: Link> Node<L> for Recorder<L> {
                 counts: w.counts,
             });
         }
-        let mut plans = Vec::new();
         while let Some(r) = ports.plans.try_receive()? {
             if valid(3, &*r.message) {
                 plans.push(*r.message);
                 kept.plans.push(*r.message);
             }
         }
-        let mut telemetry = Vec::new();
         while let Some(r) = ports.telemetry.try_receive()? {
             if valid(4, &*r.message) {
                 telemetry.push(*r.message);
             }
         }
-        for state in states {
+        for state in states.drain(..) {
             if let Some(progress) = &self.progress {
                 progress.state(state.header.tick);
             }
             self.states.push_back(state);
             busy = true;
         }
-        scenes.into_iter().for_each(|s| self.scenes.push(s));
-        warms.into_iter().for_each(|w| self.warms.push(w));
-        plans.into_iter().for_each(|p| self.plans.push(p));
-        for t in &telemetry {
-            self.telemetry(t);
+        scenes.drain(..).for_each(|s| self.scenes.push(s));
+        warms.drain(..).for_each(|w| self.warms.push(w));
+        plans.drain(..).for_each(|p| self.plans.push(p));
+        for t in telemetry.drain(..) {
+            self.telemetry(&t);
         }
+        self.drained = drained;
         while let Some(state) = self.states.pop_front() {
             match self.current.take() {
                 None => {}
