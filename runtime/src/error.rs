@@ -20,6 +20,9 @@ pub enum RunError {
     /// The multi-process pipeline failed (a child, the start-up, the namespace).
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
+    /// The thread that writes the records (`--out`) could not be started.
+    #[error("cannot start the record writer thread: {0}")]
+    Writer(std::io::Error),
     /// The recording ended without the run's final state.
     #[error("the recording of the run is incomplete: {0}")]
     Incomplete(&'static str),

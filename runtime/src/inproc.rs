@@ -199,7 +199,14 @@ impl InprocPipeline {
             }
             self.wait(pass, tick)?;
         }
-        self.recorder.finish(&self.recorder_ports)?;
+        match self.recorder.finish(&self.recorder_ports) {
+            Ok(()) => {}
+            // the sink's writer reports an error of the last records here: the run failed, its records stay
+            Err(e @ NodeError::Sink(_)) => {
+                ending.abort = ending.abort.or(Some((End::Failed, e.to_string())));
+            }
+            Err(e) => return Err(e.into()),
+        }
         Ok((self.recorder.into_recording(), ending))
     }
 }

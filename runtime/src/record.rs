@@ -137,6 +137,81 @@ impl Percentiles {
 /// records.csv and flushes), so a run that fails or is interrupted keeps every tick before it.
 pub trait RecordSink: Send {
     fn record(&mut self, record: &TickRecord) -> std::io::Result<()>;
+
+    /// After the last record: anything still to be written is written (a sink that writes at once has
+    /// nothing left).
+    fn finish(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Records a [`RecordSink`] writer thread can be behind by before the recorder waits for it (about 0.4 MB).
+pub const WRITER_QUEUE: usize = 1024;
+
+/// A [`RecordSink`] that hands each record to a thread of its own, which passes it on to the sink it wraps:
+/// file writes and flushes stay off the tick's path (issue 12), the records still reach the sink in order
+/// and as they come. A write error of the inner sink stops the writer and is returned once, by the next
+/// `record` (or by `finish`); `record` fails from then on.
+pub struct WriterThread {
+    queue: Option<std::sync::mpsc::SyncSender<TickRecord>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+impl WriterThread {
+    /// Start the writer thread for `sink`.
+    pub fn spawn(mut sink: Box<dyn RecordSink>) -> std::io::Result<Self> {
+        let (queue, records) = std::sync::mpsc::sync_channel::<TickRecord>(WRITER_QUEUE);
+        let writer = std::thread::Builder::new()
+            .name("record-writer".into())
+            .spawn(move || {
+                for record in records {
+                    sink.record(&record)?;
+                }
+                sink.finish()
+            })?;
+        Ok(Self {
+            queue: Some(queue),
+            writer: Some(writer),
+        })
+    }
+
+    /// Close the queue and wait for the writer: its result (`Ok` once it was collected).
+    fn join(&mut self) -> std::io::Result<()> {
+        self.queue = None;
+        match self.writer.take() {
+            Some(writer) => writer
+                .join()
+                .unwrap_or_else(|_| Err(std::io::Error::other("the record writer thread panicked"))),
+            None => Ok(()),
+        }
+    }
+}
+
+impl RecordSink for WriterThread {
+    fn record(&mut self, record: &TickRecord) -> std::io::Result<()> {
+        if let Some(queue) = &self.queue
+            && queue.send(*record).is_ok()
+        {
+            return Ok(());
+        }
+        // the writer ended, which only an error of its sink does before the queue closes
+        self.join()?;
+        Err(std::io::Error::other(
+            "the record writer stopped at an earlier error",
+        ))
+    }
+
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.join()
+    }
+}
+
+impl Drop for WriterThread {
+    /// Every record sent is written before the sink goes (an error after the run's end is lost here; the
+    /// recorder calls `finish`, which reports it).
+    fn drop(&mut self) {
+        let _ = self.join();
+    }
 }
 
 /// The smallest road margin and obstacle clearance of the footprint along `plan`, m, by the plant's geometry

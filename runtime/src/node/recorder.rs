@@ -236,6 +236,9 @@ impl<L: Link> Recorder<L> {
         while let Some(r) = ports.telemetry.try_receive()? {
             self.telemetry(&r.message);
         }
+        if let Some(sink) = &mut self.sink {
+            sink.finish().map_err(|e| NodeError::Sink(e.to_string()))?;
+        }
         let records = self.recording.records.len();
         let timings = &mut self.recording.timings;
         timings.truncate(records);
