@@ -21,6 +21,8 @@ use crate::summary::{End, Ending};
 /// The pipeline in this process, every message buffer allocated by the link and reused.
 pub struct InprocPipeline {
     clock: Clock,
+    /// `--rt`: spin this long before the plant's deadline instead of sleeping through it.
+    spin: Option<std::time::Duration>,
     plant: PlantNode,
     plant_ports: PlantPorts<MemLink>,
     publisher: PublisherNode<MemLink>,
@@ -68,6 +70,7 @@ impl InprocPipeline {
         let batches = BatchPlan::of(scenario);
         let pipeline = Self {
             clock: options.clock,
+            spin: options.rt.then_some(crate::threads::SPIN_BEFORE_BLOCK),
             plant_ports: plant.open(&link)?,
             publisher_ports: publisher.open(&link)?,
             sampler_ports: sampler.open(&link)?,
@@ -145,7 +148,12 @@ impl InprocPipeline {
         }
         match (self.clock, pass.wake_at) {
             (Clock::Realtime, Some(at)) => {
-                std::thread::sleep(at.saturating_duration_since(Instant::now()));
+                // sleep to the deadline, or (--rt) to a spin before it, against a late timer wake-up
+                let spin = self.spin.unwrap_or_default();
+                std::thread::sleep(at.saturating_duration_since(Instant::now()).saturating_sub(spin));
+                while Instant::now() < at {
+                    core::hint::spin_loop();
+                }
                 Ok(())
             }
             _ => Err(RunError::Stalled { tick }),
@@ -222,6 +230,9 @@ pub fn run_inproc_with(
     options: &RunOptions,
     sink: Option<Box<dyn crate::record::RecordSink>>,
 ) -> Result<RunOutcome, RunError> {
+    if options.rt && !crate::threads::set_tick_pool_realtime() {
+        tracing::warn!("--rt: the tick pool was started before this run; its threads stay as they are");
+    }
     let mut pipeline = InprocPipeline::new(scenario, options)?;
     if let Some(sink) = sink {
         pipeline = pipeline.with_sink(sink);

@@ -154,6 +154,9 @@ impl Launch<'_> {
         if options.waiting == Waiting::Spin {
             command.arg("--spin");
         }
+        if options.rt {
+            command.arg("--rt");
+        }
         if restart {
             command.arg("--restart");
         }

@@ -167,6 +167,9 @@ pub struct RunOptions {
     /// Faults to inject (ipc mode).
     pub faults: Vec<crate::fault::Fault>,
     pub on_failure: OnFailure,
+    /// `--rt`: each stage pinned to a core and SCHED_FIFO where permitted (a warning where not), and a
+    /// bounded spin before blocking on a wake-up ([`crate::threads`]).
+    pub rt: bool,
 }
 
 impl RunOptions {
@@ -181,6 +184,7 @@ impl RunOptions {
             observers: 0,
             faults: Vec::new(),
             on_failure: OnFailure::Restart,
+            rt: false,
         }
     }
 

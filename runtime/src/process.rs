@@ -38,6 +38,9 @@ pub struct StageSettings {
     pub namespace: Namespace,
     pub clock: Clock,
     pub waiting: Waiting,
+    /// `--rt`: pinned to a core and SCHED_FIFO where permitted ([`crate::threads::rt_placement`]), and a
+    /// bounded spin ([`crate::threads::SPIN_BEFORE_BLOCK`]) before blocking on a wake-up.
+    pub rt: bool,
     /// Extra readers of `optimizer/plan` (observers such as the Python example) to wait for.
     pub observers: usize,
     /// The run whose services the stage opens (the runner created them); `None` opens whatever exists or
@@ -221,12 +224,14 @@ fn wait_for_connections(ports: &impl Connected, observers: usize) -> Result<(), 
 /// How often an idle node hands history to late readers and checks that its runner lives.
 const REFRESH_EVERY: Duration = Duration::from_millis(20);
 
-/// Poll `node` whenever one of its inputs has something, or its deadline comes, until it is done.
+/// Poll `node` whenever one of its inputs has something, or its deadline comes, until it is done. With
+/// `spin`, an idle node first polls its inputs for that long before it blocks on a wake-up.
 fn drive<N: Node<IpcLink>>(
     node: &mut N,
     ports: &N::Ports,
     link: &IpcLink,
     parent: Option<u32>,
+    spin: Option<Duration>,
     stop: impl Fn() -> bool,
 ) -> Result<(), ProcessError>
 where
@@ -255,7 +260,24 @@ where
                 let timeout = wake_at
                     .map_or(IDLE_WAIT, |at| at.saturating_duration_since(Instant::now()))
                     .min(REFRESH_EVERY);
-                if attached.wait(timeout)? == Wake::Shutdown {
+                // the bounded spin: the queues polled (a zero-timeout wait) until a message is in, the
+                // deadline comes or the spin is over; only then the blocking wait
+                if let Some(spin) = spin {
+                    let spun = Instant::now();
+                    let limit = spin.min(timeout);
+                    loop {
+                        match attached.wait(Duration::ZERO)? {
+                            Wake::Shutdown => return Err(ProcessError::Stopped),
+                            Wake::Ready => break,
+                            Wake::Timeout if spun.elapsed() >= limit => break,
+                            Wake::Timeout => core::hint::spin_loop(),
+                        }
+                    }
+                    if spun.elapsed() < limit || wake_at.is_some_and(|at| Instant::now() >= at) {
+                        continue;
+                    }
+                }
+                if attached.wait(timeout.saturating_sub(spin.unwrap_or_default()))? == Wake::Shutdown {
                     return Err(ProcessError::Stopped);
                 }
             }
@@ -309,7 +331,8 @@ where
     if !settings.restart {
         before_start()?;
     }
-    let result = drive(&mut node, &ports, &link, settings.parent, || false);
+    let spin = settings.rt.then_some(crate::threads::SPIN_BEFORE_BLOCK);
+    let result = drive(&mut node, &ports, &link, settings.parent, spin, || false);
     if matches!(result, Err(ProcessError::Orphaned(_))) {
         // the runner died without cleaning up: its node's resources go with the last of its stages
         drop(ports);
@@ -325,18 +348,25 @@ where
 /// other choices); the other stages make no parallel calls and run on the main thread.
 pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), ProcessError> {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let cores = crate::threads::machine_cores();
+    let placement = settings.rt.then(|| crate::threads::rt_placement(stage, cores));
     let variable = match stage {
         StageId::Sampler => "SAARTI_SAMPLER_THREADS",
         StageId::Checker => "SAARTI_CHECKER_THREADS",
-        _ => return run_stage_here(stage, settings),
+        _ => {
+            if let Some((core, priority)) = placement {
+                crate::threads::make_realtime(stage.name(), core, priority);
+            }
+            return run_stage_here(stage, settings);
+        }
     };
     let threads = match std::env::var(variable) {
         Ok(text) => text.parse::<usize>().ok().filter(|&n| n >= 1).ok_or_else(|| {
             ProcessError::Threads(format!("{variable}={text:?} is not a thread count >= 1"))
         })?,
-        Err(_) => crate::threads::stage_threads(stage, crate::threads::machine_cores()),
+        Err(_) => crate::threads::stage_threads(stage, cores),
     };
-    let pool = crate::threads::build_pool(stage.name(), threads)
+    let pool = crate::threads::build_pool_rt(stage.name(), threads, placement)
         .map_err(|e| ProcessError::Threads(format!("cannot start {threads} threads: {e}")))?;
     pool.install(|| run_stage_here(stage, settings))
 }
@@ -417,7 +447,7 @@ pub fn record(
     let mut recorder = recorder;
     let ports = recorder.open(&link)?;
     on_ready();
-    let failure = drive(&mut recorder, &ports, &link, None, stop).err();
+    let failure = drive(&mut recorder, &ports, &link, None, None, stop).err();
     stages_gone(failure.is_some());
     let failure = match recorder.finish(&ports) {
         Ok(()) => failure,

@@ -18,6 +18,8 @@
 //!   [`stage_threads`].
 
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 use msg::StageId;
 
@@ -37,12 +39,45 @@ pub fn build_pool(
         .build()
 }
 
+/// A pool of `threads` workers named `{name}-{i}`, each made real-time ([`make_realtime`]) on core
+/// `(first_core + i) % cores` when `rt`.
+pub fn build_pool_rt(
+    name: &'static str,
+    threads: usize,
+    rt: Option<(usize, i32)>,
+) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+    let builder = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .thread_name(move |i| format!("{name}-{i}"));
+    match rt {
+        None => builder.build(),
+        Some((first_core, priority)) => builder
+            .start_handler(move |i| {
+                make_realtime(name, (first_core + i) % machine_cores(), priority);
+            })
+            .build(),
+    }
+}
+
+/// Whether the tick pool's workers are made real-time when it is built ([`set_tick_pool_realtime`]).
+static TICK_POOL_RT: AtomicBool = AtomicBool::new(false);
+
+/// Make the tick pool's workers real-time (`saarti run --rt` in process): worker `i` pinned to core `i`,
+/// SCHED_FIFO at [`PRIORITY`]. Call it before the first run; a pool built already stays as it is (false
+/// is returned then).
+pub fn set_tick_pool_realtime() -> bool {
+    TICK_POOL_RT.store(true, Ordering::SeqCst);
+    TICK_POOL.get().is_none()
+}
+
+static TICK_POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
+
 /// The in-process tick pool: one per process, as many workers as cores, built on first use.
 pub fn tick_pool() -> &'static rayon::ThreadPool {
-    static POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
-    POOL.get_or_init(|| {
+    TICK_POOL.get_or_init(|| {
+        let rt = TICK_POOL_RT.load(Ordering::SeqCst).then_some((0, PRIORITY));
         // Building a pool fails only when the OS refuses threads; nothing on the tick path can go on then.
-        build_pool("tick", machine_cores()).expect("the OS refused the tick pool's threads")
+        build_pool_rt("tick", machine_cores(), rt).expect("the OS refused the tick pool's threads")
     })
 }
 
@@ -71,6 +106,66 @@ pub fn stage_threads(stage: StageId, cores: usize) -> usize {
         StageId::Checker => (cores / 2).max(1),
         _ => 1,
     }
+}
+
+/// SCHED_FIFO priority of every stage thread under `--rt` (1..=99; the plant, which keeps the clock, one
+/// above). One level for the rest: a stage runs until it blocks, so no stage preempts another in the middle
+/// of a batch, and the kernel's own threads (priority 50 and above for interrupts) still preempt them.
+pub const PRIORITY: i32 = 40;
+
+/// How long a stage under `--rt` polls its inputs before it blocks on a wake-up: longer than the gaps
+/// between the messages of one tick (a batch every 0.1-0.3 ms), so a busy pipeline never waits for the
+/// 40-70 us wake-up of an idle VM, and short against the tick (10 ms at Ts = 0.01 s), so an idle stage
+/// gives its core back.
+pub const SPIN_BEFORE_BLOCK: Duration = Duration::from_micros(200);
+
+/// Core and priority of stage `stage`'s (first) thread under `--rt` on `cores` cores: the plant and the
+/// publisher on core 0, the checker and the optimizer on the last core, the sampler's workers from core 0
+/// up (its pool has every core), so the checker's one worker shares a core with the sampler's last one
+/// and the two overlap on different cores for the rest.
+pub fn rt_placement(stage: StageId, cores: usize) -> (usize, i32) {
+    let last = cores.max(1) - 1;
+    match stage {
+        StageId::Plant => (0, PRIORITY + 1),
+        StageId::Publisher | StageId::Sampler => (0, PRIORITY),
+        StageId::Checker | StageId::Optimizer => (last, PRIORITY),
+    }
+}
+
+/// Pin the calling thread to `core` and give it SCHED_FIFO `priority`, where the OS permits: each refusal
+/// is a warning naming what to grant (CAP_SYS_NICE, an `rtprio` limit, a cpuset with the core), not a
+/// failure; the thread then runs as before. Returns whether both took effect.
+pub fn make_realtime(label: &str, core: usize, priority: i32) -> bool {
+    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET write within it for core < CPU_SETSIZE.
+    let pinned = unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        libc::CPU_SET(core % libc::CPU_SETSIZE as usize, &mut set);
+        // pid 0: the calling thread
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    };
+    if !pinned {
+        tracing::warn!(
+            thread = label,
+            core,
+            error = %std::io::Error::last_os_error(),
+            "--rt: cannot pin to the core (not in this process's cpuset?); running unpinned"
+        );
+    }
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: pthread_self is always valid for the calling thread; param outlives the call.
+    let fifo = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if fifo != 0 {
+        tracing::warn!(
+            thread = label,
+            priority,
+            error = %std::io::Error::from_raw_os_error(fifo),
+            "--rt: SCHED_FIFO not permitted (grant CAP_SYS_NICE or an rtprio limit); running at normal priority"
+        );
+    }
+    pinned && fifo == 0
 }
 
 #[cfg(test)]

@@ -287,6 +287,11 @@ struct RunArgs {
     /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
     #[arg(long)]
     spin: bool,
+    /// Real-time options of a vehicle computer: each stage (in process: each tick-pool worker) pinned to a
+    /// core and SCHED_FIFO where permitted (a warning where not), and a bounded spin before blocking on a
+    /// wake-up.
+    #[arg(long)]
+    rt: bool,
     /// Wait for this many extra readers of optimizer/plan (e.g. the Python example) before starting (ipc mode).
     #[arg(long, default_value_t = 0)]
     observers: usize,
@@ -455,6 +460,7 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         observers: args.observers,
         faults,
         on_failure: args.on_failure,
+        rt: args.rt,
     };
     Ok((scenario, options))
 }

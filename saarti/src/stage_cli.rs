@@ -26,6 +26,9 @@ struct StageArgs {
     clock: Clock,
     #[arg(long)]
     spin: bool,
+    /// Pin to a core, SCHED_FIFO where permitted, a bounded spin before blocking.
+    #[arg(long)]
+    rt: bool,
     /// Extra readers of `optimizer/plan` (observers such as the Python example) to wait for before starting.
     #[arg(long, default_value_t = 0)]
     observers: usize,
@@ -94,6 +97,7 @@ pub fn main(stage: StageId) -> ExitCode {
         namespace: args.namespace,
         clock: args.clock,
         waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
+        rt: args.rt,
         observers: args.observers,
         run: args.run_id,
         restart: args.restart,
