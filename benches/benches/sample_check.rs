@@ -114,6 +114,34 @@ impl Tick {
         selection
     }
 
+    /// Prepare, generate and check the tick with the two stages overlapped: the checker screens batch `i`
+    /// while the sampler fills batch `i + 1` (`rayon::join` on the tick pool), as the two processes do in
+    /// ipc mode.
+    fn tick_overlapped(&mut self) -> Selection {
+        self.prepare();
+        let size = self.batch.len().div_ceil(BATCHES);
+        let (sampler, checker) = (&self.sampler, &self.checker);
+        let (scene, polytope) = (&self.scene, &self.polytope);
+        let mut selection = Selection::new();
+        let mut batches: Vec<&mut [Candidate]> = self.batch.chunks_mut(size).collect();
+        sampler.generate_parallel(0, batches[0]).unwrap();
+        for i in 0..batches.len() {
+            let (done, rest) = batches.split_at_mut(i + 1);
+            let current: &[Candidate] = done[i];
+            let selection = &mut selection;
+            rayon::join(
+                || {
+                    if let Some(next) = rest.first_mut() {
+                        sampler.generate_parallel((i + 1) * size, next).unwrap();
+                    }
+                },
+                || checker.screen(current, scene, polytope, selection),
+            );
+        }
+        black_box(checker.finish(self.batch.chunks(size), scene, polytope, &mut selection));
+        selection
+    }
+
     /// The reference full check.
     fn check_full(&self, parallel: bool) -> Selection {
         let mut selection = Selection::new();
@@ -160,6 +188,9 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
             })
         });
     }
+    group.bench_function(format!("tick_parallel_overlapped{suffix}"), |b| {
+        on_tick_pool(|| b.iter(|| black_box(t.tick_overlapped())))
+    });
     // the same tick called from outside the pool, as the runtime did before: each of its nine parallel
     // calls queues a job, wakes a worker and blocks until it is done
     group.bench_function(format!("tick_parallel_outside_pool{suffix}"), |b| {
@@ -183,7 +214,13 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
         });
     }
     group.finish();
+    let overlapped = on_tick_pool(|| t.tick_overlapped());
     let (fast, full) = (t.check(true), t.check_full(true));
+    assert_eq!(
+        (overlapped.chosen(), overlapped.counts),
+        (fast.chosen(), fast.counts),
+        "overlapping the stages changes nothing"
+    );
     assert_eq!(
         fast.chosen().map(|c| c.index),
         full.chosen().map(|c| c.index),
