@@ -8,7 +8,10 @@
 //!   candidates are feasible (the counts are printed at the end).
 //!
 //! The check is the fast path as the runtime runs it: the tick's candidates in 4 batches
-//! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them. The
+//! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them, called from a
+//! worker of the tick pool (`runtime::threads::on_tick_pool`) as the in-process loop calls them;
+//! `tick_parallel_outside_pool*` is the same tick called from the benchmark's own thread, as the loop did
+//! before (every parallel call wakes the pool and waits for it). The
 //! reference full check (`check_full`) is measured beside it in the same run, so the two can be compared
 //! on a machine whose load moves between runs.
 //!
@@ -23,6 +26,7 @@ use model::{
     ActuatorLimits, Candidate, CostWeights, Discretization, InputPolytope, Obstacle, Road, RoadConfig, Scene,
     Trajectory, VehicleParams,
 };
+use runtime::threads::on_tick_pool;
 use sampler::{Checker, CheckerConfig, Sampler, SamplerConfig, Selection};
 
 const MU: f64 = 0.55;
@@ -110,6 +114,34 @@ impl Tick {
         selection
     }
 
+    /// Prepare, generate and check the tick with the two stages overlapped: the checker screens batch `i`
+    /// while the sampler fills batch `i + 1` (`rayon::join` on the tick pool), as the two processes do in
+    /// ipc mode.
+    fn tick_overlapped(&mut self) -> Selection {
+        self.prepare();
+        let size = self.batch.len().div_ceil(BATCHES);
+        let (sampler, checker) = (&self.sampler, &self.checker);
+        let (scene, polytope) = (&self.scene, &self.polytope);
+        let mut selection = Selection::new();
+        let mut batches: Vec<&mut [Candidate]> = self.batch.chunks_mut(size).collect();
+        sampler.generate_parallel(0, batches[0]).unwrap();
+        for i in 0..batches.len() {
+            let (done, rest) = batches.split_at_mut(i + 1);
+            let current: &[Candidate] = done[i];
+            let selection = &mut selection;
+            rayon::join(
+                || {
+                    if let Some(next) = rest.first_mut() {
+                        sampler.generate_parallel((i + 1) * size, next).unwrap();
+                    }
+                },
+                || checker.screen(current, scene, polytope, selection),
+            );
+        }
+        black_box(checker.finish(self.batch.chunks(size), scene, polytope, &mut selection));
+        selection
+    }
+
     /// The reference full check.
     fn check_full(&self, parallel: bool) -> Selection {
         let mut selection = Selection::new();
@@ -136,36 +168,59 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
     let mut t = setup(obstacle_ds);
     let mut group = c.benchmark_group("sample_check");
     for (mode, parallel) in [("serial", false), ("parallel", true)] {
+        // on a worker of the tick pool, as the runtime calls them (runtime::threads)
         group.bench_function(format!("tick_{mode}{suffix}"), |b| {
-            b.iter(|| {
-                t.prepare();
-                t.generate(parallel);
-                black_box(t.check(parallel))
+            on_tick_pool(|| {
+                b.iter(|| {
+                    t.prepare();
+                    t.generate(parallel);
+                    black_box(t.check(parallel))
+                })
             })
         });
         group.bench_function(format!("tick_{mode}_full_check{suffix}"), |b| {
-            b.iter(|| {
-                t.prepare();
-                t.generate(parallel);
-                black_box(t.check_full(parallel))
+            on_tick_pool(|| {
+                b.iter(|| {
+                    t.prepare();
+                    t.generate(parallel);
+                    black_box(t.check_full(parallel))
+                })
             })
         });
     }
+    group.bench_function(format!("tick_parallel_overlapped{suffix}"), |b| {
+        on_tick_pool(|| b.iter(|| black_box(t.tick_overlapped())))
+    });
+    // the same tick called from outside the pool, as the runtime did before: each of its nine parallel
+    // calls queues a job, wakes a worker and blocks until it is done
+    group.bench_function(format!("tick_parallel_outside_pool{suffix}"), |b| {
+        b.iter(|| {
+            t.prepare();
+            t.generate(true);
+            black_box(t.check(true))
+        })
+    });
     group.bench_function(format!("prepare{suffix}"), |b| b.iter(|| t.prepare()));
     t.prepare();
     for (mode, parallel) in [("serial", false), ("parallel", true)] {
         group.bench_function(format!("generate_{mode}{suffix}"), |b| {
-            b.iter(|| t.generate(parallel))
+            on_tick_pool(|| b.iter(|| t.generate(parallel)))
         });
         group.bench_function(format!("check_{mode}{suffix}"), |b| {
-            b.iter(|| black_box(t.check(parallel)))
+            on_tick_pool(|| b.iter(|| black_box(t.check(parallel))))
         });
         group.bench_function(format!("check_full_{mode}{suffix}"), |b| {
-            b.iter(|| black_box(t.check_full(parallel)))
+            on_tick_pool(|| b.iter(|| black_box(t.check_full(parallel))))
         });
     }
     group.finish();
+    let overlapped = on_tick_pool(|| t.tick_overlapped());
     let (fast, full) = (t.check(true), t.check_full(true));
+    assert_eq!(
+        (overlapped.chosen(), overlapped.counts),
+        (fast.chosen(), fast.counts),
+        "overlapping the stages changes nothing"
+    );
     assert_eq!(
         fast.chosen().map(|c| c.index),
         full.chosen().map(|c| c.index),

@@ -1,5 +1,5 @@
 //! `--mode inproc`: the five stage nodes and the recorder in this process, over the in-memory link, polled
-//! in pipeline order on one thread. One pass of polls runs a tick in lockstep; in realtime the loop sleeps
+//! in pipeline order on one thread, a worker of the tick pool ([`crate::threads`]). One pass of polls runs a tick in lockstep; in realtime the loop sleeps
 //! until the plant's next deadline when every node waits.
 
 use std::time::Instant;
@@ -21,6 +21,8 @@ use crate::summary::{End, Ending};
 /// The pipeline in this process, every message buffer allocated by the link and reused.
 pub struct InprocPipeline {
     clock: Clock,
+    /// `--rt`: spin this long before the plant's deadline instead of sleeping through it.
+    spin: Option<std::time::Duration>,
     plant: PlantNode,
     plant_ports: PlantPorts<MemLink>,
     publisher: PublisherNode<MemLink>,
@@ -65,8 +67,10 @@ impl InprocPipeline {
         let checker = CheckerNode::new(CheckerStage::new(scenario)?);
         let optimizer = OptimizerNode::new(OptimizerStage::new(scenario, options.strategy)?);
         let recorder = Recorder::new(scenario);
-        Ok(Self {
+        let batches = BatchPlan::of(scenario);
+        let pipeline = Self {
             clock: options.clock,
+            spin: options.rt.then_some(crate::threads::SPIN_BEFORE_BLOCK),
             plant_ports: plant.open(&link)?,
             publisher_ports: publisher.open(&link)?,
             sampler_ports: sampler.open(&link)?,
@@ -79,7 +83,10 @@ impl InprocPipeline {
             checker,
             optimizer,
             recorder,
-        })
+        };
+        // every message buffer of a tick made now, not on the first ticks
+        link.reserve_samples(batches.count(), batches.per_batch);
+        Ok(pipeline)
     }
 
     fn pass(&mut self) -> Result<Pass, NodeError> {
@@ -119,6 +126,10 @@ impl InprocPipeline {
     /// over). In lockstep that is one pass: the plant applies the last tick's plan and publishes its new
     /// state, the stages plan for it, and the recorder records the tick that ended.
     pub fn tick(&mut self) -> Result<(), RunError> {
+        crate::threads::on_tick_pool(|| self.tick_here())
+    }
+
+    fn tick_here(&mut self) -> Result<(), RunError> {
         loop {
             let tick = self.plant.state().header.tick;
             let pass = self.pass()?;
@@ -137,7 +148,12 @@ impl InprocPipeline {
         }
         match (self.clock, pass.wake_at) {
             (Clock::Realtime, Some(at)) => {
-                std::thread::sleep(at.saturating_duration_since(Instant::now()));
+                // sleep to the deadline, or (--rt) to a spin before it, against a late timer wake-up
+                let spin = self.spin.unwrap_or_default();
+                std::thread::sleep(at.saturating_duration_since(Instant::now()).saturating_sub(spin));
+                while Instant::now() < at {
+                    core::hint::spin_loop();
+                }
                 Ok(())
             }
             _ => Err(RunError::Stalled { tick }),
@@ -162,7 +178,14 @@ impl InprocPipeline {
 
     /// Run to the end of the scenario, or until SIGINT/SIGTERM (when the process installed the transport's
     /// handler) or a write error of the sink ends it early; every tick recorded so far is kept.
-    pub fn run(mut self) -> Result<(crate::node::Recording, Ending), RunError> {
+    ///
+    /// The loop runs on a worker of the tick pool ([`crate::threads::on_tick_pool`]), so the sampler's and
+    /// the checker's parallel calls start on this thread instead of waking a pool and waiting for it.
+    pub fn run(self) -> Result<(crate::node::Recording, Ending), RunError> {
+        crate::threads::on_tick_pool(move || self.run_here())
+    }
+
+    fn run_here(mut self) -> Result<(crate::node::Recording, Ending), RunError> {
         let mut ending = Ending::default();
         loop {
             if transport::shutdown_requested() {
@@ -184,7 +207,14 @@ impl InprocPipeline {
             }
             self.wait(pass, tick)?;
         }
-        self.recorder.finish(&self.recorder_ports)?;
+        match self.recorder.finish(&self.recorder_ports) {
+            Ok(()) => {}
+            // the sink's writer reports an error of the last records here: the run failed, its records stay
+            Err(e @ NodeError::Sink(_)) => {
+                ending.abort = ending.abort.or(Some((End::Failed, e.to_string())));
+            }
+            Err(e) => return Err(e.into()),
+        }
         Ok((self.recorder.into_recording(), ending))
     }
 }
@@ -200,6 +230,9 @@ pub fn run_inproc_with(
     options: &RunOptions,
     sink: Option<Box<dyn crate::record::RecordSink>>,
 ) -> Result<RunOutcome, RunError> {
+    if options.rt && !crate::threads::set_tick_pool_realtime() {
+        tracing::warn!("--rt: the tick pool was started before this run; its threads stay as they are");
+    }
     let mut pipeline = InprocPipeline::new(scenario, options)?;
     if let Some(sink) = sink {
         pipeline = pipeline.with_sink(sink);
