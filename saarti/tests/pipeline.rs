@@ -251,7 +251,7 @@ fn child_pid(stage: &str, ns: &Namespace) -> Option<u32> {
 fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
     // (with the default `--on-failure restart` the supervisor restarts it instead: tests/faults.rs)
     let ns = unique_namespace("die");
-    let runner = Command::new(env!("CARGO_BIN_EXE_saarti"))
+    let mut runner = Command::new(env!("CARGO_BIN_EXE_saarti"))
         .args([
             "run",
             "--mode",
@@ -280,14 +280,32 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    std::thread::sleep(Duration::from_millis(200));
+    // kill it once the run has started (the runner logs it; connecting takes longer on a loaded machine)
+    let (connected, seen) = std::sync::mpsc::channel();
+    let log = runner.stderr.take().expect("stderr is piped");
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut all = String::new();
+        for line in std::io::BufReader::new(log).lines() {
+            let line = line.unwrap_or_default();
+            if line.contains("pipeline connected") {
+                let _ = connected.send(());
+            }
+            all += &line;
+            all.push('\n');
+        }
+        all
+    });
+    let started = seen.recv_timeout(Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(100));
     Command::new("kill")
         .args(["-KILL", &pid.to_string()])
         .status()
         .unwrap();
-    let out = runner.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_ne!(out.status.code(), Some(0), "{stderr}");
+    let status = runner.wait().unwrap();
+    let stderr = reader.join().unwrap();
+    assert!(started.is_ok(), "the pipeline never connected: {stderr}");
+    assert_ne!(status.code(), Some(0), "{stderr}");
     assert!(stderr.contains("the run failed: checker exited"), "{stderr}");
     // the dead checker's resources are cleaned up at the next start, and the namespace works again
     let sc = scenario(Preset::Tight10, 0.95);
