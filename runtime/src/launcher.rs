@@ -157,6 +157,16 @@ impl Launch<'_> {
         if restart {
             command.arg("--restart");
         }
+        // a soak's plant and publisher know the episodes' draws; a restarted publisher takes up the newest
+        if let Some(soak) = &options.soak
+            && matches!(stage, StageId::Plant | StageId::Publisher)
+        {
+            command.arg("--soak").arg(format!("{}:{}", soak.seed, soak.ticks));
+            if restart {
+                let (episode, start) = soak.tracker.current();
+                command.arg("--episode").arg(format!("{episode}@{start}"));
+            }
+        }
         // a corrupt-message fault is the stage's own to inject (once: not again after a restart)
         if !restart
             && let Some(fault) = options
@@ -341,6 +351,11 @@ pub fn run_pipeline(
         let mut recorder = Recorder::<IpcLink>::new(scenario).with_progress(Arc::clone(&progress));
         if let Some(sink) = sink {
             recorder = recorder.with_sink(sink);
+        }
+        if let Some(soak) = &options.soak {
+            recorder = recorder
+                .streaming()
+                .with_episodes(crate::soak::Episodes::new(scenario, soak.seed));
         }
         let namespace = namespace.clone();
         let run = run.clone();

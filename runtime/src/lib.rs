@@ -13,6 +13,7 @@
 //!   JSON contract;
 //! - [`scenario`], [`options`]: what a run is asked to do.
 
+pub mod draws;
 pub mod error;
 pub mod fault;
 pub mod inproc;
@@ -26,6 +27,7 @@ pub mod progress;
 pub mod record;
 pub mod run;
 pub mod scenario;
+pub mod soak;
 pub mod stages;
 pub mod summary;
 

@@ -167,6 +167,8 @@ pub struct RunOptions {
     /// Faults to inject (ipc mode).
     pub faults: Vec<crate::fault::Fault>,
     pub on_failure: OnFailure,
+    /// Episodes back to back on one pipeline (`saarti soak`, ipc mode; see [`crate::soak`]).
+    pub soak: Option<crate::soak::SoakRun>,
 }
 
 impl RunOptions {
@@ -181,6 +183,7 @@ impl RunOptions {
             observers: 0,
             faults: Vec::new(),
             on_failure: OnFailure::Restart,
+            soak: None,
         }
     }
 

@@ -50,6 +50,8 @@ pub struct StageSettings {
     pub corrupt_at: Option<u64>,
     /// The runner's pid: the stage ends when it is gone.
     pub parent: Option<u32>,
+    /// A soak (the plant and the publisher): its seed, length and the episode to take up.
+    pub soak: Option<crate::soak::SoakStage>,
 }
 
 /// Why a stage process ended with an error.
@@ -324,8 +326,12 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
     let nothing = || Ok(());
     match stage {
         StageId::Plant => {
+            let mut plant = PlantStage::new(scenario)?;
+            if let Some(soak) = settings.soak {
+                plant = plant.with_soak(crate::soak::Episodes::new(scenario, soak.seed), soak.ticks);
+            }
             let node = PlantNode::new(
-                PlantStage::new(scenario)?,
+                plant,
                 DegradedPolicy::new(scenario),
                 settings.clock,
                 scenario.discretization.ts,
@@ -334,8 +340,12 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
             open_and_drive(node, settings, wait_for_go)
         }
         StageId::Publisher => {
-            let node = PublisherNode::new(PublisherStage::new(scenario, settings.strategy))
-                .with_corruption_at(settings.corrupt_at);
+            let mut publisher = PublisherStage::new(scenario, settings.strategy);
+            if let Some(soak) = settings.soak {
+                let episodes = crate::soak::Episodes::new(scenario, soak.seed);
+                publisher = publisher.with_soak(episodes, settings.strategy, soak.episode, soak.start_tick);
+            }
+            let node = PublisherNode::new(publisher).with_corruption_at(settings.corrupt_at);
             open_and_drive(node, settings, nothing)
         }
         StageId::Sampler => {

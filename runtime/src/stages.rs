@@ -127,7 +127,9 @@ impl DegradedPolicy {
     /// `tick - plan tick`) while the plan lasts and is younger than [`PLAN_HOLD`]; then a controlled stop in
     /// the lane; before any plan, the command held so far at the assumed friction `mu_asm`.
     pub fn command(&self, newest: Option<&PlanMsg>, state: &PlantStateMsg) -> Command {
-        let Some(p) = newest else {
+        // a plan of an earlier soak episode was made for another vehicle state (never so in a plain run)
+        let started = crate::soak::episode_start(state, self.ts);
+        let Some(p) = newest.filter(|p| p.header.tick >= started) else {
             return Command {
                 input: state.last_command,
                 mu: self.mu_asm,
@@ -192,6 +194,15 @@ pub struct PlantStage {
     ts: f64,
     tick: u64,
     end: Option<RunEnd>,
+    /// A soak: episodes back to back until its last tick.
+    soak: Option<PlantSoak>,
+}
+
+/// The plant's part of a soak ([`crate::soak`]).
+struct PlantSoak {
+    episodes: crate::soak::Episodes,
+    ticks: u64,
+    episode: u64,
 }
 
 impl PlantStage {
@@ -239,7 +250,57 @@ impl PlantStage {
             ts: scenario.discretization.ts,
             tick: 0,
             end: None,
+            soak: None,
         })
+    }
+
+    /// Run `episodes` back to back (the scenario this stage was built from is episode 0's) until the state
+    /// of tick `ticks`, which ends the run.
+    pub fn with_soak(mut self, episodes: crate::soak::Episodes, ticks: u64) -> Self {
+        self.soak = Some(PlantSoak {
+            episodes,
+            ticks,
+            episode: 0,
+        });
+        self
+    }
+
+    /// The tick after an episode's end: instead of applying the tick's command, put the vehicle in the next
+    /// episode's initial condition (its draw's obstacle and friction), at the next tick and time 0.
+    fn next_episode(&mut self, command: Command, next: &mut PlantStateMsg) -> Result<(), StageError> {
+        let Some(soak) = self.soak.as_mut() else {
+            return Ok(());
+        };
+        soak.episode += 1;
+        let fresh = PlantStage::new(&soak.episodes.scenario(soak.episode))?;
+        self.plant = fresh.plant;
+        self.initial = fresh.initial;
+        self.end = None;
+        self.tick += 1;
+        *next = self.initial;
+        next.header = MsgHeader::new(self.tick);
+        // where the command that was not applied came from: the record keeps saying whether the plan was late
+        next.command_mu = command.mu;
+        next.command_plan_tick = command.plan_tick;
+        next.command_source = command.source as u32;
+        self.mark_end(next);
+        Ok(())
+    }
+
+    /// Flag the state that ends the run: the episode's end, or in a soak its last tick.
+    fn mark_end(&mut self, next: &mut PlantStateMsg) {
+        let over = match &self.soak {
+            None => self.end.is_some(),
+            Some(soak) => {
+                if self.tick >= soak.ticks {
+                    self.end = self.end.or(Some(RunEnd::Horizon));
+                }
+                self.tick >= soak.ticks
+            }
+        };
+        if over {
+            next.header.flags |= FLAG_RUN_OVER;
+        }
     }
 
     /// The state message of tick 0: the vehicle in steady cornering with the trim command.
@@ -264,6 +325,9 @@ impl Stage for PlantStage {
     /// Apply the command for one tick and write the state message of the next tick (flagged
     /// [`FLAG_RUN_OVER`] when the run ends there).
     fn step(&mut self, command: Command, next: &mut PlantStateMsg) -> Result<(), StageError> {
+        if self.soak.is_some() && self.end.is_some() {
+            return self.next_episode(command, next);
+        }
         let u = Input::from(command.input);
         let sample = self.plant.advance(&u, command.mu, self.ts);
         self.tick += 1;
@@ -285,9 +349,7 @@ impl Stage for PlantStage {
             accident,
         };
         self.end = run_end(next, &self.termination);
-        if self.end.is_some() {
-            next.header.flags |= FLAG_RUN_OVER;
-        }
+        self.mark_end(next);
         Ok(())
     }
 }
@@ -298,39 +360,84 @@ pub struct PublisherStage {
     vehicle: model::VehicleParams,
     limits: model::ActuatorLimits,
     n_facets: usize,
+    /// A soak: the episodes' draws, and the episode under way with the tick it began at.
+    soak: Option<(crate::soak::Episodes, Strategy, u64, u64)>,
+}
+
+fn scene_publisher(
+    scenario: &Scenario,
+    strategy: Strategy,
+) -> ScenePublisher<Box<dyn Fn(f64) -> f64 + Send>> {
+    let friction: FrictionMap = scenario.friction.clone();
+    let adaptation = if strategy.adapts() {
+        FrictionAdaptation::Adaptive
+    } else {
+        FrictionAdaptation::Fixed
+    };
+    let obstacles: Vec<Obstacle> = scenario.obstacles();
+    ScenePublisher::new(
+        Road::new(&scenario.road),
+        &obstacles,
+        adaptation,
+        scenario.estimator,
+        Box::new(move |s| friction.at(s)),
+        S_REF,
+        scenario.discretization.ts,
+    )
 }
 
 impl PublisherStage {
     pub fn new(scenario: &Scenario, strategy: Strategy) -> Self {
-        let friction: FrictionMap = scenario.friction.clone();
-        let adaptation = if strategy.adapts() {
-            FrictionAdaptation::Adaptive
-        } else {
-            FrictionAdaptation::Fixed
-        };
-        let obstacles: Vec<Obstacle> = scenario.obstacles();
         Self {
-            publisher: ScenePublisher::new(
-                Road::new(&scenario.road),
-                &obstacles,
-                adaptation,
-                scenario.estimator,
-                Box::new(move |s| friction.at(s)),
-                S_REF,
-                scenario.discretization.ts,
-            ),
+            publisher: scene_publisher(scenario, strategy),
             vehicle: scenario.vehicle,
             limits: scenario.limits,
             n_facets: scenario.polytope.n_facets,
+            soak: None,
         }
+    }
+
+    /// Follow the episodes of a soak, from `episode`, begun at `start_tick` (0 and 0 from the start; a
+    /// restarted publisher is told the newest its runner knew of).
+    pub fn with_soak(
+        mut self,
+        episodes: crate::soak::Episodes,
+        strategy: Strategy,
+        episode: u64,
+        start_tick: u64,
+    ) -> Self {
+        self.publisher = scene_publisher(&episodes.scenario(episode), strategy);
+        self.soak = Some((episodes, strategy, episode, start_tick));
+        self
+    }
+
+    /// Whether `state` belongs to the episode under way, moving on to the next one when it begins (a fresh
+    /// delay line and the next draw's obstacle and friction); a state of an earlier episode (the history a
+    /// restarted publisher is handed) does not.
+    fn follow_episode(&mut self, state: &PlantStateMsg) -> bool {
+        let Some((episodes, strategy, episode, start_tick)) = &mut self.soak else {
+            return true;
+        };
+        let start = crate::soak::episode_start(state, episodes.ts());
+        if start < *start_tick {
+            return false;
+        }
+        if start > *start_tick {
+            *episode += 1;
+            *start_tick = start;
+            self.publisher = scene_publisher(&episodes.scenario(*episode), *strategy);
+        }
+        true
     }
 }
 
 impl PublisherStage {
     /// Remember the vehicle's position at the state's tick for the friction estimate's delay line.
     pub fn observe(&mut self, state: &PlantStateMsg) {
-        self.publisher
-            .observe(state.header.tick, &State::from(state.state));
+        if self.follow_episode(state) {
+            self.publisher
+                .observe(state.header.tick, &State::from(state.state));
+        }
     }
 
     /// Ticks of state history the friction estimate needs (a restarted publisher gets them from the plant's
@@ -397,6 +504,8 @@ pub struct SamplerStage {
     sampler: sampler::Sampler,
     previous_plan: model::Trajectory,
     has_previous_plan: bool,
+    previous_plan_tick: u64,
+    ts: f64,
 }
 
 /// One batch of the sampler: candidates `first .. first + out.len()` of the tick [`SamplerStage::prepare`]d.
@@ -410,6 +519,8 @@ impl SamplerStage {
             sampler: sampler::Sampler::new(&scenario.sampler, scenario.vehicle, scenario.discretization)?,
             previous_plan: model::Trajectory::zeroed(),
             has_previous_plan: false,
+            previous_plan_tick: 0,
+            ts: scenario.discretization.ts,
         })
     }
 
@@ -422,11 +533,14 @@ impl SamplerStage {
     pub fn remember_plan(&mut self, plan: &PlanMsg) {
         self.previous_plan = plan.trajectory;
         self.has_previous_plan = plan.trajectory.len > 0;
+        self.previous_plan_tick = plan.header.tick;
     }
 
     /// Set up the tick from the measured state and the scene; returns how many candidates it has.
     pub fn prepare(&mut self, state: &PlantStateMsg, scene: &SceneMsg) -> Result<usize, StageError> {
-        let previous = self.has_previous_plan.then_some(&self.previous_plan);
+        // a plan of an earlier soak episode was made for another vehicle state (never so in a plain run)
+        let current = self.previous_plan_tick >= crate::soak::episode_start(state, self.ts);
+        let previous = (self.has_previous_plan && current).then_some(&self.previous_plan);
         self.sampler.prepare(
             &State::from(state.state),
             &Input::from(state.last_command),

@@ -81,6 +81,68 @@ enum Command {
     Record(RecordArgs),
     /// Run the planner again on a recording's states and scenes; check every tick's plan bit for bit.
     Replay(ReplayArgs),
+    /// Episodes back to back on one long-lived multi-process pipeline, with faults injected again and again.
+    Soak(SoakArgs),
+    /// A busy neighbour for soak tests: flood an iceoryx2 service of its own (not a run's) with 4 KiB
+    /// messages and read them back.
+    #[command(hide = true)]
+    Flood(FloodArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct SoakArgs {
+    /// Soak time, s of run time (ticks x Ts).
+    #[arg(long)]
+    seconds: f64,
+    /// The initial condition and road (a preset or a TOML file); each episode draws its obstacle and road
+    /// condition as the Monte Carlo study does.
+    #[arg(long, default_value = "curve-15")]
+    scenario: String,
+    /// The control tick, s (replaces the scenario's `discretization.ts`).
+    #[arg(long)]
+    ts: Option<f64>,
+    /// Seed of the episodes' draws: the same seed gives the same episode sequence.
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    /// Faults, comma-separated, cycled through, one every --fault-every seconds: kill:STAGE, term:STAGE,
+    /// stall:STAGE+D (no @T: the soak times them).
+    #[arg(long)]
+    inject: Option<String>,
+    /// Seconds of run time between faults.
+    #[arg(long, default_value_t = 30.0)]
+    fault_every: f64,
+    #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
+    strategy: Strategy,
+    #[arg(long, default_value = "realtime", value_parser = enum_parser::<Clock>(Clock::NAMES))]
+    clock: Clock,
+    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
+    namespace: Namespace,
+    /// Busy-poll instead of waiting on events (for isolated cores).
+    #[arg(long)]
+    spin: bool,
+    #[arg(long, default_value = "restart", value_parser = enum_parser::<OnFailure>(OnFailure::NAMES))]
+    on_failure: OnFailure,
+    #[command(flatten)]
+    qp: QpSolverFlag,
+    /// Write records.csv (every tick, as the soak goes) and summary.json (the soak's summary) here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object on the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct FloodArgs {
+    /// The neighbour's own namespace (its service is `<namespace>/neighbour/flood`).
+    #[arg(long, value_parser = namespace_parser)]
+    namespace: Namespace,
+    /// Messages a second.
+    #[arg(long, default_value_t = 10_000)]
+    rate: u64,
+    /// How long, s (SIGINT / SIGTERM end it earlier).
+    #[arg(long)]
+    seconds: f64,
 }
 
 #[derive(clap::Args, Debug)]
@@ -385,6 +447,12 @@ fn main() -> ExitCode {
         Command::Layouts => layouts(),
         Command::Record(args) => record(args),
         Command::Replay(args) => replay(args),
+        Command::Soak(args) => match soak(args) {
+            Ok(Some(code)) => return ExitCode::from(code),
+            Ok(None) => Ok(()),
+            Err(e) => Err(e),
+        },
+        Command::Flood(args) => flood(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -455,6 +523,7 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         observers: args.observers,
         faults,
         on_failure: args.on_failure,
+        soak: None,
     };
     Ok((scenario, options))
 }
@@ -463,14 +532,7 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
 /// summary and files were written.
 fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
     let (scenario, options) = run_settings(&args)?;
-    // the folder is checked (and records.csv opened) before the run, so a finished run cannot lose its files
-    let sink = match &args.out {
-        Some(dir) => Some(studies::output::prepare_run_dir(dir).map_err(|e| Failure::usage(e.to_string()))?),
-        None => None,
-    };
-    // SIGINT / SIGTERM end the run cleanly, with what was recorded
-    transport::install_termination_handler();
-    let sink = sink.map(|s| Box::new(s) as Box<dyn runtime::record::RecordSink>);
+    let sink = records_sink(args.out.as_deref(), studies::output::prepare_run_dir)?;
     let outcome = runtime::run_with(&scenario, &options, sink)?;
     if let Some(dir) = &args.out {
         studies::output::write_run(dir, &scenario, &options, &outcome)?;
@@ -484,15 +546,40 @@ fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
     if args.json {
         outln!("{}", serde_json::to_string(summary)?);
     }
-    Ok(match summary.end {
+    Ok(early_end_code(
+        summary.end,
+        summary.signal,
+        &summary.failure,
+        "run",
+    ))
+}
+
+/// The sink of `records.csv` in `dir`, prepared by `prepare` before the run (the folder is checked and the
+/// file opened first, so a finished run cannot lose its files), and the SIGINT / SIGTERM handler that ends
+/// the run cleanly with what was recorded.
+fn records_sink(
+    dir: Option<&std::path::Path>,
+    prepare: fn(&std::path::Path) -> Result<studies::output::CsvRecordSink, studies::output::OutputError>,
+) -> Result<Option<Box<dyn runtime::record::RecordSink>>, Failure> {
+    let sink = match dir {
+        Some(dir) => Some(prepare(dir).map_err(|e| Failure::usage(e.to_string()))?),
+        None => None,
+    };
+    transport::install_termination_handler();
+    Ok(sink.map(|s| Box::new(s) as Box<dyn runtime::record::RecordSink>))
+}
+
+/// The exit code of a run or soak that ended early: 1 when it failed, 128 + the signal (130 for SIGINT, 143
+/// for SIGTERM) when it was interrupted; `None` otherwise.
+fn early_end_code(end: End, signal: Option<i32>, failure: &str, what: &str) -> Option<u8> {
+    match end {
         End::Failed => {
-            eprintln!("saarti: the run failed: {}", summary.failure);
+            eprintln!("saarti: the {what} failed: {failure}");
             Some(1)
         }
-        // 128 + the signal: 130 for SIGINT, 143 for SIGTERM
-        End::Interrupted => Some(128 + summary.signal.unwrap_or(2).clamp(1, 64) as u8),
+        End::Interrupted => Some(128 + signal.unwrap_or(2).clamp(1, 64) as u8),
         _ => None,
-    })
+    }
 }
 
 fn base_scenario(base: Option<&str>) -> Result<Scenario, Failure> {
@@ -727,4 +814,87 @@ fn replay(args: ReplayArgs) -> Result<(), Failure> {
             d.tick, d.what
         ))),
     }
+}
+
+/// The soak's scenario and options from its flags, validated (exit 2 naming the flag otherwise).
+fn soak_settings(args: &SoakArgs) -> Result<(Scenario, runtime::soak::SoakOptions), Failure> {
+    use runtime::soak::SoakOptions;
+    let mut scenario = Scenario::load(&args.scenario)?;
+    args.qp.apply(&mut scenario);
+    if let Some(ts) = args.ts {
+        model::error::check::in_range("--ts", ts, 1e-3, 1.0)?;
+        scenario.discretization.ts = ts;
+    }
+    scenario.validate()?;
+    let faults = match &args.inject {
+        Some(text) => SoakOptions::parse_faults(text).map_err(|e| Failure::usage(e.to_string()))?,
+        None => Vec::new(),
+    };
+    let options = SoakOptions {
+        seconds: args.seconds,
+        fault_every: args.fault_every,
+        faults,
+        seed: args.seed,
+        run: RunOptions {
+            clock: args.clock,
+            waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
+            on_failure: args.on_failure,
+            ..RunOptions::ipc(args.strategy, args.namespace.clone())
+        },
+    };
+    options
+        .validate(scenario.discretization.ts)
+        .map_err(|e| Failure::usage(e.to_string()))?;
+    Ok((scenario, options))
+}
+
+/// `saarti soak`. `Some(code)` when it ended early (failed: 1, interrupted: 130 / 143) after its summary
+/// was written.
+fn soak(args: SoakArgs) -> Result<Option<u8>, Failure> {
+    let (scenario, options) = soak_settings(&args)?;
+    let sink = records_sink(args.out.as_deref(), studies::output::prepare_soak_dir)?;
+    let summary = runtime::soak::run_soak(&scenario, &options, sink)?;
+    if let Some(dir) = &args.out {
+        write_json(dir, "summary.json", &summary)?;
+    }
+    outln!("{}", summary.human());
+    if args.json {
+        outln!("{}", serde_json::to_string(&summary)?);
+    }
+    Ok(early_end_code(
+        summary.end,
+        summary.signal,
+        &summary.failure,
+        "soak",
+    ))
+}
+
+fn flood(args: FloodArgs) -> Result<(), Failure> {
+    if !args.seconds.is_finite() || args.seconds <= 0.0 || args.seconds > runtime::soak::MAX_SECONDS {
+        return Err(Failure::usage(format!(
+            "--seconds {}: expected a duration in (0, {}] s",
+            args.seconds,
+            runtime::soak::MAX_SECONDS
+        )));
+    }
+    if args.rate == 0 || args.rate > 1_000_000 {
+        return Err(Failure::usage(format!(
+            "--rate {}: expected 1..=1000000 messages a second",
+            args.rate
+        )));
+    }
+    let report = transport::flood(
+        &args.namespace,
+        args.rate,
+        std::time::Duration::from_secs_f64(args.seconds),
+    )
+    .map_err(|e| Failure::usage(format!("flood: {e}")))?;
+    outln!(
+        "flood {}/{}: sent {} messages of 4 KiB, read {}",
+        args.namespace,
+        transport::FLOOD_SERVICE,
+        report.sent,
+        report.received
+    );
+    Ok(())
 }

@@ -42,6 +42,12 @@ struct StageArgs {
     /// The runner's pid: end when it is gone.
     #[arg(long)]
     parent_pid: Option<u32>,
+    /// A soak (plant and publisher): SEED:TICKS, episodes back to back until tick TICKS.
+    #[arg(long, value_parser = runtime::soak::SoakStage::parse)]
+    soak: Option<runtime::soak::SoakStage>,
+    /// With --soak, for a restarted stage: EPISODE@START_TICK, the episode under way.
+    #[arg(long, requires = "soak")]
+    episode: Option<String>,
 }
 
 fn parse_run_id(text: &str) -> Result<RunIdentity, String> {
@@ -99,7 +105,19 @@ pub fn main(stage: StageId) -> ExitCode {
         restart: args.restart,
         corrupt_at: args.corrupt_at,
         parent: args.parent_pid,
+        soak: None,
     };
+    let soak = match (args.soak, args.episode.as_deref()) {
+        (Some(soak), Some(episode)) => match soak.with_episode(episode) {
+            Ok(soak) => Some(soak),
+            Err(e) => {
+                eprintln!("{stage}: --episode {e}");
+                return ExitCode::from(2);
+            }
+        },
+        (soak, _) => soak,
+    };
+    let settings = StageSettings { soak, ..settings };
     match run_stage(stage, &settings) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ (ProcessError::Stopped | ProcessError::StoppedWhileConnecting { .. })) => {

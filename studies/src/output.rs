@@ -73,11 +73,20 @@ impl runtime::record::RecordSink for CsvRecordSink {
 /// Check before a run that `dir` can hold its files: create it and `records.csv` (empty), and return the
 /// sink that appends to it. A folder that cannot be written is refused here, not after the run.
 pub fn prepare_run_dir(dir: &Path) -> Result<CsvRecordSink, OutputError> {
+    prepare_dir(dir, &["timing.csv", "summary.json", "run.svg"])
+}
+
+/// [`prepare_run_dir`] for `saarti soak`, which writes `records.csv` and `summary.json` only.
+pub fn prepare_soak_dir(dir: &Path) -> Result<CsvRecordSink, OutputError> {
+    prepare_dir(dir, &["summary.json"])
+}
+
+fn prepare_dir(dir: &Path, others: &[&str]) -> Result<CsvRecordSink, OutputError> {
     ensure_dir(dir)?;
     let path = dir.join("records.csv");
     let file = std::fs::File::create(&path).map_err(|e| write_err(&path, e))?;
     // the other files too, so a read-only file among them is found now
-    for name in ["timing.csv", "summary.json", "run.svg"] {
+    for name in others {
         let other = dir.join(name);
         std::fs::OpenOptions::new()
             .create(true)

@@ -109,6 +109,7 @@ mod endpoint;
 mod error;
 mod impostor;
 mod names;
+mod neighbour;
 mod port;
 mod qos;
 mod run;
@@ -126,6 +127,7 @@ pub use error::{IpcError, REBUILD_ADVICE};
 #[doc(hidden)]
 pub use impostor::LayoutImpostor;
 pub use names::{MAX_NAMESPACE_LEN, MAX_STAGE_NAME_LEN, Namespace};
+pub use neighbour::{FLOOD_SERVICE, FloodMsg, FloodReport, flood};
 pub use port::{Inbox, Loan, Outbox, Received};
 pub use qos::{
     EVENT_ID_MAX, PublisherMemory, memory_table, pipeline_memory, publisher_memory, qos_table_markdown,

@@ -143,6 +143,12 @@ pub struct Recorder<L: Link> {
     refusals: Refusals,
     newest: [Option<u64>; 5],
     done: bool,
+    /// Records completed (also those not kept).
+    completed: usize,
+    /// Keep nothing but the timings (a soak: the records go to the sink only, so memory stays flat).
+    streaming: bool,
+    /// A soak: the episodes' draws (their obstacles), the episode under way and the tick it began at.
+    episodes: Option<(crate::soak::Episodes, u64, u64)>,
     _link: core::marker::PhantomData<fn() -> L>,
 }
 
@@ -175,7 +181,35 @@ impl<L: Link> Recorder<L> {
             refusals: Refusals::default(),
             newest: [None; 5],
             done: false,
+            completed: 0,
+            streaming: false,
+            episodes: None,
             _link: core::marker::PhantomData,
+        }
+    }
+
+    /// Hand the records to the sink only and keep no records, plans or messages (the timings stay).
+    pub fn streaming(mut self) -> Self {
+        self.streaming = true;
+        self
+    }
+
+    /// Follow the episodes of a soak: each tick's plan margins against its own episode's obstacles.
+    pub fn with_episodes(mut self, episodes: crate::soak::Episodes) -> Self {
+        self.obstacles = episodes.obstacles(0);
+        self.episodes = Some((episodes, 0, 0));
+        self
+    }
+
+    /// Move on to the next episode when `state` begins it.
+    fn follow_episode(&mut self, state: &PlantStateMsg) {
+        if let Some((episodes, episode, start_tick)) = &mut self.episodes {
+            let start = crate::soak::episode_start(state, episodes.ts());
+            if start > *start_tick {
+                *episode += 1;
+                *start_tick = start;
+                self.obstacles = episodes.obstacles(*episode);
+            }
         }
     }
 
@@ -201,7 +235,7 @@ impl<L: Link> Recorder<L> {
         while let Some(r) = ports.telemetry.try_receive()? {
             self.telemetry(&r.message);
         }
-        let records = self.recording.records.len();
+        let records = self.completed;
         let timings = &mut self.recording.timings;
         timings.truncate(records);
         while timings.len() < records {
@@ -329,10 +363,13 @@ impl<L: Link> Recorder<L> {
         if let Some(sink) = &mut self.sink {
             sink.record(&record).map_err(|e| NodeError::Sink(e.to_string()))?;
         }
-        self.recording.records.push(record);
-        self.recording
-            .plans
-            .push(plan.map_or(Trajectory::zeroed(), |p| p.trajectory));
+        self.completed += 1;
+        if !self.streaming {
+            self.recording.records.push(record);
+            self.recording
+                .plans
+                .push(plan.map_or(Trajectory::zeroed(), |p| p.trajectory));
+        }
         Ok(())
     }
 }
@@ -466,7 +503,15 @@ impl<L: Link> Node<L> for Recorder<L> {
                 self.done = true;
                 return Ok(Poll::Done);
             }
+            self.follow_episode(&state);
             self.current = Some(state);
+        }
+        if self.streaming {
+            let kept = &mut self.recording.messages;
+            kept.states.clear();
+            kept.scenes.clear();
+            kept.warm_starts.clear();
+            kept.plans.clear();
         }
         Ok(if busy {
             Poll::Busy
