@@ -24,7 +24,7 @@ use transport::{
 use crate::fault::{Fault, FaultKind};
 use crate::link::ipc::IpcLink;
 use crate::node::{Recorder, Recording};
-use crate::options::{OnFailure, RunOptions, Waiting};
+use crate::options::{Clock, OnFailure, RunOptions, Waiting};
 use crate::process::{CONNECT_TIMEOUT, ProcessError, Recorded};
 use crate::progress::Progress;
 use crate::record::RecordSink;
@@ -44,8 +44,18 @@ const RECORDER_FAILED: u8 = 2;
 const SUPERVISE_EVERY: Duration = Duration::from_millis(2);
 
 /// A stage is stalled when it has not reported the newest state's tick for this many ticks of wall time
-/// (DESIGN section 11: detected within two ticks).
+/// (DESIGN section 11: detected within two ticks)...
 const STALL_TICKS: f64 = 2.0;
+
+/// ... and for at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a slow tick of a
+/// loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores, docs/PERFORMANCE.md), and
+/// restarting a stage that is only slow costs far more ticks than waiting for it.
+const STALL_MIN_S: f64 = 0.1;
+
+/// How long a stage may go without progress before it counts as stalled, ns.
+fn stall_limit_ns(ts: f64) -> u64 {
+    ((STALL_TICKS * ts).max(STALL_MIN_S) * 1e9) as u64
+}
 
 /// Why the multi-process pipeline could not start.
 #[derive(Debug, thiserror::Error)]
@@ -462,6 +472,7 @@ pub fn run_pipeline(
             })
             .collect(),
         restarts: 0,
+        started_ns: monotonic_ns(),
         down: Vec::new(),
     };
     let mut recorded: Option<RecorderResult> = None;
@@ -517,6 +528,8 @@ struct Supervisor<'a> {
     progress: &'a Progress,
     injections: Vec<Injection>,
     restarts: u32,
+    /// When supervision began, CLOCK_MONOTONIC ns (a stage that has not reported yet counts from here).
+    started_ns: u64,
     /// Stages down and restarted, waiting to work again: (stage, fault report index or none, tick it went
     /// down at).
     down: Vec<(StageId, Option<usize>, u64)>,
@@ -614,7 +627,7 @@ impl Supervisor<'_> {
 
     /// Inject the faults whose time has come; resume stalled stages whose stall is over.
     fn inject(&mut self, children: &mut Children, tick: u64) {
-        for i in &mut self.injections {
+        for (index, i) in self.injections.iter_mut().enumerate() {
             if let Some(at) = i.resume_at
                 && Instant::now() >= at
             {
@@ -622,6 +635,12 @@ impl Supervisor<'_> {
                     signal(pid, libc::SIGCONT);
                 }
                 i.resume_at = None;
+                // a stall that ended before it was noticed (the stages before it were behind too): it has
+                // recovered once the stage works on a tick again
+                if i.report.detected_tick.is_none() {
+                    self.down.retain(|(s, ..)| *s != i.fault.stage);
+                    self.down.push((i.fault.stage, Some(index), tick));
+                }
             }
             if i.injected || i.fault.kind == FaultKind::Corrupt || tick < i.report.at_tick {
                 continue;
@@ -664,12 +683,32 @@ impl Supervisor<'_> {
             // restarted, still connecting: give it the connect timeout
             return false;
         }
-        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
-        let waiting_ns = monotonic_ns().saturating_sub(self.progress.newest_state_at_ns());
+        let limit_ns = stall_limit_ns(self.ts);
+        let now = monotonic_ns();
+        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
+        if self.options.clock == Clock::Realtime {
+            // the plant ticks on whatever happens, so states keep coming: a stage is stalled when it has
+            // reported nothing new for the limit while behind, and no stage before it is in that state
+            let quiet = |s: StageId| {
+                let since = self
+                    .progress
+                    .stage_tick(s)
+                    .map_or(0, |(_, at)| at)
+                    .max(self.started_ns);
+                behind(s) && now.saturating_sub(since) >= limit_ns
+            };
+            let upstream_quiet = StageId::ALL
+                .iter()
+                .take_while(|s| **s != stage)
+                .filter(|s| **s != StageId::Plant)
+                .any(|s| quiet(*s));
+            return quiet(stage) && !upstream_quiet;
+        }
+        // lockstep: the plant waits for the plan, so the newest state ages while a stage holds the others up
+        let waiting_ns = now.saturating_sub(self.progress.newest_state_at_ns());
         if waiting_ns < limit_ns {
             return false;
         }
-        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
         let upstream_done = StageId::ALL
             .iter()
             .take_while(|s| **s != stage)
@@ -680,7 +719,7 @@ impl Supervisor<'_> {
 
     /// A stalled plant cannot be restarted: note it (the run goes on when it resumes).
     fn plant_stall(&mut self, tick: u64) {
-        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
+        let limit_ns = stall_limit_ns(self.ts);
         let plant_waiting = self.progress.newest_state().is_some()
             && StageId::ALL[1..]
                 .iter()

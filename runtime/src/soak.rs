@@ -535,9 +535,10 @@ pub fn run_soak(
                         start = Some(memory_snapshot(tick));
                         last = std::time::Instant::now();
                     }
-                } else if (tick + settle >= ticks && !final_taken) || last.elapsed() >= Duration::from_secs(1)
+                } else if !final_taken && (tick + settle >= ticks || last.elapsed() >= Duration::from_secs(1))
                 {
-                    final_taken |= tick + settle >= ticks;
+                    // the one about a second before the end is the last: after it the stages begin to exit
+                    final_taken = tick + settle >= ticks;
                     end = Some(memory_snapshot(tick));
                     last = std::time::Instant::now();
                 }

@@ -92,14 +92,14 @@ enum Command {
 #[derive(clap::Args, Debug)]
 struct SoakArgs {
     /// Soak time, s of run time (ticks x Ts).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seconds: f64,
     /// The initial condition and road (a preset or a TOML file); each episode draws its obstacle and road
     /// condition as the Monte Carlo study does.
     #[arg(long, default_value = "curve-15")]
     scenario: String,
     /// The control tick, s (replaces the scenario's `discretization.ts`).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     ts: Option<f64>,
     /// Seed of the episodes' draws: the same seed gives the same episode sequence.
     #[arg(long, default_value_t = 2019)]
@@ -109,7 +109,7 @@ struct SoakArgs {
     #[arg(long)]
     inject: Option<String>,
     /// Seconds of run time between faults.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
     fault_every: f64,
     #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
     strategy: Strategy,

@@ -7,7 +7,10 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-use transport::{Namespace, list_services};
+mod common;
+use common::{assert_clean, saarti, summary};
+use msg::Payload;
+use transport::Namespace;
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -17,10 +20,6 @@ fn unique(tag: &str) -> (String, PathBuf) {
     let dir = std::env::temp_dir().join(format!("saarti-faults-{ns}"));
     let _ = std::fs::remove_dir_all(&dir);
     (ns, dir)
-}
-
-fn saarti() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_saarti"))
 }
 
 /// `saarti run --mode ipc` on the tight curve (short runs) with `extra` flags, writing into `dir`.
@@ -41,15 +40,6 @@ fn run_ipc(ns: &str, dir: &Path, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .expect("saarti runs")
-}
-
-fn summary(out: &Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let line = stdout
-        .lines()
-        .last()
-        .unwrap_or_else(|| panic!("no output; stderr: {}", String::from_utf8_lossy(&out.stderr)));
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
 }
 
 /// The records of a run: every tick from 0, each with a finite applied command.
@@ -75,23 +65,6 @@ fn fingerprint(rows: &[csv::StringRecord]) -> Vec<String> {
     rows.iter()
         .map(|r| r.iter().collect::<Vec<_>>().join(","))
         .collect()
-}
-
-fn assert_clean(ns: &str) {
-    let ns = Namespace::new(ns).unwrap();
-    let started = Instant::now();
-    loop {
-        let left = list_services(&ns).unwrap();
-        if left.is_empty() {
-            return;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(3),
-            "services of {ns} remain: {:?}",
-            left.iter().map(|s| &s.name).collect::<Vec<_>>()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// The fault-free lockstep run of the tight curve, the reference of restart equivalence.
@@ -141,9 +114,12 @@ fn a_killed_or_terminated_stage_is_restarted_and_a_lockstep_run_records_what_the
 
 #[test]
 fn in_realtime_a_dead_stage_is_restarted_and_the_plant_is_commanded_at_every_tick() {
-    for stage in ["publisher", "sampler", "checker", "optimizer"] {
+    for (signal, stage) in ["kill", "term"]
+        .into_iter()
+        .flat_map(|k| ["publisher", "sampler", "checker", "optimizer"].map(|s| (k, s)))
+    {
         let (ns, dir) = unique("rt");
-        let fault = format!("kill:{stage}@0.5");
+        let fault = format!("{signal}:{stage}@0.5");
         let out = run_ipc(&ns, &dir, &["--clock", "realtime", "--inject", &fault]);
         assert!(
             out.status.success(),
@@ -162,12 +138,10 @@ fn in_realtime_a_dead_stage_is_restarted_and_the_plant_is_commanded_at_every_tic
 #[test]
 fn a_stalled_stage_is_detected_within_two_ticks_and_restarted() {
     let want = reference();
-    for (stage, pause) in [
-        ("sampler", "0.5"),
-        ("checker", "3"),
-        ("optimizer", "0.5"),
-        ("publisher", "3"),
-    ] {
+    for (stage, pause) in ["publisher", "sampler", "checker", "optimizer"]
+        .into_iter()
+        .flat_map(|s| [(s, "0.5"), (s, "3")])
+    {
         let (ns, dir) = unique("st");
         let fault = format!("stall:{stage}@0.6+{pause}");
         let started = Instant::now();
@@ -434,5 +408,87 @@ fn a_failing_stage_at_start_up_leaves_nothing_behind() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`checker`"));
+    assert_clean(&ns);
+}
+
+#[test]
+fn a_stalled_plant_is_waited_for_and_the_run_records_what_the_fault_free_run_does() {
+    let want = reference();
+    for pause in ["0.5", "3"] {
+        let (ns, dir) = unique("pst");
+        let fault = format!("stall:plant@0.6+{pause}");
+        let out = run_ipc(&ns, &dir, &["--inject", &fault]);
+        assert!(
+            out.status.success(),
+            "{fault}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = summary(&out);
+        assert_eq!(
+            (s["faults"][0]["kind"].as_str(), s["restarts"].as_u64()),
+            (Some("stall"), Some(0)),
+            "{s}"
+        );
+        assert!(s["faults"][0]["recovered_tick"].is_u64(), "{fault}: {s}");
+        assert_eq!(fingerprint(&records(&dir)), want, "{fault}");
+        assert_clean(&ns);
+    }
+}
+
+#[test]
+fn a_foreign_service_created_during_start_up_is_not_read_as_the_runs() {
+    let want = reference();
+    let (ns, dir) = unique("fstart");
+    let namespace = Namespace::new(&ns).unwrap();
+    let child = saarti()
+        .args([
+            "run",
+            "--mode",
+            "ipc",
+            "--scenario",
+            "tight-10",
+            "--namespace",
+            &ns,
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // once the runner has created its services, another application tries to create the plant's and to
+    // write a forged state into it (vx = 25 m/s) while the stages connect
+    let started = Instant::now();
+    while transport::list_services(&namespace).unwrap().is_empty() {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (foreign, _) = transport::Endpoint::open(&namespace, "foreign", transport::WaitMode::Event).unwrap();
+    let mut forged = msg::PlantStateMsg::zeroed();
+    forged.state[4] = 25.0;
+    let mut writers = Vec::new();
+    let mut refusals = 0;
+    while started.elapsed() < Duration::from_secs(2) {
+        match foreign.outbox::<msg::PlantStateMsg>() {
+            Ok(outbox) => {
+                let _ = outbox.send_copy(&forged);
+                writers.push(outbox);
+            }
+            Err(_) => refusals += 1,
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(refusals > 0 || !writers.is_empty());
+    let rows = records(&dir);
+    assert_eq!(fingerprint(&rows), want, "the foreign writer changed the run");
+    assert_eq!(summary(&out)["end"], "stopped");
+    drop(writers);
+    drop(foreign);
     assert_clean(&ns);
 }

@@ -43,6 +43,7 @@ pub fn flood(namespace: &Namespace, rate: u64, duration: Duration) -> Result<Flo
         detail,
     };
     crate::signal::install_termination_handler();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let node = NodeBuilder::new()
         .create::<Ipc>()
         .map_err(|e| failed(format!("{e:?}")))?;

@@ -61,6 +61,9 @@ pub(crate) const MAX_TICK_JUMP: u64 = msg::RECORDER_BUFFER as u64;
 #[derive(Debug, Default)]
 pub(crate) struct Refusals {
     count: u32,
+    /// Per topic ([`msg::Topic::index`]), the tick of the last message refused for a jump: a writer back
+    /// from a long absence is believed when its next message agrees with it.
+    jumped: [Option<u64>; 6],
 }
 
 impl Refusals {
@@ -91,6 +94,15 @@ pub(crate) fn accept<T: Payload>(
     }
     let tick = message.header().tick;
     if newest.is_some_and(|n| tick > n.saturating_add(MAX_TICK_JUMP)) {
+        // A writer that was away longer than the jump (a stage down and restarted while a realtime plant went
+        // on) comes back far ahead: two valid messages in a row that agree (the second not older than the
+        // first and within the jump of it) resynchronise the reader; a lone corrupt tick does not.
+        let jumped = &mut refusals.jumped[T::TOPIC.index()];
+        if jumped.is_some_and(|j| tick >= j && tick <= j.saturating_add(MAX_TICK_JUMP)) {
+            *jumped = None;
+            return true;
+        }
+        *jumped = Some(tick);
         refusals.note(
             node,
             &format!(
