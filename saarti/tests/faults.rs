@@ -483,11 +483,33 @@ fn a_foreign_service_created_during_start_up_is_not_read_as_the_runs() {
         std::thread::sleep(Duration::from_millis(5));
     }
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(refusals > 0 || !writers.is_empty());
-    let rows = records(&dir);
-    assert_eq!(fingerprint(&rows), want, "the foreign writer changed the run");
-    assert_eq!(summary(&out)["end"], "stopped");
+    if out.status.success() {
+        // the plant had its writer first: the foreign one found no slot, the run is the fault-free one (no
+        // forged state was read)
+        assert_eq!(
+            fingerprint(&records(&dir)),
+            want,
+            "the foreign writer changed the run"
+        );
+        assert_eq!(summary(&out)["end"], "stopped");
+    } else {
+        // the foreign application created the service before the runner got to it ("namespace in use"), or
+        // took its only writer slot before the plant did: the run ends before its first tick, naming the
+        // service
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains("plant/state")
+                && (stderr.contains("publisher slot") || stderr.contains("namespace in use")),
+            "{stderr}"
+        );
+        let text = std::fs::read_to_string(dir.join("records.csv")).unwrap_or_default();
+        assert!(
+            text.lines().count() <= 1,
+            "records of a run that did not start: {text}"
+        );
+    }
     drop(writers);
     drop(foreign);
     assert_clean(&ns);
