@@ -52,6 +52,19 @@ const STALL_TICKS: f64 = 2.0;
 /// restarting a stage that is only slow costs far more ticks than waiting for it.
 const STALL_MIN_S: f64 = 0.1;
 
+/// How long a running realtime stage may be quiet and behind before it counts as hung, s (a stopped one:
+/// [`stall_limit_ns`]).
+const HANG_S: f64 = 1.0;
+
+/// Whether the kernel has stopped process `pid` (state `T`, e.g. SIGSTOP; `t`, traced).
+fn process_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_some_and(|state| state == 'T' || state == 't')
+    })
+}
+
 /// How long a stage may go without progress before it counts as stalled, ns.
 fn stall_limit_ns(ts: f64) -> u64 {
     ((STALL_TICKS * ts).max(STALL_MIN_S) * 1e9) as u64
@@ -596,7 +609,7 @@ impl Supervisor<'_> {
                     .filter(|s| !s.success())
                     .map(|s| format!("exited with {s}"));
                 let finished = children.exited(stage).is_some_and(|s| s.success());
-                let stalled = dead.is_none() && !finished && self.stalled(stage);
+                let stalled = dead.is_none() && !finished && self.stalled(stage, children.pid(stage));
                 let Some(why) = dead.or_else(|| stalled.then(|| "stalled".to_string())) else {
                     continue;
                 };
@@ -675,7 +688,7 @@ impl Supervisor<'_> {
 
     /// Whether `stage` has not reported the newest state's tick for [`STALL_TICKS`] ticks while the stages
     /// before it have (the first such stage in pipeline order is the one holding the others up).
-    fn stalled(&self, stage: StageId) -> bool {
+    fn stalled(&self, stage: StageId, pid: Option<u32>) -> bool {
         let Some(newest) = self.progress.newest_state() else {
             return false;
         };
@@ -689,20 +702,27 @@ impl Supervisor<'_> {
         if self.options.clock == Clock::Realtime {
             // the plant ticks on whatever happens, so states keep coming: a stage is stalled when it has
             // reported nothing new for the limit while behind, and no stage before it is in that state
-            let quiet = |s: StageId| {
+            let quiet_for = |s: StageId| {
                 let since = self
                     .progress
                     .stage_tick(s)
                     .map_or(0, |(_, at)| at)
                     .max(self.started_ns);
-                behind(s) && now.saturating_sub(since) >= limit_ns
+                if behind(s) { now.saturating_sub(since) } else { 0 }
             };
             let upstream_quiet = StageId::ALL
                 .iter()
                 .take_while(|s| **s != stage)
                 .filter(|s| **s != StageId::Plant)
-                .any(|s| quiet(*s));
-            return quiet(stage) && !upstream_quiet;
+                .any(|s| quiet_for(*s) >= limit_ns);
+            if upstream_quiet {
+                return false;
+            }
+            // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds
+            // its inputs overtaken and skips the tick. So quiet counts as a stall at once only for a process
+            // the kernel has stopped (SIGSTOP); a running one must be quiet for HANG_S (a hang).
+            let quiet = quiet_for(stage);
+            return quiet >= limit_ns && (pid.is_some_and(process_stopped) || quiet >= (HANG_S * 1e9) as u64);
         }
         // lockstep: the plant waits for the plan, so the newest state ages while a stage holds the others up
         let waiting_ns = now.saturating_sub(self.progress.newest_state_at_ns());

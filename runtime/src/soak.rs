@@ -557,9 +557,11 @@ pub fn run_soak(
 
     let tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|e| e.into_inner()));
     let ending = pipeline.ending;
+    // the faults whose time came (an interrupted soak did not reach the others)
     let faults: Vec<SoakFault> = ending
         .faults
         .into_iter()
+        .filter(|report| report.at_tick < tally.ticks)
         .map(|report| SoakFault {
             recovery_ticks: report.recovered_tick.map(|r| r.saturating_sub(report.at_tick)),
             report,

@@ -6,6 +6,7 @@ use std::time::Instant;
 use msg::{MAX_BATCHES_PER_TICK, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
 use super::protocol::{MAX_TICK_JUMP, Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
+use super::recent::Recent;
 use crate::link::{BatchInlet, HeldBatch, Link, LinkError, Outlet, Received};
 use crate::stages::{CheckerBatch, CheckerStage, Stage};
 
@@ -21,6 +22,8 @@ type HeldBatchOf<L> = <<L as Link>::BatchInlet as BatchInlet>::Held;
 pub struct CheckerNode<L: Link> {
     stage: CheckerStage,
     scene: Slot<L, SceneMsg>,
+    /// The last scenes by tick: a batch is checked against its own tick's scene.
+    scenes: Recent<SceneMsg>,
     /// Batches received and not yet checked (their scene is not in yet), held in place.
     pending: Vec<Received<HeldBatchOf<L>>>,
     /// The current tick's batches already checked, held in place until the tick is finished: when none of
@@ -40,6 +43,7 @@ impl<L: Link> CheckerNode<L> {
         Self {
             stage,
             scene: Slot::new(),
+            scenes: Recent::new(),
             pending: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             checked: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             current: None,
@@ -74,12 +78,25 @@ impl<L: Link> Node<L> for CheckerNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.scene.drain(&ports.scenes, "checker", &mut self.refusals)?;
+        let scenes = &mut self.scenes;
+        self.scene
+            .drain_each(&ports.scenes, "checker", &mut self.refusals, |m| scenes.push(m))?;
         if self.scene.get().is_some_and(|s| s.header.run_over()) {
             self.done = true;
             return Ok(Poll::Done);
         }
-        while let Some(batch) = ports.candidates.try_receive()? {
+        // every batch held counts against the reader's borrow limit: when a slow checker has that many, the
+        // oldest waiting one goes (its tick cannot be completed in time anyway)
+        while !self.pending.is_empty() && self.pending.len() + self.checked.len() >= MAX_BATCHES_PER_TICK {
+            self.pending.remove(0);
+        }
+        if self.checked.len() >= MAX_BATCHES_PER_TICK {
+            self.checked.clear();
+            self.current = None;
+        }
+        while self.pending.len() + self.checked.len() < MAX_BATCHES_PER_TICK
+            && let Some(batch) = ports.candidates.try_receive()?
+        {
             let header = batch.message.header();
             let newest = self.scene.newest_tick();
             if let Err(e) = header.validate(batch.message.len()) {
@@ -94,22 +111,21 @@ impl<L: Link> Node<L> for CheckerNode<L> {
             }
         }
         let idle = Ok(Poll::Idle { wake_at: None });
-        let Some(scene) = self.scene.get() else {
-            return idle;
-        };
-        let scene_tick = scene.header.tick;
         let mut i = 0;
         while i < self.pending.len() {
             let header = *self.pending[i].message.header();
             let tick = header.header.tick;
-            if tick < scene_tick {
-                self.pending.remove(i); // a stale batch (realtime): its tick was overtaken
+            // a stale batch (realtime): older than the tick in progress, or its scene is gone
+            if self.current.as_ref().is_some_and(|(t, _)| tick < *t)
+                || self.scenes.oldest().is_some_and(|oldest| tick < oldest)
+            {
+                self.pending.remove(i);
                 continue;
             }
-            if tick > scene_tick {
-                i += 1;
+            let Some(scene) = self.scenes.get(tick) else {
+                i += 1; // its scene is not in yet
                 continue;
-            }
+            };
             // a new tick, or the same tick sent again from its first batch (a restarted sampler)
             if self.current.as_ref().is_none_or(|(t, _)| *t != tick) || header.batch == 0 {
                 self.stage.begin(tick);

@@ -8,13 +8,16 @@
 //!
 //! Pairing of messages by tick: each input keeps the newest message received; a tick is processed when all
 //! inputs carry the same tick. In lockstep the inputs of a tick always line up; in realtime an input that
-//! falls behind is overtaken by newer ones, so a stage always works on the newest complete set.
+//! falls behind is overtaken by newer ones, so a stage always works on the newest complete set. The checker
+//! and the optimizer, whose inputs of one tick come from stages a tick's work apart, also keep the last few
+//! scenes and states by tick ([`recent`]), so a chain slower than a tick still completes ticks, late.
 
 mod checker;
 mod optimizer;
 mod plant;
 mod protocol;
 mod publisher;
+mod recent;
 mod recorder;
 mod sampler;
 

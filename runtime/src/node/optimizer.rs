@@ -5,6 +5,7 @@ use std::time::Instant;
 use msg::{PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmStartMsg};
 
 use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
+use super::recent::Recent;
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{OptimizerInput, OptimizerStage, Stage};
 
@@ -21,6 +22,9 @@ pub struct OptimizerNode<L: Link> {
     state: Slot<L, PlantStateMsg>,
     scene: Slot<L, SceneMsg>,
     warm: Slot<L, WarmStartMsg>,
+    /// The last states and scenes by tick: a warm start pairs with those of its own tick.
+    states: Recent<PlantStateMsg>,
+    scenes: Recent<SceneMsg>,
     refusals: Refusals,
     corrupt_at: Option<u64>,
     done: bool,
@@ -33,6 +37,8 @@ impl<L: Link> OptimizerNode<L> {
             state: Slot::new(),
             scene: Slot::new(),
             warm: Slot::new(),
+            states: Recent::new(),
+            scenes: Recent::new(),
             refusals: Refusals::default(),
             corrupt_at: None,
             done: false,
@@ -64,8 +70,11 @@ impl<L: Link> Node<L> for OptimizerNode<L> {
         if self.done {
             return Ok(Poll::Done);
         }
-        self.state.drain(&ports.states, "optimizer", &mut self.refusals)?;
-        self.scene.drain(&ports.scenes, "optimizer", &mut self.refusals)?;
+        let (states, scenes) = (&mut self.states, &mut self.scenes);
+        self.state
+            .drain_each(&ports.states, "optimizer", &mut self.refusals, |m| states.push(m))?;
+        self.scene
+            .drain_each(&ports.scenes, "optimizer", &mut self.refusals, |m| scenes.push(m))?;
         self.warm
             .drain(&ports.warm_starts, "optimizer", &mut self.refusals)?;
         if self.state.get().is_some_and(|s| s.header.run_over()) {
@@ -73,14 +82,12 @@ impl<L: Link> Node<L> for OptimizerNode<L> {
             return Ok(Poll::Done);
         }
         let idle = Ok(Poll::Idle { wake_at: None });
-        let (Some(a), Some(b), Some(c)) = (self.state.tick(), self.scene.tick(), self.warm.tick()) else {
+        // the warm start's tick, with the state and the scene of that tick
+        let Some(a) = self.warm.tick() else {
             return idle;
         };
-        if a != b || b != c {
-            return idle;
-        }
         let (Some(state), Some(scene), Some(warm_start)) =
-            (self.state.get(), self.scene.get(), self.warm.get())
+            (self.states.get(a), self.scenes.get(a), self.warm.get())
         else {
             return idle;
         };
