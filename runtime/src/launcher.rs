@@ -378,7 +378,7 @@ pub fn run_pipeline(
         if let Some(soak) = &options.soak {
             recorder = recorder
                 .streaming()
-                .with_episodes(crate::soak::Episodes::new(scenario, soak.seed));
+                .with_episodes(crate::episodes::Episodes::new(scenario, soak.seed));
         }
         let namespace = namespace.clone();
         let run = run.clone();

@@ -14,6 +14,7 @@
 //! - [`scenario`], [`options`]: what a run is asked to do.
 
 pub mod draws;
+pub mod episodes;
 pub mod error;
 pub mod fault;
 pub mod inproc;

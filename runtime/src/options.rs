@@ -168,7 +168,7 @@ pub struct RunOptions {
     pub faults: Vec<crate::fault::Fault>,
     pub on_failure: OnFailure,
     /// Episodes back to back on one pipeline (`saarti soak`, ipc mode; see [`crate::soak`]).
-    pub soak: Option<crate::soak::SoakRun>,
+    pub soak: Option<crate::episodes::SoakRun>,
 }
 
 impl RunOptions {

@@ -51,7 +51,7 @@ pub struct StageSettings {
     /// The runner's pid: the stage ends when it is gone.
     pub parent: Option<u32>,
     /// A soak (the plant and the publisher): its seed, length and the episode to take up.
-    pub soak: Option<crate::soak::SoakStage>,
+    pub soak: Option<crate::episodes::SoakStage>,
 }
 
 /// Why a stage process ended with an error.
@@ -328,7 +328,7 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
         StageId::Plant => {
             let mut plant = PlantStage::new(scenario)?;
             if let Some(soak) = settings.soak {
-                plant = plant.with_soak(crate::soak::Episodes::new(scenario, soak.seed), soak.ticks);
+                plant = plant.with_soak(crate::episodes::Episodes::new(scenario, soak.seed), soak.ticks);
             }
             let node = PlantNode::new(
                 plant,
@@ -342,7 +342,7 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
         StageId::Publisher => {
             let mut publisher = PublisherStage::new(scenario, settings.strategy);
             if let Some(soak) = settings.soak {
-                let episodes = crate::soak::Episodes::new(scenario, soak.seed);
+                let episodes = crate::episodes::Episodes::new(scenario, soak.seed);
                 publisher = publisher.with_soak(episodes, settings.strategy, soak.episode, soak.start_tick);
             }
             let node = PublisherNode::new(publisher).with_corruption_at(settings.corrupt_at);

@@ -128,7 +128,7 @@ impl DegradedPolicy {
     /// the lane; before any plan, the command held so far at the assumed friction `mu_asm`.
     pub fn command(&self, newest: Option<&PlanMsg>, state: &PlantStateMsg) -> Command {
         // a plan of an earlier soak episode was made for another vehicle state (never so in a plain run)
-        let started = crate::soak::episode_start(state, self.ts);
+        let started = crate::episodes::episode_start(state, self.ts);
         let Some(p) = newest.filter(|p| p.header.tick >= started) else {
             return Command {
                 input: state.last_command,
@@ -200,7 +200,7 @@ pub struct PlantStage {
 
 /// The plant's part of a soak ([`crate::soak`]).
 struct PlantSoak {
-    episodes: crate::soak::Episodes,
+    episodes: crate::episodes::Episodes,
     ticks: u64,
     episode: u64,
 }
@@ -256,7 +256,7 @@ impl PlantStage {
 
     /// Run `episodes` back to back (the scenario this stage was built from is episode 0's) until the state
     /// of tick `ticks`, which ends the run.
-    pub fn with_soak(mut self, episodes: crate::soak::Episodes, ticks: u64) -> Self {
+    pub fn with_soak(mut self, episodes: crate::episodes::Episodes, ticks: u64) -> Self {
         self.soak = Some(PlantSoak {
             episodes,
             ticks,
@@ -361,7 +361,7 @@ pub struct PublisherStage {
     limits: model::ActuatorLimits,
     n_facets: usize,
     /// A soak: the episodes' draws, and the episode under way with the tick it began at.
-    soak: Option<(crate::soak::Episodes, Strategy, u64, u64)>,
+    soak: Option<(crate::episodes::Episodes, Strategy, u64, u64)>,
 }
 
 fn scene_publisher(
@@ -401,7 +401,7 @@ impl PublisherStage {
     /// restarted publisher is told the newest its runner knew of).
     pub fn with_soak(
         mut self,
-        episodes: crate::soak::Episodes,
+        episodes: crate::episodes::Episodes,
         strategy: Strategy,
         episode: u64,
         start_tick: u64,
@@ -418,7 +418,7 @@ impl PublisherStage {
         let Some((episodes, strategy, episode, start_tick)) = &mut self.soak else {
             return true;
         };
-        let start = crate::soak::episode_start(state, episodes.ts());
+        let start = crate::episodes::episode_start(state, episodes.ts());
         if start < *start_tick {
             return false;
         }
@@ -539,7 +539,7 @@ impl SamplerStage {
     /// Set up the tick from the measured state and the scene; returns how many candidates it has.
     pub fn prepare(&mut self, state: &PlantStateMsg, scene: &SceneMsg) -> Result<usize, StageError> {
         // a plan of an earlier soak episode was made for another vehicle state (never so in a plain run)
-        let current = self.previous_plan_tick >= crate::soak::episode_start(state, self.ts);
+        let current = self.previous_plan_tick >= crate::episodes::episode_start(state, self.ts);
         let previous = (self.has_previous_plan && current).then_some(&self.previous_plan);
         self.sampler.prepare(
             &State::from(state.state),

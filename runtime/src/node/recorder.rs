@@ -148,7 +148,7 @@ pub struct Recorder<L: Link> {
     /// Keep nothing but the timings (a soak: the records go to the sink only, so memory stays flat).
     streaming: bool,
     /// A soak: the episodes' draws (their obstacles), the episode under way and the tick it began at.
-    episodes: Option<(crate::soak::Episodes, u64, u64)>,
+    episodes: Option<(crate::episodes::Episodes, u64, u64)>,
     _link: core::marker::PhantomData<fn() -> L>,
 }
 
@@ -195,7 +195,7 @@ impl<L: Link> Recorder<L> {
     }
 
     /// Follow the episodes of a soak: each tick's plan margins against its own episode's obstacles.
-    pub fn with_episodes(mut self, episodes: crate::soak::Episodes) -> Self {
+    pub fn with_episodes(mut self, episodes: crate::episodes::Episodes) -> Self {
         self.obstacles = episodes.obstacles(0);
         self.episodes = Some((episodes, 0, 0));
         self
@@ -204,7 +204,7 @@ impl<L: Link> Recorder<L> {
     /// Move on to the next episode when `state` begins it.
     fn follow_episode(&mut self, state: &PlantStateMsg) {
         if let Some((episodes, episode, start_tick)) = &mut self.episodes {
-            let start = crate::soak::episode_start(state, episodes.ts());
+            let start = crate::episodes::episode_start(state, episodes.ts());
             if start > *start_tick {
                 *episode += 1;
                 *start_tick = start;
