@@ -24,7 +24,7 @@ use transport::{
 use crate::fault::{Fault, FaultKind};
 use crate::link::ipc::IpcLink;
 use crate::node::{Recorder, Recording};
-use crate::options::{OnFailure, RunOptions, Waiting};
+use crate::options::{Clock, OnFailure, RunOptions, Waiting};
 use crate::process::{CONNECT_TIMEOUT, ProcessError, Recorded};
 use crate::progress::Progress;
 use crate::record::RecordSink;
@@ -44,8 +44,31 @@ const RECORDER_FAILED: u8 = 2;
 const SUPERVISE_EVERY: Duration = Duration::from_millis(2);
 
 /// A stage is stalled when it has not reported the newest state's tick for this many ticks of wall time
-/// (DESIGN section 11: detected within two ticks).
+/// (DESIGN section 11: detected within two ticks)...
 const STALL_TICKS: f64 = 2.0;
+
+/// ... and for at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a slow tick of a
+/// loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores, docs/PERFORMANCE.md), and
+/// restarting a stage that is only slow costs far more ticks than waiting for it.
+const STALL_MIN_S: f64 = 0.1;
+
+/// How long a running realtime stage may be quiet and behind before it counts as hung, s (a stopped one:
+/// [`stall_limit_ns`]).
+const HANG_S: f64 = 1.0;
+
+/// Whether the kernel has stopped process `pid` (state `T`, e.g. SIGSTOP; `t`, traced).
+fn process_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_some_and(|state| state == 'T' || state == 't')
+    })
+}
+
+/// How long a stage may go without progress before it counts as stalled, ns.
+fn stall_limit_ns(ts: f64) -> u64 {
+    ((STALL_TICKS * ts).max(STALL_MIN_S) * 1e9) as u64
+}
 
 /// Why the multi-process pipeline could not start.
 #[derive(Debug, thiserror::Error)]
@@ -159,6 +182,16 @@ impl Launch<'_> {
         }
         if restart {
             command.arg("--restart");
+        }
+        // a soak's plant and publisher know the episodes' draws; a restarted publisher takes up the newest
+        if let Some(soak) = &options.soak
+            && matches!(stage, StageId::Plant | StageId::Publisher)
+        {
+            command.arg("--soak").arg(format!("{}:{}", soak.seed, soak.ticks));
+            if restart {
+                let (episode, start) = soak.tracker.current();
+                command.arg("--episode").arg(format!("{episode}@{start}"));
+            }
         }
         // a corrupt-message fault is the stage's own to inject (once: not again after a restart)
         if !restart
@@ -345,6 +378,11 @@ pub fn run_pipeline(
         if let Some(sink) = sink {
             recorder = recorder.with_sink(sink);
         }
+        if let Some(soak) = &options.soak {
+            recorder = recorder
+                .streaming()
+                .with_episodes(crate::episodes::Episodes::new(scenario, soak.seed));
+        }
         let namespace = namespace.clone();
         let run = run.clone();
         let stop = Arc::clone(&stop_recorder);
@@ -450,6 +488,7 @@ pub fn run_pipeline(
             })
             .collect(),
         restarts: 0,
+        started_ns: monotonic_ns(),
         down: Vec::new(),
     };
     let mut recorded: Option<RecorderResult> = None;
@@ -505,6 +544,8 @@ struct Supervisor<'a> {
     progress: &'a Progress,
     injections: Vec<Injection>,
     restarts: u32,
+    /// When supervision began, CLOCK_MONOTONIC ns (a stage that has not reported yet counts from here).
+    started_ns: u64,
     /// Stages down and restarted, waiting to work again: (stage, fault report index or none, tick it went
     /// down at).
     down: Vec<(StageId, Option<usize>, u64)>,
@@ -571,7 +612,7 @@ impl Supervisor<'_> {
                     .filter(|s| !s.success())
                     .map(|s| format!("exited with {s}"));
                 let finished = children.exited(stage).is_some_and(|s| s.success());
-                let stalled = dead.is_none() && !finished && self.stalled(stage);
+                let stalled = dead.is_none() && !finished && self.stalled(stage, children.pid(stage));
                 let Some(why) = dead.or_else(|| stalled.then(|| "stalled".to_string())) else {
                     continue;
                 };
@@ -602,7 +643,7 @@ impl Supervisor<'_> {
 
     /// Inject the faults whose time has come; resume stalled stages whose stall is over.
     fn inject(&mut self, children: &mut Children, tick: u64) {
-        for i in &mut self.injections {
+        for (index, i) in self.injections.iter_mut().enumerate() {
             if let Some(at) = i.resume_at
                 && Instant::now() >= at
             {
@@ -610,6 +651,12 @@ impl Supervisor<'_> {
                     signal(pid, libc::SIGCONT);
                 }
                 i.resume_at = None;
+                // a stall that ended before it was noticed (the stages before it were behind too): it has
+                // recovered once the stage works on a tick again
+                if i.report.detected_tick.is_none() {
+                    self.down.retain(|(s, ..)| *s != i.fault.stage);
+                    self.down.push((i.fault.stage, Some(index), tick));
+                }
             }
             if i.injected || i.fault.kind == FaultKind::Corrupt || tick < i.report.at_tick {
                 continue;
@@ -644,7 +691,7 @@ impl Supervisor<'_> {
 
     /// Whether `stage` has not reported the newest state's tick for [`STALL_TICKS`] ticks while the stages
     /// before it have (the first such stage in pipeline order is the one holding the others up).
-    fn stalled(&self, stage: StageId) -> bool {
+    fn stalled(&self, stage: StageId, pid: Option<u32>) -> bool {
         let Some(newest) = self.progress.newest_state() else {
             return false;
         };
@@ -652,12 +699,39 @@ impl Supervisor<'_> {
             // restarted, still connecting: give it the connect timeout
             return false;
         }
-        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
-        let waiting_ns = monotonic_ns().saturating_sub(self.progress.newest_state_at_ns());
+        let limit_ns = stall_limit_ns(self.ts);
+        let now = monotonic_ns();
+        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
+        if self.options.clock == Clock::Realtime {
+            // the plant ticks on whatever happens, so states keep coming: a stage is stalled when it has
+            // reported nothing new for the limit while behind, and no stage before it is in that state
+            let quiet_for = |s: StageId| {
+                let since = self
+                    .progress
+                    .stage_tick(s)
+                    .map_or(0, |(_, at)| at)
+                    .max(self.started_ns);
+                if behind(s) { now.saturating_sub(since) } else { 0 }
+            };
+            let upstream_quiet = StageId::ALL
+                .iter()
+                .take_while(|s| **s != stage)
+                .filter(|s| **s != StageId::Plant)
+                .any(|s| quiet_for(*s) >= limit_ns);
+            if upstream_quiet {
+                return false;
+            }
+            // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds
+            // its inputs overtaken and skips the tick. So quiet counts as a stall at once only for a process
+            // the kernel has stopped (SIGSTOP); a running one must be quiet for HANG_S (a hang).
+            let quiet = quiet_for(stage);
+            return quiet >= limit_ns && (pid.is_some_and(process_stopped) || quiet >= (HANG_S * 1e9) as u64);
+        }
+        // lockstep: the plant waits for the plan, so the newest state ages while a stage holds the others up
+        let waiting_ns = now.saturating_sub(self.progress.newest_state_at_ns());
         if waiting_ns < limit_ns {
             return false;
         }
-        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
         let upstream_done = StageId::ALL
             .iter()
             .take_while(|s| **s != stage)
@@ -668,7 +742,7 @@ impl Supervisor<'_> {
 
     /// A stalled plant cannot be restarted: note it (the run goes on when it resumes).
     fn plant_stall(&mut self, tick: u64) {
-        let limit_ns = (STALL_TICKS * self.ts * 1e9) as u64;
+        let limit_ns = stall_limit_ns(self.ts);
         let plant_waiting = self.progress.newest_state().is_some()
             && StageId::ALL[1..]
                 .iter()

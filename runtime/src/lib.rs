@@ -14,6 +14,8 @@
 //! - [`scenario`], [`options`]: what a run is asked to do;
 //! - [`threads`]: the rayon pools of the tick path (in process, and per stage process).
 
+pub mod draws;
+pub mod episodes;
 pub mod error;
 pub mod fault;
 pub mod inproc;
@@ -27,6 +29,7 @@ pub mod progress;
 pub mod record;
 pub mod run;
 pub mod scenario;
+pub mod soak;
 pub mod stages;
 pub mod summary;
 pub mod threads;

@@ -170,6 +170,8 @@ pub struct RunOptions {
     /// `--rt`: each stage pinned to a core and SCHED_FIFO where permitted (a warning where not), and a
     /// bounded spin before blocking on a wake-up ([`crate::threads`]).
     pub rt: bool,
+    /// Episodes back to back on one pipeline (`saarti soak`, ipc mode; see [`crate::soak`]).
+    pub soak: Option<crate::episodes::SoakRun>,
 }
 
 impl RunOptions {
@@ -185,6 +187,7 @@ impl RunOptions {
             faults: Vec::new(),
             on_failure: OnFailure::Restart,
             rt: false,
+            soak: None,
         }
     }
 
