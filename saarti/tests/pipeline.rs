@@ -251,6 +251,7 @@ fn child_pid(stage: &str, ns: &Namespace) -> Option<u32> {
 fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
     // (with the default `--on-failure restart` the supervisor restarts it instead: tests/faults.rs)
     let ns = unique_namespace("die");
+    let dir = std::env::temp_dir().join(format!("saarti-pipeline-{ns}"));
     let runner = Command::new(env!("CARGO_BIN_EXE_saarti"))
         .args([
             "run",
@@ -263,6 +264,8 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
             "--namespace",
             ns.as_str(),
         ])
+        .arg("--out")
+        .arg(&dir)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -280,7 +283,15 @@ fn a_dying_child_stops_the_run_with_its_name_and_the_next_run_cleans_up() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    std::thread::sleep(Duration::from_millis(200));
+    // once the run has begun (a loaded machine takes a while to connect the five stages): its first ticks
+    // are recorded
+    while std::fs::read_to_string(dir.join("records.csv")).map_or(0, |t| t.lines().count()) < 3 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the run did not begin"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     Command::new("kill")
         .args(["-KILL", &pid.to_string()])
         .status()
