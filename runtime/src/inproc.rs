@@ -70,7 +70,8 @@ impl InprocPipeline {
         let batches = BatchPlan::of(scenario);
         let pipeline = Self {
             clock: options.clock,
-            spin: options.rt.then_some(crate::threads::SPIN_BEFORE_BLOCK),
+            // (a malformed SAARTI_RT_SPIN_US: the stage processes refuse it; in process, no spin)
+            spin: options.rt.then(crate::threads::spin_before_block).flatten(),
             plant_ports: plant.open(&link)?,
             publisher_ports: publisher.open(&link)?,
             sampler_ports: sampler.open(&link)?,

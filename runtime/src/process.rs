@@ -331,7 +331,15 @@ where
     if !settings.restart {
         before_start()?;
     }
-    let spin = settings.rt.then_some(crate::threads::SPIN_BEFORE_BLOCK);
+    let spin = match settings.rt.then(crate::threads::spin_before_block) {
+        Some(None) => {
+            return Err(ProcessError::Threads(
+                "SAARTI_RT_SPIN_US is not a number of microseconds".into(),
+            ));
+        }
+        Some(spin) => spin,
+        None => None,
+    };
     let result = drive(&mut node, &ports, &link, settings.parent, spin, || false);
     if matches!(result, Err(ProcessError::Orphaned(_))) {
         // the runner died without cleaning up: its node's resources go with the last of its stages

@@ -119,6 +119,15 @@ pub const PRIORITY: i32 = 40;
 /// gives its core back.
 pub const SPIN_BEFORE_BLOCK: Duration = Duration::from_micros(200);
 
+/// The spin of `--rt`: [`SPIN_BEFORE_BLOCK`], or `SAARTI_RT_SPIN_US` microseconds when set (to measure other
+/// choices; 0 blocks at once). `None` when the variable is not a number.
+pub fn spin_before_block() -> Option<Duration> {
+    match std::env::var("SAARTI_RT_SPIN_US") {
+        Err(_) => Some(SPIN_BEFORE_BLOCK),
+        Ok(text) => text.parse::<u64>().ok().map(Duration::from_micros),
+    }
+}
+
 /// Core and priority of stage `stage`'s (first) thread under `--rt` on `cores` cores: the plant and the
 /// publisher on core 0, the checker and the optimizer on the last core, the sampler's workers from core 0
 /// up (its pool has every core), so the checker's one worker shares a core with the sampler's last one
