@@ -95,11 +95,11 @@ pub fn on_tick_pool<R: Send>(op: impl FnOnce() -> R + Send) -> R {
 /// Worker threads of stage `stage`'s pool in ipc mode on a machine with `cores` cores: the sampler all
 /// of them, the checker half of them (at least one), every other stage one (it makes no parallel calls).
 ///
-/// Why (docs/PERFORMANCE.md, "Threads"): the roll-out is about three quarters of the sample-and-check work
-/// and the sampler is the only stage busy before the first batch is out, so it gets every core; the
-/// checker's share of a batch is a quarter of the sampler's, it overlaps the sampler's next batch, and with
-/// all cores it put a third busy thread on a 2-core machine, stretching the sampler's batches by as much as
-/// it saved.
+/// Why (docs/PERFORMANCE.md, "Threads", all four choices measured on 2 cores): the roll-out is about three
+/// quarters of the sample-and-check work and the sampler is the only stage busy before the first batch is
+/// out, so it gets every core (one thread: a slower cycle); the checker's share of a batch is a quarter of
+/// the sampler's and it overlaps the sampler's next batch, so a second checker thread gave the same cycle
+/// with twice to three times the context switches.
 pub fn stage_threads(stage: StageId, cores: usize) -> usize {
     match stage {
         StageId::Sampler => cores.max(1),
