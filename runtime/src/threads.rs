@@ -95,11 +95,11 @@ pub fn on_tick_pool<R: Send>(op: impl FnOnce() -> R + Send) -> R {
 /// Worker threads of stage `stage`'s pool in ipc mode on a machine with `cores` cores: the sampler all
 /// of them, the checker half of them (at least one), every other stage one (it makes no parallel calls).
 ///
-/// Why (docs/PERFORMANCE.md, "Threads"): the roll-out is about three quarters of the sample-and-check work
-/// and the sampler is the only stage busy before the first batch is out, so it gets every core; the
-/// checker's share of a batch is a quarter of the sampler's, it overlaps the sampler's next batch, and with
-/// all cores it put a third busy thread on a 2-core machine, stretching the sampler's batches by as much as
-/// it saved.
+/// Why (docs/PERFORMANCE.md, "Threads", all four choices measured on 2 cores): the roll-out is about three
+/// quarters of the sample-and-check work and the sampler is the only stage busy before the first batch is
+/// out, so it gets every core (one thread: a slower cycle); the checker's share of a batch is a quarter of
+/// the sampler's and it overlaps the sampler's next batch, so a second checker thread gave the same cycle
+/// with twice to three times the context switches.
 pub fn stage_threads(stage: StageId, cores: usize) -> usize {
     match stage {
         StageId::Sampler => cores.max(1),
@@ -118,6 +118,15 @@ pub const PRIORITY: i32 = 40;
 /// 40-70 us wake-up of an idle VM, and short against the tick (10 ms at Ts = 0.01 s), so an idle stage
 /// gives its core back.
 pub const SPIN_BEFORE_BLOCK: Duration = Duration::from_micros(200);
+
+/// The spin of `--rt`: [`SPIN_BEFORE_BLOCK`], or `SAARTI_RT_SPIN_US` microseconds when set (to measure other
+/// choices; 0 blocks at once). `None` when the variable is not a number.
+pub fn spin_before_block() -> Option<Duration> {
+    match std::env::var("SAARTI_RT_SPIN_US") {
+        Err(_) => Some(SPIN_BEFORE_BLOCK),
+        Ok(text) => text.parse::<u64>().ok().map(Duration::from_micros),
+    }
+}
 
 /// Core and priority of stage `stage`'s (first) thread under `--rt` on `cores` cores: the plant and the
 /// publisher on core 0, the checker and the optimizer on the last core, the sampler's workers from core 0
