@@ -1,9 +1,9 @@
-//! Sample + check, one tick: prepare the sampler, generate every candidate (1008 sampled and the previous
-//! plan, N = 50) and check them, serially and on the rayon pool, on the R = 100 m curve at 15 m/s on the
+//! Sample + check, one tick: prepare the sampler, generate every candidate (the default set: 996 sampled,
+//! the previous plan and its 6 perturbations, 1003 in all, N = 50; docs/CHOICES.md) and check them, serially and on the rayon pool, on the R = 100 m curve at 15 m/s on the
 //! wet road (mu 0.55), the paper's first scenario, in two scenes:
 //!
 //! - `tick_*` (the benchmark of issue 12, unchanged): the obstacle 15 m ahead on the line. No candidate is
-//!   feasible (1007 of 1009 collide), so the checker's second pass (the least-violating candidate) runs.
+//!   feasible (all but a few collide), so the checker's second pass (the least-violating candidate) runs.
 //! - `tick_*_feasible`: the same curve with the obstacle 40 m ahead, where about a quarter of the
 //!   candidates are feasible (the counts are printed at the end).
 //!
@@ -11,6 +11,9 @@
 //! (`BatchPlan::DEFAULT_BATCHES`), each screened as it comes, then `finish` over all of them. The
 //! reference full check (`check_full`) is measured beside it in the same run, so the two can be compared
 //! on a machine whose load moves between runs.
+//!
+//! - `tick_*_grid_only`, `tick_*_feasible_grid_only`: the two ticks with version 6's candidate set (the
+//!   DESIGN grid 21 x 4 x 12 and the previous plan, 1009), in the same run.
 //!
 //! Budgets (DESIGN section 11, issue 12): <= 0.5 ms median where candidates are feasible, <= 1 ms where
 //! none is, on the 2-core machine. The parts are benchmarked too, to show where the time goes.
@@ -42,7 +45,7 @@ struct Tick {
     batch: Vec<Candidate>,
 }
 
-fn setup(obstacle_ds: f64) -> Tick {
+fn setup(obstacle_ds: f64, config: &SamplerConfig) -> Tick {
     let vehicle = VehicleParams::default();
     let trim =
         plant::steady_cornering(&vehicle, SPEED, CURVATURE, MU).expect("the curve can be held at 15 m/s");
@@ -53,14 +56,13 @@ fn setup(obstacle_ds: f64) -> Tick {
         radius: 1.0,
     };
     let scene = Scene::new(road, &[obstacle], MU, 0.0);
-    let mut sampler =
-        Sampler::new(&SamplerConfig::default(), vehicle, Discretization::default()).expect("default sampler");
+    let mut sampler = Sampler::new(config, vehicle, Discretization::default()).expect("a valid sampler");
     let checker =
         Checker::new(&CheckerConfig::default(), vehicle, CostWeights::default()).expect("default checker");
     let polytope = InputPolytope::new(&vehicle, &ActuatorLimits::default(), MU, 16);
     // A first tick without a previous plan; its warm start plays the optimizer's previous plan after.
     sampler.prepare(&trim.state, &trim.command, &scene, None).unwrap();
-    let mut batch = vec![Candidate::zeroed(); sampler.candidate_count() + 1];
+    let mut batch = vec![Candidate::zeroed(); config.max_candidates()];
     let n = sampler.candidate_count();
     sampler.generate(0, &mut batch[..n]).unwrap();
     let mut selection = Selection::new();
@@ -132,8 +134,8 @@ impl Tick {
     }
 }
 
-fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
-    let mut t = setup(obstacle_ds);
+fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64, config: &SamplerConfig, parts: bool) {
+    let mut t = setup(obstacle_ds, config);
     let mut group = c.benchmark_group("sample_check");
     for (mode, parallel) in [("serial", false), ("parallel", true)] {
         group.bench_function(format!("tick_{mode}{suffix}"), |b| {
@@ -143,6 +145,10 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
                 black_box(t.check(parallel))
             })
         });
+        if !parts {
+            // the tick alone, for comparing candidate sets in one run
+            continue;
+        }
         group.bench_function(format!("tick_{mode}_full_check{suffix}"), |b| {
             b.iter(|| {
                 t.prepare();
@@ -150,6 +156,17 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
                 black_box(t.check_full(parallel))
             })
         });
+    }
+    if !parts {
+        group.finish();
+        t.prepare();
+        t.generate(true);
+        eprintln!(
+            "scene{suffix}: obstacle {obstacle_ds} m ahead, {} candidates, {} feasible",
+            t.batch.len(),
+            t.check(true).counts.feasible
+        );
+        return;
     }
     group.bench_function(format!("prepare{suffix}"), |b| b.iter(|| t.prepare()));
     t.prepare();
@@ -182,8 +199,14 @@ fn scene(c: &mut Criterion, suffix: &str, obstacle_ds: f64) {
 }
 
 fn sample_check(c: &mut Criterion) {
-    scene(c, "", 15.0);
-    scene(c, "_feasible", 40.0);
+    let families = SamplerConfig::default();
+    scene(c, "", 15.0, &families, true);
+    scene(c, "_feasible", 40.0, &families, true);
+    // Version 6's candidate set (the DESIGN grid 21 x 4 x 12 and the previous plan, 1009), measured in the
+    // same run so that the load of the machine does not enter the comparison.
+    let grid_only = SamplerConfig::grid_only();
+    scene(c, "_grid_only", 15.0, &grid_only, false);
+    scene(c, "_feasible_grid_only", 40.0, &grid_only, false);
 }
 
 criterion_group! {

@@ -378,7 +378,7 @@ impl BatchPlan {
 
     /// The split of a scenario's candidates (its grid plus the previous plan).
     pub fn of(scenario: &Scenario) -> Self {
-        Self::new(scenario.sampler.grid_size() + 1, Self::DEFAULT_BATCHES)
+        Self::new(scenario.sampler.max_candidates(), Self::DEFAULT_BATCHES)
     }
 
     pub fn count(&self) -> usize {
@@ -407,7 +407,13 @@ pub struct SamplerBatch {
 impl SamplerStage {
     pub fn new(scenario: &Scenario) -> Result<Self, StageError> {
         Ok(Self {
-            sampler: sampler::Sampler::new(&scenario.sampler, scenario.vehicle, scenario.discretization)?,
+            sampler: sampler::Sampler::with_input_limits(
+                &scenario.sampler,
+                scenario.vehicle,
+                scenario.discretization,
+                scenario.limits,
+                scenario.polytope.n_facets,
+            )?,
             previous_plan: model::Trajectory::zeroed(),
             has_previous_plan: false,
         })
@@ -415,7 +421,7 @@ impl SamplerStage {
 
     /// Candidates per tick: the grid plus the previous plan.
     pub fn capacity(&self) -> usize {
-        self.sampler.grid_size() + 1
+        self.sampler.config().max_candidates()
     }
 
     /// Remember the optimizer's plan of the last tick: it becomes the last candidate of the next one.

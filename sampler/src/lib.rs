@@ -207,10 +207,13 @@ pub mod sampler;
 pub mod tracking;
 
 pub use checker::{CheckCounts, Checker, Choice, Selection, SelectionStatus, reasons};
-pub use config::{CheckerConfig, MAX_CANDIDATES, SamplerConfig, TrackingConfig, ViolationWeights};
+pub use config::{
+    CheckerConfig, FamilyConfig, MAX_CANDIDATES, PLAN_PERTURBATIONS, SamplerConfig, TrackingConfig,
+    ViolationWeights,
+};
 pub use error::SamplerError;
 pub use frenet::{FrenetState, LateralQuintic};
-pub use sampler::Sampler;
+pub use sampler::{Family, Sampler, Spec};
 pub use tracking::{LateralReference, TrackingLaw};
 
 #[cfg(doc)]

@@ -3,18 +3,145 @@
 
 use model::math::each;
 use model::{
-    Candidate, CandidateOrigin, ConfigError, ControllerModel, Discretization, Input, MAX_HORIZON, Road,
-    RoadConfig, Scene, State, Trajectory, VehicleParams, idx,
+    ActuatorLimits, Candidate, CandidateOrigin, ConfigError, ControllerModel, Discretization, Input,
+    InputPolytope, MAX_HORIZON, Road, RoadConfig, Scene, State, Trajectory, VehicleParams, idx,
 };
 use rayon::prelude::*;
 
 use crate::config::SamplerConfig;
+
+const MAX_POLYTOPE_ROWS: usize = model::polytope::MAX_POLYTOPE_ROWS;
 use crate::error::SamplerError;
 use crate::frenet::{FrenetState, LateralQuintic};
 use crate::tracking::{LateralReference, TrackingLaw};
 
 /// Candidates rolled out together on one thread (see `Sampler::fill_sampled`).
 const LANES: usize = 4;
+
+/// A step index past every horizon: "never" for [`Spec::limit_from`].
+const NEVER: usize = usize::MAX;
+
+/// The family of a sampled candidate (see [`crate::FamilyConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    /// The terminal-state grid of DESIGN section 5.
+    Grid,
+    /// A constant deceleration that stops within the horizon, adapted lateral targets.
+    StopWithinHorizon,
+    /// Braking at the boundary of `U(mu_t)` from the first step, adapted lateral targets.
+    EmergencyBraking,
+    /// The speed held, then braking at the boundary of `U(mu_t)`.
+    SwerveThenBrake,
+    /// Braking at the boundary of `U(mu_t)`, the lateral manoeuvre starting later.
+    BrakeThenSwerve,
+    /// A short lateral manoeuvre to a grid target, the front force saturated at `U(mu_t)`.
+    LimitSwerve,
+}
+
+/// How one sampled candidate is made: its lateral reference (a profile of the tick's table and a target)
+/// and its speed profile (`vx_ref(t) = max(vx_0 + a t, 0)` until step `limit_from`, braking at the boundary
+/// of `U(mu_t)` from then on).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spec {
+    pub family: Family,
+    /// Index of the lateral profile (delay, duration) in the tick's reference table.
+    pub profile: usize,
+    /// Lateral target d_T, m.
+    pub target: f64,
+    /// Lateral manoeuvre duration T, s.
+    pub duration: f64,
+    /// Lateral manoeuvre start, s (0 but for brake-then-swerve).
+    pub delay: f64,
+    /// Acceleration of the speed profile before `limit_from`, m/s^2 (for limit braking from the first step:
+    /// the braking vertex's deceleration, for information).
+    pub acceleration: f64,
+    /// First step braking at the boundary of `U(mu_t)`; [`NEVER`] for a plain speed profile.
+    pub limit_from: usize,
+    /// Limit braking brakes on the boundary of `limit_scale U(mu_t)` (1: the set itself).
+    pub limit_scale: f64,
+    /// Whether the front force is held within `U(mu_t)` at the step's `Fx` (every family but the grid).
+    pub saturate: bool,
+}
+
+impl Spec {
+    const EMPTY: Spec = Spec {
+        family: Family::Grid,
+        profile: 0,
+        target: 0.0,
+        duration: 0.0,
+        delay: 0.0,
+        acceleration: 0.0,
+        limit_from: NEVER,
+        limit_scale: 1.0,
+        saturate: true,
+    };
+}
+
+/// The lower rows of `U(mu_t)` as `Fx >= offset + slope Fyf` (rows whose normal has a negative `Fx` part):
+/// the strongest braking the polygon and the box allow with a front force, N; and its left rows as
+/// `Fyf <= side_offset + side_slope Fx` (normal with a positive `Fyf` part; the set is symmetric in `Fyf`).
+#[derive(Debug, Clone, Copy)]
+struct BrakingBoundary {
+    rows: usize,
+    slope: [f64; MAX_POLYTOPE_ROWS],
+    offset: [f64; MAX_POLYTOPE_ROWS],
+    side_rows: usize,
+    side_slope: [f64; MAX_POLYTOPE_ROWS],
+    side_offset: [f64; MAX_POLYTOPE_ROWS],
+}
+
+impl BrakingBoundary {
+    const EMPTY: Self = Self {
+        rows: 0,
+        slope: [0.0; MAX_POLYTOPE_ROWS],
+        offset: [0.0; MAX_POLYTOPE_ROWS],
+        side_rows: 0,
+        side_slope: [0.0; MAX_POLYTOPE_ROWS],
+        side_offset: [0.0; MAX_POLYTOPE_ROWS],
+    };
+
+    fn of(set: &InputPolytope) -> Self {
+        let mut out = Self::EMPTY;
+        for i in 0..set.rows() {
+            let ([n_fyf, n_fx], h) = set.row(i);
+            if n_fx < -1e-12 {
+                // n_fyf Fyf + n_fx Fx <= h  <=>  Fx >= (h - n_fyf Fyf) / n_fx
+                out.slope[out.rows] = -n_fyf / n_fx;
+                out.offset[out.rows] = h / n_fx;
+                out.rows += 1;
+            }
+            if n_fyf > 1e-12 {
+                // n_fyf Fyf + n_fx Fx <= h  <=>  Fyf <= (h - n_fx Fx) / n_fyf
+                out.side_slope[out.side_rows] = -n_fx / n_fyf;
+                out.side_offset[out.side_rows] = h / n_fyf;
+                out.side_rows += 1;
+            }
+        }
+        out
+    }
+
+    /// The largest `|Fyf|` in the set scaled by `scale` at longitudinal force `fx`, N (negative when `fx`
+    /// is outside it).
+    #[inline(always)]
+    fn lateral_capacity(&self, fx: f64, scale: f64) -> f64 {
+        let mut fyf = f64::INFINITY;
+        for i in 0..self.side_rows {
+            fyf = fyf.min(scale * self.side_offset[i] + self.side_slope[i] * fx);
+        }
+        fyf
+    }
+
+    /// The most negative `Fx` in the set scaled by `scale` (about the origin) for front force `fyf`, N
+    /// (above zero when `fyf` is outside it).
+    #[inline(always)]
+    fn strongest_braking(&self, fyf: f64, scale: f64) -> f64 {
+        let mut fx = f64::NEG_INFINITY;
+        for i in 0..self.rows {
+            fx = fx.max(scale * self.offset[i] + self.slope[i] * fyf);
+        }
+        fx
+    }
+}
 
 /// Makes the candidates of a tick. Everything is allocated in [`Sampler::new`]; [`Sampler::prepare`] and
 /// [`Sampler::generate`] do not allocate.
@@ -30,6 +157,8 @@ pub struct Sampler {
     // Per tick, set by `prepare`.
     prepared: bool,
     x0: State,
+    /// Front force of the input applied last, N.
+    last_fyf: f64,
     frenet: FrenetState,
     mu: f64,
     road: Road,
@@ -38,6 +167,14 @@ pub struct Sampler {
     /// Per duration and step, the quintic's part fixed by the initial state (target 0) and its part per
     /// metre of target: the reference of target d_T is `free + d_T unit`.
     references: Vec<[LateralReference; 2]>,
+    /// How each sampled candidate of this tick is made, by index.
+    specs: Vec<Spec>,
+    /// Adapted lateral targets, reused per family and duration.
+    scratch: Vec<f64>,
+    limits: ActuatorLimits,
+    input_facets: usize,
+    /// The lower boundary of this tick's `U(mu_t)`.
+    braking: BrakingBoundary,
     previous: Trajectory,
     has_previous: bool,
 }
@@ -49,13 +186,29 @@ impl Sampler {
         vehicle: VehicleParams,
         discretization: Discretization,
     ) -> Result<Self, ConfigError> {
+        Self::with_input_limits(config, vehicle, discretization, ActuatorLimits::default(), 16)
+    }
+
+    /// As [`Sampler::new`] with the actuator box and the number of friction facets of the tick's `U(mu_t)`
+    /// (the limit-braking families brake at its boundary; [`Sampler::new`] uses the defaults, 16 facets).
+    pub fn with_input_limits(
+        config: &SamplerConfig,
+        vehicle: VehicleParams,
+        discretization: Discretization,
+        limits: ActuatorLimits,
+        input_facets: usize,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
+        limits.validate().map_err(|e| e.within("limits"))?;
         vehicle.validate().map_err(|e| e.within("vehicle"))?;
         discretization
             .validate()
             .map_err(|e| e.within("discretization"))?;
         let model = ControllerModel::new(vehicle, discretization.ts);
         let horizon = discretization.horizon;
+        let families = &config.families;
+        let profiles =
+            config.durations.len() * (1 + families.swerve_delays.len()) + families.swerve_durations.len();
         Ok(Self {
             config: config.clone(),
             model,
@@ -64,12 +217,18 @@ impl Sampler {
             mass_per_step: vehicle.mass / discretization.ts,
             prepared: false,
             x0: State::zeros(),
+            last_fyf: 0.0,
             frenet: FrenetState::default(),
             mu: 0.0,
             road: Road::new(&RoadConfig::default()),
             lateral_targets: vec![0.0; config.lateral_targets],
             accelerations: vec![0.0; config.accelerations],
-            references: vec![[LateralReference::default(); 2]; config.durations.len() * horizon],
+            references: vec![[LateralReference::default(); 2]; profiles * horizon],
+            specs: vec![Spec::EMPTY; config.grid_size()],
+            scratch: vec![0.0; families.adapted_targets],
+            limits,
+            input_facets,
+            braking: BrakingBoundary::EMPTY,
             previous: Trajectory::zeroed(),
             has_previous: false,
         })
@@ -100,6 +259,7 @@ impl Sampler {
             return Err(SamplerError::InvalidRoad(road.d_min, road.d_max));
         }
         self.x0 = *x;
+        self.last_fyf = last_input[idx::FYF];
         self.mu = scene.mu;
         self.road = road;
         let kappa = road.curvature_at(x[idx::S]);
@@ -130,6 +290,41 @@ impl Sampler {
                 *slot = [reference(&free, t, ts), reference(&unit, t, ts)];
             }
         }
+        // Delayed profiles (brake then swerve): the offset brought to rest at d_0 over the delay, then the
+        // quintic from (d_0, 0, 0) to d_T over T; still `free + d_T unit`.
+        let n_dur = self.config.durations.len();
+        for (i_delay, &delay) in self.config.families.swerve_delays.iter().enumerate() {
+            let hold = LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, fr.d, delay);
+            for (i_dur, &duration) in self.config.durations.iter().enumerate() {
+                let free = LateralQuintic::new(fr.d, 0.0, 0.0, 0.0, duration);
+                let unit = LateralQuintic::new(0.0, 0.0, 0.0, 1.0, duration);
+                let profile = (1 + i_delay) * n_dur + i_dur;
+                for (k, slot) in self.references[profile * n..(profile + 1) * n]
+                    .iter_mut()
+                    .enumerate()
+                {
+                    let t = k as f64 * ts;
+                    *slot = delayed_reference(&hold, &free, &unit, delay, t, ts);
+                }
+            }
+        }
+        // Limit swerves: short quintics from the measured lateral state, after the delayed profiles.
+        let first_swerve = n_dur * (1 + self.config.families.swerve_delays.len());
+        for (i, &duration) in self.config.families.swerve_durations.iter().enumerate() {
+            let free = LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, 0.0, duration);
+            let unit = LateralQuintic::new(0.0, 0.0, 0.0, 1.0, duration);
+            let profile = first_swerve + i;
+            for (k, slot) in self.references[profile * n..(profile + 1) * n]
+                .iter_mut()
+                .enumerate()
+            {
+                let t = k as f64 * ts;
+                *slot = [reference(&free, t, ts), reference(&unit, t, ts)];
+            }
+        }
+        let input_set = InputPolytope::new(vehicle, &self.limits, scene.mu, self.input_facets);
+        self.braking = BrakingBoundary::of(&input_set);
+        self.fill_specs(kappa);
 
         self.has_previous = false;
         if let Some(plan) = previous_plan
@@ -141,6 +336,172 @@ impl Sampler {
         }
         self.prepared = true;
         Ok(())
+    }
+
+    /// The specs of this tick's candidates: the grid, then the families in the order of
+    /// [`crate::FamilyConfig`].
+    fn fill_specs(&mut self, kappa: f64) {
+        let grid = self.config.base_grid_size();
+        let n_dur = self.config.durations.len();
+        for index in 0..grid {
+            let (i_lat, i_dur, i_acc) = self.split(index);
+            self.specs[index] = Spec {
+                family: Family::Grid,
+                profile: i_dur,
+                target: self.lateral_targets[i_lat],
+                duration: self.config.durations[i_dur],
+                delay: 0.0,
+                acceleration: self.accelerations[i_acc],
+                limit_from: NEVER,
+                limit_scale: 1.0,
+                saturate: false,
+            };
+        }
+        let families = self.config.families.clone();
+        if families.adapted_targets == 0 {
+            return;
+        }
+        let g = self.model.vehicle.gravity;
+        let friction = self.mu * g;
+        let vx0 = self.x0[idx::VX].max(0.0);
+        let ts = self.model.ts;
+        let horizon_time = self.horizon as f64 * ts;
+        let mass = self.model.vehicle.mass;
+        let limit_share = families.limit_braking_share * friction;
+        let mut next = grid;
+        let mut push = |sampler: &mut Self, base: Spec, longitudinal: f64| {
+            for i_dur in 0..n_dur {
+                let duration = sampler.config.durations[i_dur];
+                let delay = base.delay;
+                sampler.adapted_targets(duration, longitudinal, kappa);
+                let profile = if delay > 0.0 {
+                    let i_delay = families
+                        .swerve_delays
+                        .iter()
+                        .position(|&d| d == delay)
+                        .unwrap_or(0);
+                    (1 + i_delay) * n_dur + i_dur
+                } else {
+                    i_dur
+                };
+                for i in 0..sampler.scratch.len() {
+                    sampler.specs[next] = Spec {
+                        profile,
+                        target: sampler.scratch[i],
+                        duration,
+                        ..base
+                    };
+                    next += 1;
+                }
+            }
+        };
+        // 1. stop within the horizon
+        // the shortest at the braking share: nearer the polygon's vertex the rear axle, loaded with its share
+        // of Fx, has too little lateral capacity left to hold the yaw while the car slows through the range
+        // where the Euler model's rear slip is unstable (candidates spun to rest at 0.9 mu g)
+        let shortest = vx0 / (families.limit_braking_share * friction).max(1e-9);
+        for i in 0..families.stop_times {
+            let stop_time = if families.stop_times == 1 {
+                shortest.min(horizon_time)
+            } else {
+                let f = i as f64 / (families.stop_times - 1) as f64;
+                (shortest + f * (horizon_time - shortest)).max(shortest)
+            };
+            let a = if stop_time > 0.0 { -vx0 / stop_time } else { 0.0 };
+            let base = Spec {
+                family: Family::StopWithinHorizon,
+                acceleration: a,
+                ..Spec::EMPTY
+            };
+            push(self, base, a);
+        }
+        // 2. emergency braking, at the polygon itself and at each scale
+        for &scale in &families.emergency_scales {
+            let base = Spec {
+                family: Family::EmergencyBraking,
+                acceleration: self.braking.strongest_braking(0.0, scale) / mass,
+                limit_from: 0,
+                limit_scale: scale,
+                ..Spec::EMPTY
+            };
+            push(self, base, limit_share);
+        }
+        // 3. swerve then brake
+        for &switch in &families.switch_times {
+            let base = Spec {
+                family: Family::SwerveThenBrake,
+                acceleration: 0.0,
+                limit_from: (switch / ts).round() as usize,
+                limit_scale: families.limit_scale,
+                ..Spec::EMPTY
+            };
+            push(self, base, 0.0);
+        }
+        // 4. brake then swerve
+        for &delay in &families.swerve_delays {
+            let base = Spec {
+                family: Family::BrakeThenSwerve,
+                delay,
+                acceleration: self.braking.strongest_braking(0.0, families.limit_scale) / mass,
+                limit_from: 0,
+                limit_scale: families.limit_scale,
+                ..Spec::EMPTY
+            };
+            push(self, base, limit_share);
+        }
+        // 5. limit swerves: every lateral target of the grid over a short duration, the front force at the
+        // limit of U(mu_t) (saturated), the speed held or limit braking with what the steering leaves
+        let first_swerve = n_dur * (1 + families.swerve_delays.len());
+        for (i, &duration) in families.swerve_durations.iter().enumerate() {
+            for braking in [false, true] {
+                for i_lat in 0..self.lateral_targets.len() {
+                    self.specs[next] = Spec {
+                        family: Family::LimitSwerve,
+                        profile: first_swerve + i,
+                        target: self.lateral_targets[i_lat],
+                        duration,
+                        acceleration: if braking {
+                            self.braking.strongest_braking(0.0, families.limit_scale) / mass
+                        } else {
+                            0.0
+                        },
+                        limit_from: if braking { 0 } else { NEVER },
+                        limit_scale: families.limit_scale,
+                        ..Spec::EMPTY
+                    };
+                    next += 1;
+                }
+            }
+        }
+        debug_assert_eq!(next, self.config.grid_size());
+    }
+
+    /// `scratch` := the adapted lateral targets for a manoeuvre of `duration` s while accelerating at
+    /// `longitudinal` m/s^2 on a road of curvature `kappa` (see [`crate::FamilyConfig`]).
+    fn adapted_targets(&mut self, duration: f64, longitudinal: f64, kappa: f64) {
+        let friction = self.mu * self.model.vehicle.gravity;
+        let vx0 = self.x0[idx::VX];
+        let budget = ((friction * friction - longitudinal * longitudinal)
+            .max(0.0)
+            .sqrt()
+            - vx0 * vx0 * kappa.abs())
+        .max(self.config.families.min_lateral_share * friction);
+        // a rest-to-rest quintic over T peaks at 10/sqrt(3) |d_T - d_0| / T^2
+        let reach = budget * duration * duration / (10.0 / 3f64.sqrt());
+        let inner = 0.5 * self.model.vehicle.width + self.config.edge_margin;
+        let (band_lo, band_hi) = (self.road.d_min + inner, self.road.d_max - inner);
+        let d0 = self.frenet.d;
+        let (lo, hi) = ((d0 - reach).max(band_lo), (d0 + reach).min(band_hi));
+        if lo <= hi && self.scratch.len() > 1 {
+            fill_evenly(&mut self.scratch, lo, hi);
+        } else {
+            let centre = if band_lo <= band_hi {
+                d0.clamp(band_lo, band_hi)
+            } else {
+                0.5 * (self.road.d_min + self.road.d_max)
+            };
+            self.scratch.fill(centre);
+        }
     }
 
     /// Fill `out` with candidates `first_index .. first_index + out.len()` of this tick, one after another
@@ -179,27 +540,35 @@ impl Sampler {
         self.config.grid_size()
     }
 
-    /// Number of candidates of this tick: the grid, plus the previous plan when one was given to `prepare`.
+    /// Number of candidates of this tick: the grid and the families, plus the previous plan and its
+    /// perturbed copies when a plan was given to `prepare`.
     pub fn candidate_count(&self) -> usize {
-        self.grid_size() + usize::from(self.has_previous)
+        if self.has_previous {
+            self.config.max_candidates()
+        } else {
+            self.grid_size()
+        }
     }
 
-    /// Index of the previous-plan candidate this tick, if there is one (always the last).
+    /// Index of the previous-plan candidate this tick, if there is one (right after the sampled ones; its
+    /// perturbed copies follow it).
     pub fn previous_plan_index(&self) -> Option<usize> {
         self.has_previous.then(|| self.grid_size())
     }
 
-    /// Grid point of sampled candidate `index`: `(d_T in m, T in s, a in m/s^2)`.
+    /// Grid point of sampled candidate `index`: `(d_T in m, T in s, a in m/s^2)` (for a family: its
+    /// target, duration and the acceleration of [`Spec::acceleration`]).
     pub fn grid_point(&self, index: usize) -> Option<(f64, f64, f64)> {
+        let spec = self.spec(index)?;
+        Some((spec.target, spec.duration, spec.acceleration))
+    }
+
+    /// How sampled candidate `index` is made this tick.
+    pub fn spec(&self, index: usize) -> Option<Spec> {
         if !self.prepared || index >= self.grid_size() {
             return None;
         }
-        let (i_lat, i_dur, i_acc) = self.split(index);
-        Some((
-            self.lateral_targets[i_lat],
-            self.config.durations[i_dur],
-            self.accelerations[i_acc],
-        ))
+        Some(self.specs[index])
     }
 
     /// The controller model candidates are rolled out with.
@@ -231,11 +600,21 @@ impl Sampler {
         &self.accelerations
     }
 
-    /// The lateral quintic of sampled candidate `index` this tick.
+    /// The lateral quintic of sampled candidate `index` this tick (None for a delayed manoeuvre, whose
+    /// reference is two pieces).
     pub fn quintic(&self, index: usize) -> Option<LateralQuintic> {
-        let (target, duration, _) = self.grid_point(index)?;
+        let spec = self.spec(index)?;
+        if spec.delay > 0.0 {
+            return None;
+        }
         let fr = &self.frenet;
-        Some(LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, target, duration))
+        Some(LateralQuintic::new(
+            fr.d,
+            fr.d_dot,
+            fr.d_ddot,
+            spec.target,
+            spec.duration,
+        ))
     }
 
     /// `(lateral target, duration, acceleration)` grid indices of sampled candidate `index`; the
@@ -285,16 +664,22 @@ impl Sampler {
         let mut references: [&[[LateralReference; 2]]; L] = [&[]; L];
         let mut targets = [0.0; L];
         let mut accelerations = [0.0; L];
+        let mut limit_from = [NEVER; L];
+        let mut limit_scale = [1.0; L];
+        let mut saturate = [false; L];
         for (lane, candidate) in group.iter_mut().enumerate() {
             let index = first + lane;
-            let (i_lat, i_dur, i_acc) = self.split(index);
-            references[lane] = &self.references[i_dur * n..(i_dur + 1) * n];
-            targets[lane] = self.lateral_targets[i_lat];
-            accelerations[lane] = self.accelerations[i_acc];
+            let spec = &self.specs[index];
+            references[lane] = &self.references[spec.profile * n..(spec.profile + 1) * n];
+            targets[lane] = spec.target;
+            accelerations[lane] = spec.acceleration;
+            limit_from[lane] = spec.limit_from;
+            limit_scale[lane] = spec.limit_scale;
+            saturate[lane] = spec.saturate;
             candidate.index = index as u32;
             candidate.origin = CandidateOrigin::Sampled as u32;
             candidate.lateral_target = targets[lane];
-            candidate.duration = self.config.durations[i_dur];
+            candidate.duration = spec.duration;
             candidate.acceleration = accelerations[lane];
             candidate.trajectory.len = n as u32;
             candidate.trajectory.states[0] = self.x0.into();
@@ -303,14 +688,28 @@ impl Sampler {
         // the model is one vector operation over the lanes, with no regrouping from step to step.
         let mut x: [[f64; L]; 6] = std::array::from_fn(|j| [self.x0[j]; L]);
         let vx0 = self.x0[idx::VX];
+        let any_limit = limit_from.iter().any(|&k| k < n);
+        let any_saturated = saturate.iter().any(|&s| s);
+        // The front force of the step before, from which limit braking predicts its force.
+        let mut last_fyf = [self.last_fyf; L];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
             // The curvature lookups (a search over the road's pieces) first, then the law of all lanes
             // together, each quantity of every lane in turn (vector instructions).
             let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[idx::S][lane]));
             // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
-            let speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
-            let fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
+            let mut speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
+            let mut fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
+            // Limit braking: the law plans with the braking the boundary gives at the last front force.
+            let limiting = each::<L>(|lane| if k >= limit_from[lane] { 1.0 } else { 0.0 });
+            if any_limit {
+                for lane in 0..L {
+                    if limiting[lane] > 0.0 {
+                        fx[lane] = self.limit_braking(last_fyf[lane], limit_scale[lane]);
+                        speed_target[lane] = (x[idx::VX][lane] + fx[lane] / self.mass_per_step).max(0.0);
+                    }
+                }
+            }
             let reference: [LateralReference; L] = std::array::from_fn(|lane| {
                 let [free, unit] = references[lane][k];
                 let target = targets[lane];
@@ -321,9 +720,27 @@ impl Sampler {
                 }
             });
             let capacity = each::<L>(|lane| self.model.rear_capacity(fx[lane], self.mu));
-            let fyf = self
+            let mut fyf = self
                 .law
                 .front_force_lanes(&x, &speed_target, &reference, &kappas, &capacity);
+            if any_limit || any_saturated {
+                let inset = self.config.families.limit_inset;
+                let saturating = k < self.config.families.saturation_steps;
+                for lane in 0..L {
+                    if limiting[lane] > 0.0 {
+                        // the front force the set leaves with no braking, then the braking it leaves
+                        let most = (self.braking.lateral_capacity(0.0, limit_scale[lane]) - inset).max(0.0);
+                        if saturate[lane] && saturating {
+                            fyf[lane] = fyf[lane].clamp(-most, most);
+                        }
+                        fx[lane] = self.limit_braking(fyf[lane], limit_scale[lane]);
+                    } else if saturate[lane] && saturating {
+                        let most = (self.braking.lateral_capacity(fx[lane], 1.0) - inset).max(0.0);
+                        fyf[lane] = fyf[lane].clamp(-most, most);
+                    }
+                }
+                last_fyf = fyf;
+            }
             // Brakes cannot drive the car backwards (`Sampler::roll`): the model's own speed update
             // (`ControllerModel::speed_after`, bit for bit the step's) says which lanes would reverse, and
             // their braking force is reduced before the step rather than the step taken twice.
@@ -347,9 +764,18 @@ impl Sampler {
         }
     }
 
+    /// The previous plan (`index == grid_size()`) or its perturbed copy `index - grid_size() - 1`:
+    /// 1/2: `Fx` lowered/raised by 0.1 `mu_t m g` (brakes harder/softer, capped by the box and the
+    /// no-reverse rule); 3/4: `Fyf` lowered/raised by 0.05 `mu_t Fzf` (steers right/left); 5: `Fx` at the
+    /// boundary of `U(mu_t)` for the plan's `Fyf` (limit braking along the plan's steering); 6: at the
+    /// boundary of `limit_scale U1(mu_t)` (near-limit braking). The plan's inputs are perturbed open loop and re-rolled.
     fn fill_previous(&self, index: usize, candidate: &mut Candidate) {
         let plan = &self.previous;
         let last = plan.len as usize - 1;
+        let perturbation = index - self.grid_size();
+        let weight = self.mu * self.model.vehicle.weight();
+        let front = self.mu * self.model.vehicle.fz_front();
+        let limit_scale = self.config.families.limit_scale;
         candidate.index = index as u32;
         candidate.origin = CandidateOrigin::PreviousPlan as u32;
         candidate.lateral_target = f64::NAN;
@@ -362,6 +788,15 @@ impl Sampler {
         for k in 0..self.horizon {
             // Shifted by one step; the last input is repeated to fill the horizon.
             let mut u = plan.input((k + 1).min(last));
+            match perturbation {
+                1 => u[idx::FX] = (u[idx::FX] - 0.1 * weight).max(-self.limits.max_brake_force),
+                2 => u[idx::FX] = (u[idx::FX] + 0.1 * weight).min(self.limits.max_drive_force),
+                3 => u[idx::FYF] -= 0.05 * front,
+                4 => u[idx::FYF] += 0.05 * front,
+                5 => u[idx::FX] = self.limit_braking(u[idx::FYF], 1.0),
+                6 => u[idx::FX] = self.limit_braking(u[idx::FYF], limit_scale),
+                _ => {}
+            }
             let kappa = self.road.curvature_at(x[idx::S]);
             let next = self.roll(&x, &mut u, kappa);
             traj.inputs[k] = u.into();
@@ -395,6 +830,13 @@ impl Sampler {
         self.model.step(x, u, self.mu, kappa)
     }
 
+    /// Limit braking with front force `fyf`: the strongest braking `U(mu_t)` allows with it, `limit_inset`
+    /// N inside the boundary, and never a driving force, N.
+    #[inline(always)]
+    fn limit_braking(&self, fyf: f64, scale: f64) -> f64 {
+        (self.braking.strongest_braking(fyf, scale) + self.config.families.limit_inset).min(0.0)
+    }
+
     /// The braking force, N, that takes the speed `vx` (m/s) down to 1e-9 of itself in one step.
     #[inline(always)]
     fn stopping_force(&self, vx: f64) -> f64 {
@@ -418,6 +860,39 @@ fn reference(quintic: &LateralQuintic, t: f64, ts: f64) -> LateralReference {
         d_dot,
         d_ddot_ahead,
     }
+}
+
+/// The delayed lateral reference at time `t` (s): `hold` until `delay`, then `free + d_T unit` shifted by
+/// the delay; `[free, unit]` parts as in [`reference`].
+fn delayed_reference(
+    hold: &LateralQuintic,
+    free: &LateralQuintic,
+    unit: &LateralQuintic,
+    delay: f64,
+    t: f64,
+    ts: f64,
+) -> [LateralReference; 2] {
+    let at = |t: f64| -> ([f64; 4], [f64; 4]) {
+        if t < delay {
+            (hold.evaluate(t), [0.0; 4])
+        } else {
+            (free.evaluate(t - delay), unit.evaluate(t - delay))
+        }
+    };
+    let (f_now, u_now) = at(t);
+    let (f_ahead, u_ahead) = at(t + ts);
+    [
+        LateralReference {
+            d: f_now[0],
+            d_dot: f_now[1],
+            d_ddot_ahead: f_ahead[2],
+        },
+        LateralReference {
+            d: u_now[0],
+            d_dot: u_now[1],
+            d_ddot_ahead: u_ahead[2],
+        },
+    ]
 }
 
 /// `out[i]` evenly from `lo` (i = 0) to `hi` (last), exact at both ends and symmetric about the middle; a

@@ -8,17 +8,23 @@ mod common;
 
 use common::*;
 use model::{Candidate, CostWeights, Discretization, Input, State, VehicleParams};
-use sampler::{Checker, CheckerConfig, MAX_CANDIDATES, Sampler, SamplerConfig, SamplerError};
+use sampler::{
+    Checker, CheckerConfig, MAX_CANDIDATES, PLAN_PERTURBATIONS, Sampler, SamplerConfig, SamplerError,
+};
 
 fn field_of(config: &SamplerConfig) -> String {
     config.validate().expect_err("the configuration is refused").field
 }
 
 #[test]
-fn the_defaults_are_valid_and_give_1008_candidates() {
+fn the_defaults_are_valid_and_give_1003_candidates() {
     let config = SamplerConfig::default();
     config.validate().unwrap();
-    assert_eq!(config.grid_size(), 21 * 4 * 12);
+    // the grid 15 x 4 x 10, the families: 7 adapted targets x 4 durations x (3 stop times, emergency
+    // braking at 2 scales, 4 switch times, 3 delays), the limit swerves 15 x 2 x 2, the previous plan and its 6 perturbations
+    assert_eq!(config.base_grid_size(), 15 * 4 * 10);
+    assert_eq!(config.grid_size(), 15 * 4 * 10 + 7 * 4 * 12 + 15 * 2 * 2);
+    assert_eq!(config.max_candidates(), 996 + 1 + PLAN_PERTURBATIONS);
     CheckerConfig::default().validate().unwrap();
 }
 
@@ -51,13 +57,31 @@ fn a_grid_beyond_the_capacity_is_refused() {
     let mut long = SamplerConfig::default();
     long.accelerations = 100_000;
     assert_eq!(long.validate().unwrap_err().field, "accelerations");
-    // exactly at the capacity, with the slot of the previous plan, is fine
+    // exactly at the capacity, with the slot of the previous plan, is fine (the grid alone)
+    c.families.adapted_targets = 0;
+    c.families.perturb_previous_plan = false;
     c.lateral_targets = 4095;
     c.durations = vec![2.0];
     c.accelerations = 1;
     c.validate().unwrap();
     c.lateral_targets = 4096;
     assert_eq!(field_of(&c), "lateral_targets");
+}
+
+#[test]
+fn bad_family_settings_are_refused_with_the_field_named() {
+    let mut c = SamplerConfig::default();
+    c.families.switch_times[2] = -1.0;
+    assert_eq!(field_of(&c), "families.switch_times[2]");
+    let mut c = SamplerConfig::default();
+    c.families.swerve_delays[0] = f64::NAN;
+    assert_eq!(field_of(&c), "families.swerve_delays[0]");
+    let mut c = SamplerConfig::default();
+    c.families.limit_braking_share = 1.5;
+    assert_eq!(field_of(&c), "families.limit_braking_share");
+    let mut c = SamplerConfig::default();
+    c.families.adapted_targets = 1000;
+    assert!(c.validate().is_err());
 }
 
 #[test]
@@ -154,14 +178,14 @@ fn bad_input_at_a_tick_is_refused_not_trusted() {
     assert_eq!(s.generate(0, &mut out), Err(SamplerError::NotPrepared));
     s.prepare(&x, &u, &scene, None).unwrap();
     assert_eq!(
-        s.generate(1006, &mut out),
+        s.generate(994, &mut out),
         Err(SamplerError::OutOfRange {
-            first: 1006,
-            end: 1010,
-            count: 1008
+            first: 994,
+            end: 998,
+            count: 996
         })
     );
-    s.generate(1004, &mut out).unwrap();
+    s.generate(992, &mut out).unwrap();
     // a standing car is a valid tick
     s.prepare(
         &State::new(3.0, 0.0, 0.0, 0.0, 0.0, 0.0),

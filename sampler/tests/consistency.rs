@@ -73,7 +73,7 @@ fn every_candidate_satisfies_the_model_exactly_from_the_measured_state() {
         let previous = (tick % 2 == 0).then_some(&plan);
         sampler.prepare(&x, &u, &scene, previous).expect("valid tick");
         let candidates = generate_all(&sampler);
-        assert_eq!(candidates.len(), 1008 + usize::from(previous.is_some()));
+        assert_eq!(candidates.len(), 996 + 7 * usize::from(previous.is_some()));
         assert_consistent(sampler.model(), &scene.road, mu, &x, &candidates);
     }
 }
@@ -154,7 +154,7 @@ fn serial_parallel_and_batched_generation_agree_bit_for_bit() {
 }
 
 #[test]
-fn candidates_carry_their_grid_point_and_the_previous_plan_comes_last() {
+fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_families() {
     let (x, u) = steady_cornering(15.0, 0.01, 0.0, WET);
     let scene = scene(0.01, WET, &[], 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -162,31 +162,76 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_last() {
     let mut sampler = sampler();
     sampler.prepare(&x, &u, &scene, Some(&plan)).unwrap();
     let candidates = generate_all(&sampler);
-    let last = candidates.len() - 1;
-    assert_eq!(sampler.previous_plan_index(), Some(last));
+    let grid = sampler.grid_size();
+    assert_eq!(sampler.previous_plan_index(), Some(grid));
+    assert_eq!(candidates.len(), grid + 1 + sampler::PLAN_PERTURBATIONS);
+    let set = input_set(WET);
+    let mut families = std::collections::BTreeMap::new();
     for (i, c) in candidates.iter().enumerate() {
         assert_eq!(c.index as usize, i);
-        if i < last {
+        if i < grid {
             assert_eq!(c.origin(), Some(CandidateOrigin::Sampled));
+            let spec = sampler.spec(i).unwrap();
+            *families.entry(format!("{:?}", spec.family)).or_insert(0) += 1;
             let (d_t, t, a) = sampler.grid_point(i).unwrap();
             assert_eq!((c.lateral_target, c.duration, c.acceleration), (d_t, t, a));
-            // deadbeat speed tracking: the first input brakes or drives at exactly m a (rounding aside)
-            assert!((c.trajectory.inputs[0][idx::FX] - 1500.0 * a).abs() < 1e-6);
+            let fx0 = c.trajectory.inputs[0][idx::FX];
+            if spec.limit_from == 0 {
+                // limit braking: on the boundary of scale U1(mu) = U1(scale mu) (the box does not bind on
+                // the wet road), limit_inset (1e-3 N) inside it
+                let u0 = c.trajectory.input(0);
+                let scaled = input_set(WET * spec.limit_scale);
+                assert!(set.contains(&u0, 0.0), "candidate {i}: {u0:?} outside U(mu)");
+                assert!(
+                    scaled.contains(&u0, 1e-9),
+                    "candidate {i}: {u0:?} outside the scaled set"
+                );
+                let pushed = Input::new(u0[idx::FYF], fx0 - 0.01);
+                assert!(
+                    !scaled.contains(&pushed, 1e-6),
+                    "candidate {i}: not at the boundary"
+                );
+            } else {
+                // deadbeat speed tracking: the first input brakes or drives at exactly m a (rounding aside)
+                assert!((fx0 - 1500.0 * a).abs() < 1e-6, "candidate {i}");
+            }
         } else {
             assert_eq!(c.origin(), Some(CandidateOrigin::PreviousPlan));
             assert!(c.lateral_target.is_nan() && c.duration.is_nan() && c.acceleration.is_nan());
         }
     }
-    // The grid: 21 targets across the band with the footprint inside, 4 durations, 12 accelerations
+    let expected = [
+        ("Grid", 15 * 4 * 10),
+        ("StopWithinHorizon", 7 * 4 * 3),
+        ("EmergencyBraking", 7 * 4 * 2),
+        ("SwerveThenBrake", 7 * 4 * 4),
+        ("BrakeThenSwerve", 7 * 4 * 3),
+        ("LimitSwerve", 15 * 2 * 2),
+    ];
+    for (family, n) in expected {
+        assert_eq!(families.get(family), Some(&n), "{family}");
+    }
+    // The grid: 15 targets across the band with the footprint inside, 4 durations, 10 accelerations
     // from -mu g to +1 m/s^2.
     let targets = sampler.lateral_targets();
-    assert_eq!(targets.len(), 21);
+    assert_eq!(targets.len(), 15);
     assert_eq!(
-        (targets[0], targets[10], targets[20]),
+        (targets[0], targets[7], targets[14]),
         (-3.5 + 0.92 + 0.1, 0.0, 3.5 - 0.92 - 0.1)
     );
     let accelerations = sampler.accelerations();
-    assert_eq!((accelerations[0], accelerations[11]), (-WET * 9.81, 1.0));
+    assert_eq!((accelerations[0], accelerations[9]), (-WET * 9.81, 1.0));
+    // The adapted targets stay within what the friction left after the curve allows: at 15 m/s on
+    // R = 100 m the road takes 2.25 of the 5.40 m/s^2, so a 1.5 s swerve at full lateral budget reaches
+    // (5.40 - 2.25) 1.5^2 / 5.77 = 1.23 m.
+    let reach: f64 = (WET * 9.81 - 15.0 * 15.0 * 0.01) * 1.5 * 1.5 / (10.0 / 3f64.sqrt());
+    let first_swerve = (0..grid)
+        .find(|&i| sampler.spec(i).unwrap().family == sampler::Family::SwerveThenBrake)
+        .unwrap();
+    let widest = (first_swerve..first_swerve + 7)
+        .map(|i| sampler.spec(i).unwrap().target.abs())
+        .fold(0.0, f64::max);
+    assert!((widest - reach).abs() < 1e-9, "{widest} vs {reach}");
 }
 
 #[test]

@@ -238,17 +238,27 @@ fn braking_to_a_stop_ends_at_rest_without_chatter() {
         let candidates = generate_all(&sampler);
         let set = input_set(mu);
         let mut feasible = 0;
+        let mut feasible_families = 0;
+        let mut chattering_families = Vec::new();
         let mut stopped = 0;
+        let grid = sampler.config().base_grid_size();
         for c in &candidates {
             if !checker.assess(c, &scene, &set).feasible() {
                 continue;
             }
-            feasible += 1;
-            assert!(
-                !chatters(c, mu),
-                "candidate {} chatters at the rear tyre's limit",
-                c.index
-            );
+            if (c.index as usize) < grid {
+                feasible += 1;
+                assert!(
+                    !chatters(c, mu),
+                    "candidate {} chatters at the rear tyre's limit",
+                    c.index
+                );
+            } else {
+                feasible_families += 1;
+                if chatters(c, mu) {
+                    chattering_families.push(c.index);
+                }
+            }
             let end = c.trajectory.state(50);
             if end[idx::VX] < 1e-3 {
                 stopped += 1;
@@ -261,9 +271,24 @@ fn braking_to_a_stop_ends_at_rest_without_chatter() {
                 assert!(c.trajectory.inputs[49][idx::FYF].abs() < 500.0);
             }
         }
+        // the grid: most of it; the families (which brake at the friction limit or swerve at the edge of
+        // the lateral reach): a good part
         assert!(
-            feasible > candidates.len() / 2,
-            "{vx} m/s: only {feasible} feasible"
+            feasible > grid / 2,
+            "{vx} m/s: only {feasible} of the grid feasible"
+        );
+        let families = candidates.len() - grid;
+        eprintln!(
+            "{vx} m/s: grid {feasible} of {grid}, families {feasible_families} of {families}, chattering {:?}",
+            chattering_families
+                .iter()
+                .map(|&i| (i, format!("{:?}", sampler.spec(i as usize).map(|s| s.family))))
+                .collect::<Vec<_>>()
+        );
+        assert!(chattering_families.is_empty(), "family candidates chatter");
+        assert!(
+            feasible_families > families / 4,
+            "{vx} m/s: only {feasible_families} of the families feasible"
         );
         assert!(stopped > 100, "{vx} m/s: only {stopped} stop");
     }
