@@ -56,12 +56,48 @@ impl PassingSides {
     }
 }
 
-/// Absolute soft bounds `[lower, upper]` at one step, before slack: `s` (m), `d` (m), `vx` (m/s).
+/// Heading-aware obstacle rows per stage: the two corners of the footprint on the obstacle's side.
+pub const CORNER_ROWS: usize = 2;
+
+/// One heading-aware obstacle row: a footprint corner's lateral offset, linearised in `(s, d, dpsi)` at the
+/// bound's centre (exact there), kept on the obstacle-free side: `coef . (x - centre) - sigma_d <= upper`
+/// over `x = (s, d, dpsi)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CornerRow {
+    /// Whether the row applies at this step (an obstacle's window is within reach).
+    pub active: bool,
+    /// Coefficients on `(s, d, dpsi)`: the corner's offset's gradient (passing right) or its negative.
+    pub coef: [f64; 3],
+    /// `(s, d, dpsi)` of the centre the row is linearised at.
+    pub centre: [f64; 3],
+    /// Right-hand side, m.
+    pub upper: f64,
+}
+
+impl CornerRow {
+    /// By how much state `x` exceeds the row (positive: the slack needed), m; `-inf` when inactive.
+    #[inline]
+    pub fn excess(&self, x: &[f64; 6]) -> f64 {
+        if !self.active {
+            return f64::NEG_INFINITY;
+        }
+        let dx = [
+            x[idx::S] - self.centre[0],
+            x[idx::D] - self.centre[1],
+            x[idx::DPSI] - self.centre[2],
+        ];
+        self.coef[0] * dx[0] + self.coef[1] * dx[1] + self.coef[2] * dx[2] - self.upper
+    }
+}
+
+/// Absolute soft bounds `[lower, upper]` at one step, before slack: `s` (m), `d` (m), `vx` (m/s), and the
+/// heading-aware obstacle rows (softened by `sigma_d` too).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageBounds {
     pub s: [f64; 2],
     pub d: [f64; 2],
     pub vx: [f64; 2],
+    pub corners: [CornerRow; CORNER_ROWS],
 }
 
 /// Arc length of the footprint centre of a state, m.
@@ -160,6 +196,7 @@ pub fn stage_bounds(
         let (road_lo, road_hi) = (scene.road.d_min + reach_right, scene.road.d_max - reach_left);
         let mut d = [(x[idx::D] - wd).max(road_lo), (x[idx::D] + wd).min(road_hi)];
         let mut s_window = [x[idx::S] - ws, x[idx::S] + ws];
+        let mut corners = [CornerRow::default(); CORNER_ROWS];
         for (obstacle, side) in obstacles.iter().zip(sides.as_slice()) {
             if !in_window(vehicle, x, obstacle, config.obstacle_window_margin + ws) {
                 continue;
@@ -179,14 +216,20 @@ pub fn stage_bounds(
                     PassingSide::Left => x[idx::D] < obstacle.d + clearance,
                     PassingSide::Right => x[idx::D] > obstacle.d - clearance,
                 };
-            match side {
-                PassingSide::Left => {
-                    let band = obstacle.d + clearance;
-                    d[0] = d[0].max(if relaxed { x[idx::D] } else { band });
-                }
-                PassingSide::Right => {
-                    let band = obstacle.d - clearance;
-                    d[1] = d[1].min(if relaxed { x[idx::D] } else { band });
+            // The heading-aware rows replace the centre-of-mass band for the first obstacle within reach
+            // at this step; a second one at the same step keeps the band.
+            if config.heading_aware_obstacles && !corners[0].active {
+                corners = corner_rows(config, vehicle, &scene.road, x, obstacle, *side, warm_start_clear);
+            } else {
+                match side {
+                    PassingSide::Left => {
+                        let band = obstacle.d + clearance;
+                        d[0] = d[0].max(if relaxed { x[idx::D] } else { band });
+                    }
+                    PassingSide::Right => {
+                        let band = obstacle.d - clearance;
+                        d[1] = d[1].min(if relaxed { x[idx::D] } else { band });
+                    }
                 }
             }
             // Where the band is relaxed to d^_k because the warm start is still before the obstacle (or
@@ -205,8 +248,66 @@ pub fn stage_bounds(
             s: s_window,
             d,
             vx: [(x[idx::VX] - wv).max(0.0), x[idx::VX] + wv],
+            corners,
         };
     }
+}
+
+/// The heading-aware obstacle rows at state `x` (the bound's centre) for `obstacle` passed on `side`:
+/// passing right, the two left corners' lateral offsets stay at most `d_obs - r - margin`; passing left,
+/// the two right corners' at least `d_obs + r + margin`. Each offset is the model's exact corner formula
+/// (`Road::footprint_corner_offsets`, curvature included), linearised in `(s, d, dpsi)` at `x` by central
+/// differences, so the row is exact at `x`. `margin = obstacle_corner_margin + |kappa| length^2 / 8`
+/// (the linearisation error and the sagitta of the footprint's long side in road coordinates; see
+/// docs/CHOICES.md). Where the warm start is clear of the obstacle (exact footprint test) with a corner
+/// already past the band (the corner is not beside the obstacle in `s`), that corner's bound is its own
+/// offset, so `Delta = 0` needs no slack and the QP may not move the corner nearer.
+fn corner_rows(
+    config: &OptimizerConfig,
+    vehicle: &VehicleParams,
+    road: &model::Road,
+    x: &[f64; 6],
+    obstacle: &Obstacle,
+    side: PassingSide,
+    warm_start_clear: bool,
+) -> [CornerRow; CORNER_ROWS] {
+    let offsets =
+        |s: f64, d: f64, dpsi: f64| road.footprint_corner_offsets(vehicle, &model::Pose { s, d, dpsi });
+    let (s, d, dpsi) = (x[idx::S], x[idx::D], x[idx::DPSI]);
+    let at = offsets(s, d, dpsi);
+    const H: f64 = 1e-6;
+    let grad = |i: usize| -> [f64; 3] {
+        let ds = (offsets(s + H, d, dpsi)[i] - offsets(s - H, d, dpsi)[i]) / (2.0 * H);
+        let dd = (offsets(s, d + H, dpsi)[i] - offsets(s, d - H, dpsi)[i]) / (2.0 * H);
+        let dh = (offsets(s, d, dpsi + H)[i] - offsets(s, d, dpsi - H)[i]) / (2.0 * H);
+        // central differences carry rounding of about 1e-10 (eps |offset| / H): a coefficient below 1e-8
+        // is that noise (on a constant-curvature piece the offset does not depend on s), not a slope
+        [ds, dd, dh].map(|c| if c.abs() < 1e-8 { 0.0 } else { c })
+    };
+    let margin =
+        config.obstacle_corner_margin + road.curvature_at(s).abs() * vehicle.length * vehicle.length / 8.0;
+    // footprint_corner_offsets: front-left, front-right, rear-left, rear-right
+    let (indices, sign, band) = match side {
+        PassingSide::Right => ([0, 2], 1.0, obstacle.d - obstacle.radius - margin),
+        PassingSide::Left => ([1, 3], -1.0, obstacle.d + obstacle.radius + margin),
+    };
+    indices.map(|i| {
+        let value = at[i];
+        // sign * (offset - bound) <= 0
+        let past_band = sign * (value - band) > 0.0;
+        let bound = if warm_start_clear && past_band {
+            value
+        } else {
+            band
+        };
+        let g = grad(i);
+        CornerRow {
+            active: true,
+            coef: g.map(|c| sign * c),
+            centre: [s, d, dpsi],
+            upper: sign * (bound - value),
+        }
+    })
 }
 
 /// For a state whose footprint is outside the obstacle's window (widened by `margin`, m): the arc length of
@@ -234,6 +335,9 @@ pub fn required_slack(bounds: &[StageBounds], trajectory: &Trajectory, horizon: 
         {
             sigma[f] = sigma[f].max(interval[0] - value).max(value - interval[1]);
         }
+        for row in &b.corners {
+            sigma[1] = sigma[1].max(row.excess(x));
+        }
     }
     sigma
 }
@@ -253,10 +357,12 @@ mod tests {
     }
 
     /// A horizon of `horizon` steps, the default vehicle and one obstacle of radius 1 m at `(s, d)` on the
-    /// default straight road.
+    /// default straight road, with the centre-of-mass band (the heading-aware rows off: the tests below
+    /// are of the band; the rows have their own).
     fn one_obstacle(horizon: usize, s: f64, d: f64) -> (OptimizerConfig, VehicleParams, Obstacle, Scene) {
         let config = OptimizerConfig {
             horizon,
+            heading_aware_obstacles: false,
             ..OptimizerConfig::default()
         };
         let obstacle = Obstacle { s, d, radius: 1.0 };
@@ -455,5 +561,60 @@ mod tests {
             assert!((b.s[0] - (9.0 - ws)).abs() < 1e-12 && (b.s[1] - (9.0 + ws)).abs() < 1e-12);
         }
         assert_eq!(required_slack(&out, &t, 20), [0.0; 3]);
+    }
+
+    /// The heading-aware rows: a warm start driving straight past the obstacle on its right with a clear
+    /// footprint keeps Delta = 0 feasible with zero slack; a plan at the same offsets that turns the
+    /// footprint towards the obstacle (its front-left corner into it) is cut off (needs lateral slack),
+    /// while the centre-of-mass band alone lets it through. The rows are exact at the warm start.
+    #[test]
+    fn the_heading_aware_rows_cut_off_a_plan_that_turns_the_footprint_into_the_obstacle() {
+        let (mut config, vehicle, obstacle, scene) = one_obstacle(20, 10.0, 0.0);
+        config.heading_aware_obstacles = true;
+        // right of the obstacle with 0.1 m between the footprint's side and it, aligned with the road
+        let d = -(1.0 + 0.92 + 0.1);
+        let warm = straight_at(d, 10.0, 20);
+        let sides = PassingSides::of(&warm, 20, &scene, &vehicle);
+        assert_eq!(sides.as_slice(), &[PassingSide::Right]);
+        let mut out = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &warm, &scene, &sides, &mut out);
+        // Delta = 0: no slack
+        assert_eq!(required_slack(&out, &warm, 20), [0.0; 3]);
+        let beside = (0..=20).filter(|&k| out[k].corners[0].active).collect::<Vec<_>>();
+        assert!(!beside.is_empty());
+        // exact at the warm start: the row's value there is the corner's offset less the bound
+        for &k in &beside {
+            let pose = model::Pose {
+                s: warm.states[k][0],
+                d,
+                dpsi: 0.0,
+            };
+            let left_front = scene.road.footprint_corner_offsets(&vehicle, &pose)[0];
+            let bound = 0.0 - 1.0 - config.obstacle_corner_margin;
+            assert!((out[k].corners[0].excess(&warm.states[k]) - (left_front - bound)).abs() < 1e-9);
+        }
+        // The same offsets, the footprint turned 0.15 rad to the left (towards the obstacle) at the steps
+        // beside it: the front-left corner reaches 2.19 sin(0.15) - 0.92 (1 - cos 0.15) = 0.32 m further
+        // left, into the obstacle by the exact test.
+        let mut turned = warm;
+        for &k in &beside {
+            turned.states[k][2] = 0.15;
+        }
+        let overlapping = beside.iter().any(|&k| {
+            let pose = model::Pose {
+                s: turned.states[k][0],
+                d,
+                dpsi: 0.15,
+            };
+            scene.road.obstacle_clearance(&vehicle, &pose, &obstacle) < 0.0
+        });
+        assert!(overlapping, "the turned plan overlaps the obstacle");
+        let sigma = required_slack(&out, &turned, 20);
+        assert!(sigma[1] > 0.2, "cut off: needs lateral slack {sigma:?}");
+        // the centre-of-mass band alone does not see it
+        config.heading_aware_obstacles = false;
+        let mut band = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &warm, &scene, &sides, &mut band);
+        assert_eq!(required_slack(&band, &turned, 20), [0.0; 3]);
     }
 }

@@ -139,6 +139,16 @@ pub struct OptimizerConfig {
     /// centre of mass keeps `radius + width / 2`, which clears the obstacle with a footprint aligned with the
     /// road; heading adds corner reach that this bound does not see (the checker does).
     pub obstacle_clearance_margin: f64,
+    /// Whether the obstacle bound sees the footprint's heading: two rows per step on the corners on the
+    /// obstacle's side, linearised in `(s, d, dpsi)` at the warm start (`bounds::CornerRow`), in place of
+    /// the centre-of-mass band (which then serves only a second obstacle at the same step). Default true.
+    pub heading_aware_obstacles: bool,
+    /// Clearance the heading-aware rows keep between a corner and the obstacle's lateral extent, m, on top
+    /// of the sagitta `|kappa| length^2 / 8` of the footprint's side on a curve. Default 0.04: the
+    /// linearisation's error in the heading for a heading change of 0.15 rad from the warm start
+    /// (`rho dpsi^2 / 2` with the corner radius `rho` = 2.38 m: 0.027 m) and the bow of a corner's path
+    /// between two steps (`a Ts^2 / 8` at 10 m/s^2: 0.0125 m); docs/CHOICES.md.
+    pub obstacle_corner_margin: f64,
     /// Longitudinal margin added to the window where an obstacle's bound applies, m, on top of the step's `s`
     /// bound `s_bound(k)` (the window covers every step where the QP can bring the footprint into the
     /// obstacle's `s`-range). Default 0.
@@ -180,6 +190,8 @@ impl Default for OptimizerConfig {
                 per_step: 0.1,
             },
             obstacle_clearance_margin: 0.0,
+            heading_aware_obstacles: true,
+            obstacle_corner_margin: 0.04,
             fx_step_limit: 0.25,
             obstacle_window_margin: 0.0,
             objective: Objective::MinimizeCost,
@@ -202,6 +214,7 @@ impl OptimizerConfig {
         self.d_bound.validate().map_err(|e| e.within("d_bound"))?;
         self.vx_bound.validate().map_err(|e| e.within("vx_bound"))?;
         check::non_negative("obstacle_clearance_margin", self.obstacle_clearance_margin)?;
+        check::in_range("obstacle_corner_margin", self.obstacle_corner_margin, 0.0, 1.0)?;
         check::in_range("fx_step_limit", self.fx_step_limit, 0.0, 10.0)?;
         check::non_negative("obstacle_window_margin", self.obstacle_window_margin)?;
         self.tracking.validate().map_err(|e| e.within("tracking"))?;

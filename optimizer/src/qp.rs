@@ -6,7 +6,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT::{self, NonnegativeConeT, ZeroConeT};
 use model::{CostWeights, InputPolytope, Linearization, Trajectory, idx};
 
-use crate::bounds::StageBounds;
+use crate::bounds::{CORNER_ROWS, StageBounds};
 use crate::config::{Objective, TrackingWeights};
 use crate::essential::EssentialRows;
 
@@ -16,8 +16,14 @@ pub(crate) const NX: usize = 6;
 pub(crate) const NU: usize = 2;
 /// Slacks `[sigma_s, sigma_d, sigma_vx]`.
 pub(crate) const NSLACK: usize = 3;
-/// Soft-bound rows per stage: `s` upper, `s` lower, `d` upper, `d` lower, `vx` upper, `vx` lower.
-pub(crate) const BOUND_ROWS: usize = 6;
+/// Soft-bound rows per stage: `s` upper, `s` lower, `d` upper, `d` lower, `vx` upper, `vx` lower, then the
+/// [`CORNER_ROWS`] heading-aware obstacle rows (on `s`, `d`, `dpsi` and `sigma_d`; an inactive one has zero
+/// coefficients but on `d` and a right-hand side of 100 m, which it never reaches).
+pub(crate) const BOUND_ROWS: usize = 6 + CORNER_ROWS;
+/// Right-hand side of an inactive corner row, m (see `QpData::set_bounds`).
+const INACTIVE_CORNER_ROW: f64 = 100.0;
+/// The states the corner rows have coefficients on, in their order.
+const CORNER_STATES: [usize; 3] = [idx::S, idx::D, idx::DPSI];
 /// The QP's input variables are in kN: `u = u_bar + INPUT_SCALE * v`. Forces of ~1e4 N next to states of
 /// ~1-10 would otherwise spread the KKT matrix over eight more orders of magnitude.
 pub(crate) const INPUT_SCALE: f64 = 1000.0;
@@ -172,6 +178,9 @@ pub(crate) struct QpData {
     b_jacobian: Vec<usize>,
     /// `a.nzval` index of `H[i][j]` at stage `k`: `(k * input_rows + i) * NU + j`.
     input_normals: Vec<usize>,
+    /// `a.nzval` index of corner row `c`'s coefficient on `CORNER_STATES[j]` at stage `k`:
+    /// `(k * CORNER_ROWS + c) * 3 + j`.
+    corner_coefs: Vec<usize>,
 }
 
 impl QpData {
@@ -189,12 +198,13 @@ impl QpData {
 
         let entries = horizon * (NX + A_PATTERN.len() + B_PATTERN.len() + NU * layout.input_rows)
             + NX
-            + (horizon + 1) * BOUND_ROWS * 2
+            + (horizon + 1) * (6 * 2 + CORNER_ROWS * (CORNER_STATES.len() + 1))
             + NSLACK;
         let mut a = CscBuilder::with_capacity(n, entries);
         let mut a_jacobian = vec![0; horizon * A_PATTERN.len()];
         let mut b_jacobian = vec![0; horizon * B_PATTERN.len()];
         let mut input_normals = vec![0; horizon * layout.input_rows * NU];
+        let mut corner_coefs = vec![0; (horizon + 1) * CORNER_ROWS * CORNER_STATES.len()];
 
         for k in 0..=horizon {
             // x_k: initial-state row (k = 0) or identity in the previous step's dynamics, then -A_k, then the
@@ -223,6 +233,12 @@ impl QpData {
                     a.push(bound + 2 * f, 1.0);
                     a.push(bound + 2 * f + 1, -1.0);
                 }
+                if let Some(j) = CORNER_STATES.iter().position(|&c| c == i) {
+                    for c in 0..CORNER_ROWS {
+                        corner_coefs[(k * CORNER_ROWS + c) * CORNER_STATES.len() + j] =
+                            a.push(bound + 6 + c, 0.0);
+                    }
+                }
                 a.end_column();
             }
             if k == horizon {
@@ -248,6 +264,12 @@ impl QpData {
                 let bound = layout.bound_row(k);
                 a.push(bound + 2 * f, -1.0);
                 a.push(bound + 2 * f + 1, -1.0);
+                if f == 1 {
+                    // the corner rows are lateral: softened by sigma_d
+                    for c in 0..CORNER_ROWS {
+                        a.push(bound + 6 + c, -1.0);
+                    }
+                }
             }
             a.push(layout.sigma_row() + f, -1.0);
             a.end_column();
@@ -262,6 +284,7 @@ impl QpData {
             a_jacobian,
             b_jacobian,
             input_normals,
+            corner_coefs,
         }
     }
 
@@ -331,6 +354,34 @@ impl QpData {
         for (f, ([lo, hi], centre)) in pairs.into_iter().enumerate() {
             self.b[row + 2 * f] = hi - centre;
             self.b[row + 2 * f + 1] = centre - lo;
+        }
+        for (c, corner) in bounds.corners.iter().enumerate() {
+            // The row is linearised at the bound's centre, which is the linearisation point x_bar.
+            let shift: f64 = CORNER_STATES
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| corner.coef[j] * (x_bar[i] - corner.centre[j]))
+                .sum();
+            // An inactive row is `dx_d - sigma_d <= INACTIVE_CORNER_ROW`, never binding (the d window keeps
+            // |dx_d| within a few metres) and, unlike a zero row, of the scale of an active one, so that
+            // Clarabel's equilibration, computed when the solver is built, suits the rows whether an obstacle
+            // is in reach then or only later (a zero row at build time moved the solution of an updated
+            // solver by 5e-6 from a fresh one's).
+            for j in 0..CORNER_STATES.len() {
+                let at = self.corner_coefs[(k * CORNER_ROWS + c) * CORNER_STATES.len() + j];
+                self.a.nzval[at] = if corner.active {
+                    corner.coef[j]
+                } else if CORNER_STATES[j] == idx::D {
+                    1.0
+                } else {
+                    0.0
+                };
+            }
+            self.b[row + 6 + c] = if corner.active {
+                corner.upper - shift
+            } else {
+                INACTIVE_CORNER_ROW
+            };
         }
     }
 
@@ -529,7 +580,8 @@ mod tests {
         assert_eq!(layout.variables(), 6 * 4 + 2 * 3 + 3);
         assert_eq!(layout.dynamics_row(2) + NX, layout.equality_rows());
         assert_eq!(layout.input_row(3), layout.bound_row(0));
-        assert_eq!(layout.rows(), 24 + 60 + 24 + 3);
+        // equality, input rows, 6 window rows and 2 corner rows per stage, sigma >= 0
+        assert_eq!(layout.rows(), 24 + 60 + 4 * 8 + 3);
         let cones: usize = layout
             .cones()
             .iter()

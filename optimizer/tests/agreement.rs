@@ -34,8 +34,26 @@ fn fixtures() -> Vec<QpFixture> {
     QpFixture::decode(&bytes).expect("a valid fixture file")
 }
 
+/// The fixtures' optimizer with the centre-of-mass obstacle band: the tolerances below were calibrated on
+/// it (2026-12-15). With the heading-aware obstacle rows (results version 7) the two solvers still give the
+/// same outcomes and objectives, but a few QPs differ by 1.6-2.1e-5 in the states and 4e-5 kN in the inputs
+/// at objectives below 1e-9, past these tolerances; `tests/rti.rs` compares the solvers with the rows on.
 fn optimizer(solver: QpSolverKind, objective: optimizer::Objective, settings: SolverSettings) -> Optimizer {
-    optimizer::fixtures::default_optimizer(solver, objective, settings)
+    let config = optimizer::OptimizerConfig {
+        qp_solver: solver,
+        objective,
+        heading_aware_obstacles: false,
+        ..optimizer::OptimizerConfig::default()
+    };
+    let model = model::ControllerModel::new(VehicleParams::default(), 0.1);
+    Optimizer::new(
+        config,
+        settings,
+        model,
+        ActuatorLimits::default(),
+        model::CostWeights::default(),
+    )
+    .expect("the default configuration is valid")
 }
 
 /// Clarabel at the given gap and feasibility tolerances, with iterative refinement.

@@ -153,7 +153,7 @@ fn an_updated_solver_gives_the_same_solution_as_a_freshly_built_one() {
             let difference = max_scaled_difference(&r2.plan, &f.plan, 50);
             assert!(
                 difference <= 1e-6,
-                "{}: updated and fresh differ by {difference}",
+                "{} ({solver:?}): updated and fresh differ by {difference}",
                 next.name
             );
             assert!((r2.objective - f.objective).abs() <= 1e-8 * (1.0 + f.objective.abs()));

@@ -203,6 +203,17 @@ struct CompareArgs {
 struct LocalMinimaArgs {
     #[command(flatten)]
     qp: QpSolverFlag,
+    /// Obstacle distance ahead, m (default: the paper's 14).
+    #[arg(long)]
+    obstacle_ds: Option<f64>,
+    /// Obstacle lateral offset, m (default: the paper's 0.5).
+    #[arg(long, allow_hyphen_values = true)]
+    obstacle_d: Option<f64>,
+    /// Scan obstacle offsets and distances by the rule of `studies::experiments::local_minima_scan` for the
+    /// nearest situation where the converged SQP from each side ends without slack, and run the experiment
+    /// there; the JSON then also holds `scan` (every point looked at).
+    #[arg(long, conflicts_with_all = ["obstacle_ds", "obstacle_d"])]
+    scan: bool,
     /// Write summary.json and local_minima.svg into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -601,14 +612,54 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
 fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
     let mut scenario = studies::experiments::local_minima_scenario();
     args.qp.apply(&mut scenario);
-    let outcome = studies::experiments::local_minima(&scenario)?;
+    for (value, field) in [
+        (args.obstacle_ds, "--obstacle-ds"),
+        (args.obstacle_d, "--obstacle-d"),
+    ] {
+        if value.is_some_and(|v| !v.is_finite()) {
+            return Err(Failure::usage(format!("{field} must be a finite number")));
+        }
+    }
+    if let Some(ds) = args.obstacle_ds {
+        scenario.obstacles[0].ds = ds;
+    }
+    if let Some(d) = args.obstacle_d {
+        scenario.obstacles[0].d = d;
+    }
+    let (scan, outcome) = if args.scan {
+        let (points, chosen) = studies::experiments::local_minima_scan(&scenario)?;
+        for p in &points {
+            outln!(
+                "scan: obstacle {:.0} m ahead at d = {:.2} m: SQP left J = {:.3} (slack {:.4}), right J = {:.3} (slack {:.4})",
+                p.obstacle_ds,
+                p.obstacle_d,
+                p.sqp_left,
+                p.sqp_left_slack,
+                p.sqp_right,
+                p.sqp_right_slack
+            );
+        }
+        let Some(outcome) = chosen else {
+            return Err(Failure::usage(
+                "the scan found no situation where the converged SQP from both sides ends without slack"
+                    .to_string(),
+            ));
+        };
+        (Some(points), outcome)
+    } else {
+        (None, studies::experiments::local_minima(&scenario)?)
+    };
     if let Some(dir) = &args.out {
         write_json(dir, "summary.json", &outcome.result)?;
         studies::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)?;
     }
     out!("{}", outcome.result.render());
     if args.json {
-        outln!("{}", serde_json::to_string(&outcome.result)?);
+        let mut json = serde_json::to_value(&outcome.result)?;
+        if let (Some(points), Some(object)) = (scan, json.as_object_mut()) {
+            object.insert("scan".into(), serde_json::to_value(points)?);
+        }
+        outln!("{}", serde_json::to_string(&json)?);
     }
     Ok(())
 }

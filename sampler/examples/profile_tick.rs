@@ -5,12 +5,12 @@
 //! cargo build --release -p sampler --example profile_tick
 //! valgrind --tool=callgrind --toggle-collect='*profile_tick*work*' \
 //!     target/release/examples/profile_tick blocked 3
+//!     target/release/examples/profile_tick blocked 3 [grid-only]
 //! ```
-//!
 //! The scene is the benchmark's (benches/benches/sample_check.rs): the wet R = 100 m curve at 15 m/s with
 //! the obstacle on the line 15 m ahead (`blocked`: no candidate is feasible) or 25 m ahead (`feasible`),
 //! trimmed by the controller model rather than the plant. Each of the `ticks` repetitions prepares,
-//! generates 1009 candidates and checks them three ways; the work of each is in its own function, so
+//! generates the candidates (1003 by default, 1009 with `grid-only`: version 6's set) and checks them three ways; the work of each is in its own function, so
 //! callgrind's inclusive counts give each part per tick.
 
 #[path = "../tests/common/mod.rs"]
@@ -20,7 +20,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use model::{Candidate, Input, InputPolytope, Scene, State, Trajectory};
-use sampler::{Checker, Sampler, Selection};
+use sampler::{Checker, Sampler, SamplerConfig, Selection};
 
 use common::*;
 
@@ -35,11 +35,12 @@ struct Setup {
     batch: Vec<Candidate>,
 }
 
-fn setup(obstacle_ds: f64) -> Setup {
+fn setup(obstacle_ds: f64, config: &SamplerConfig) -> Setup {
     let (x, u) = steady_cornering(15.0, 0.01, 0.0, WET);
     let scene = scene(0.01, WET, &[obstacle_ahead(0.0, obstacle_ds, 0.0)], 0.0);
     let set = input_set(WET);
-    let mut sampler = sampler();
+    let mut sampler =
+        Sampler::new(config, vehicle(), model::Discretization::default()).expect("a valid sampler");
     let checker = checker();
     // A first tick without a previous plan; its warm start plays the optimizer's previous plan after.
     sampler.prepare(&x, &u, &scene, None).expect("a valid tick");
@@ -47,7 +48,7 @@ fn setup(obstacle_ds: f64) -> Setup {
     let mut selection = Selection::new();
     checker.check_full(&first, &scene, &set, &mut selection);
     let previous = selection.chosen_in(&first).expect("a warm start").trajectory;
-    let batch = vec![Candidate::zeroed(); first.len() + 1];
+    let batch = vec![Candidate::zeroed(); config.max_candidates()];
     Setup {
         sampler,
         checker,
@@ -113,6 +114,11 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let scene = args.next().unwrap_or_else(|| "blocked".into());
     let ticks: usize = args.next().and_then(|n| n.parse().ok()).unwrap_or(1);
+    // `grid-only`: version 6's candidate set (the DESIGN grid and the previous plan), for comparison
+    let config = match args.next().as_deref() {
+        Some("grid-only") => SamplerConfig::grid_only(),
+        _ => SamplerConfig::default(),
+    };
     let ds = match scene.as_str() {
         "blocked" => 15.0,
         "feasible" => 25.0,
@@ -124,7 +130,7 @@ fn main() {
             }
         },
     };
-    let mut t = setup(ds);
+    let mut t = setup(ds, &config);
     // Wall-clock medians of each part, one thread (the instruction counts are callgrind's).
     let mut times = [Vec::new(), Vec::new(), Vec::new()];
     for _ in 0..ticks {

@@ -168,8 +168,13 @@ pub struct LocalMinima {
     pub guess_left_feasible: bool,
     pub guess_right_feasible: bool,
     /// Slacks the converged SQPs needed `[sigma_s, sigma_d, sigma_vx]` (m, m, m/s).
-    pub sqp_left_slack: [f64; 3],
-    pub sqp_right_slack: [f64; 3],
+    /// The largest of the converged SQP's slacks from the left guess (`sigma_s`, `sigma_d` in m, `sigma_vx`
+    /// in m/s): zero when it ended feasible.
+    pub sqp_left_slack: f64,
+    pub sqp_right_slack: f64,
+    /// The three slacks `[sigma_s, sigma_d, sigma_vx]` of each.
+    pub sqp_left_slacks: [f64; 3],
+    pub sqp_right_slacks: [f64; 3],
 }
 
 /// The situation of the experiment: the 15 m/s curve on the dry road with the obstacle 14 m ahead, 0.5 m left
@@ -187,6 +192,67 @@ pub fn local_minima_scenario() -> Scenario {
         radius: 1.0,
     }];
     sc
+}
+
+/// The scan rule for a local-minima situation where both sides are feasible (docs/RESULTS.md, "Local
+/// minima", written before the scan was run): on the paper's situation class (`local_minima_scenario`: the
+/// R = 100 m curve at 15 m/s on the dry road), obstacle offsets in the order `SCAN_OFFSETS` (the paper's
+/// 0.5 m first, then towards the centre line) and, for each, distances `SCAN_DISTANCES` from the nearest;
+/// the chosen situation is the first for which the converged SQP from each side ends with every slack at
+/// most `SCAN_ZERO_SLACK`.
+pub const SCAN_OFFSETS: [f64; 5] = [0.5, 0.25, 0.0, -0.25, -0.5];
+/// Obstacle distances of the scan, m: 14 to 30 by 1.
+pub const SCAN_DISTANCES: std::ops::RangeInclusive<u32> = 14..=30;
+/// "Zero slack" for the scan, m (and m/s): the SQP's tight tolerance, not a judgement of the result.
+pub const SCAN_ZERO_SLACK: f64 = 1e-4;
+
+/// One point of the scan.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanPoint {
+    pub obstacle_ds: f64,
+    pub obstacle_d: f64,
+    pub sqp_left: f64,
+    pub sqp_right: f64,
+    pub sqp_left_slack: f64,
+    pub sqp_right_slack: f64,
+}
+
+/// Run the scan of [`SCAN_OFFSETS`] x [`SCAN_DISTANCES`] on `base` in the rule's order until a situation with
+/// both sides feasible; returns the points looked at and the full experiment on the chosen one (None when
+/// no point qualifies).
+pub fn local_minima_scan(
+    base: &Scenario,
+) -> Result<(Vec<ScanPoint>, Option<LocalMinimaOutcome>), StudyError> {
+    let mut points = Vec::new();
+    for d in SCAN_OFFSETS {
+        for ds in SCAN_DISTANCES {
+            let mut sc = base.clone();
+            sc.obstacles = vec![ObstacleSpec {
+                ds: f64::from(ds),
+                d,
+                radius: 1.0,
+            }];
+            let outcome = match local_minima(&sc) {
+                Ok(outcome) => outcome,
+                // no guess on one side: not a two-sided situation
+                Err(StudyError::NoGuess) => continue,
+                Err(e) => return Err(e),
+            };
+            let r = &outcome.result;
+            points.push(ScanPoint {
+                obstacle_ds: f64::from(ds),
+                obstacle_d: d,
+                sqp_left: r.sqp_left,
+                sqp_right: r.sqp_right,
+                sqp_left_slack: r.sqp_left_slack,
+                sqp_right_slack: r.sqp_right_slack,
+            });
+            if r.sqp_left_slack <= SCAN_ZERO_SLACK && r.sqp_right_slack <= SCAN_ZERO_SLACK {
+                return Ok((points, Some(outcome)));
+            }
+        }
+    }
+    Ok((points, None))
 }
 
 /// Pictures and numbers of the experiment.
@@ -306,8 +372,10 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
         guess_right: right.1,
         guess_left_feasible: left.0,
         guess_right_feasible: right.0,
-        sqp_left_slack: sqp_left.slack,
-        sqp_right_slack: sqp_right.slack,
+        sqp_left_slack: sqp_left.slack.iter().fold(0.0, |m, &v| m.max(v)),
+        sqp_right_slack: sqp_right.slack.iter().fold(0.0, |m, &v| m.max(v)),
+        sqp_left_slacks: sqp_left.slack,
+        sqp_right_slacks: sqp_right.slack,
     };
     let left_label = format!(
         "converged SQP from a guess left of the obstacle, J = {:.2}",
@@ -358,7 +426,7 @@ impl LocalMinima {
             self.sqp_left,
             self.sqp_left_status,
             self.sqp_left_iterations,
-            self.sqp_left_slack,
+            self.sqp_left_slacks,
             self.guess_left,
             if self.guess_left_feasible {
                 ""
@@ -368,7 +436,7 @@ impl LocalMinima {
             self.sqp_right,
             self.sqp_right_status,
             self.sqp_right_iterations,
-            self.sqp_right_slack,
+            self.sqp_right_slacks,
             self.guess_right,
             if self.guess_right_feasible {
                 ""

@@ -339,6 +339,14 @@ pub struct Cell {
     pub off_road: usize,
     /// Runs that could not be carried out (not counted in n).
     pub errors: usize,
+    /// Ticks of the cell's runs (all of them).
+    pub ticks: u64,
+    /// Share of the cell's ticks with no feasible candidate.
+    pub infeasible_tick_share: f64,
+    /// Share of the cell's ticks whose plan overlaps an obstacle (model geometry) with zero lateral slack.
+    pub plan_overlap_tick_share: f64,
+    /// Share of the ticks of the cell's accident-free runs with no feasible candidate.
+    pub infeasible_tick_share_accident_free: f64,
 }
 
 /// The paired comparison of the two strategies' accidents in one group of cells.
@@ -390,6 +398,19 @@ fn cell(rows: &[&RunRow], road: &str, mu: f64, strategy: &str, ic: &str) -> Cell
         .map(|r| r.j_cl_slack)
         .collect();
     let accidents = valid.iter().filter(|r| r.accident).count();
+    let share = |part: u64, whole: u64| {
+        if whole == 0 {
+            f64::NAN
+        } else {
+            part as f64 / whole as f64
+        }
+    };
+    let ticks: u64 = valid.iter().map(|r| r.ticks).sum();
+    let infeasible: u64 = valid.iter().map(|r| r.infeasible_ticks).sum();
+    let overlap: u64 = valid.iter().map(|r| r.plan_overlap_ticks).sum();
+    let free = valid.iter().filter(|r| !r.accident);
+    let free_ticks: u64 = free.clone().map(|r| r.ticks).sum();
+    let free_infeasible: u64 = free.map(|r| r.infeasible_ticks).sum();
     let j = mean_ci(&costs);
     let p = proportion_ci(accidents, valid.len());
     Cell {
@@ -408,6 +429,10 @@ fn cell(rows: &[&RunRow], road: &str, mu: f64, strategy: &str, ic: &str) -> Cell
         collisions: valid.iter().filter(|r| r.collision).count(),
         off_road: valid.iter().filter(|r| r.off_road).count(),
         errors: rows.len() - valid.len(),
+        ticks,
+        infeasible_tick_share: share(infeasible, ticks),
+        plan_overlap_tick_share: share(overlap, ticks),
+        infeasible_tick_share_accident_free: share(free_infeasible, free_ticks),
     }
 }
 
@@ -486,16 +511,25 @@ impl Table {
     pub fn render(&self) -> String {
         let mut out = String::new();
         out.push_str(&format!(
-            "Monte Carlo: {} runs ({} obstacle draws per cell, seed {}); J_cl over accident-free runs (mean, median, and the mean of its slack part), P_acc over all runs\n\n",
+            "Monte Carlo: {} runs ({} obstacle draws per cell, seed {}); J_cl over accident-free runs (mean, median, and the mean of its slack part), P_acc over all runs; shares of the cell's ticks with no feasible candidate (all runs, accident-free runs) and with a plan overlapping the obstacle at zero slack\n\n",
             self.runs, self.runs_per_cell, self.seed
         ));
         let header = format!(
-            "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5}\n",
-            "road conditions", "strategy", "mean J_cl [95%]", "median", "slack", "P_acc [95%]", "n"
+            "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5} {:>7} {:>7} {:>7}\n",
+            "road conditions",
+            "strategy",
+            "mean J_cl [95%]",
+            "median",
+            "slack",
+            "P_acc [95%]",
+            "n",
+            "infeas",
+            "inf.af",
+            "overlap"
         );
         let line = |c: &Cell| {
             format!(
-                "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5}\n",
+                "{:<28} {:<13} {:>26} {:>8} {:>8} {:>18} {:>5} {:>7} {:>7} {:>7}\n",
                 format!("{} road: mu_act = {:.2}", c.road, c.mu_act),
                 if c.strategy == "saa-rti" {
                     "adaptive"
@@ -516,7 +550,10 @@ impl Table {
                     pct(c.p_acc_ci95[0]),
                     pct(c.p_acc_ci95[1])
                 ),
-                c.n
+                c.n,
+                share_pct(c.infeasible_tick_share),
+                share_pct(c.infeasible_tick_share_accident_free),
+                share_pct(c.plan_overlap_tick_share)
             )
         };
         out.push_str(&header);
@@ -547,6 +584,15 @@ impl Table {
             ));
         }
         out
+    }
+}
+
+/// A share as a percentage with one decimal, `-` when undefined.
+fn share_pct(share: f64) -> String {
+    if share.is_finite() {
+        format!("{:.1}%", 100.0 * share)
+    } else {
+        "-".to_string()
     }
 }
 

@@ -63,7 +63,7 @@ pub use ocp::{NS, NU, NX, OcpQp, QpDataError, Row};
 use model::polytope::BOX_ROWS;
 use model::{CostWeights, InputPolytope, Linearization, Trajectory, idx};
 
-use crate::bounds::StageBounds;
+use crate::bounds::{CORNER_ROWS, StageBounds};
 use crate::config::{Objective, QpSolverKind, RiccatiSettings, TrackingWeights};
 use crate::essential::EssentialRows;
 use crate::outcome::QpStatus;
@@ -82,13 +82,15 @@ pub(crate) struct RiccatiQp {
     ipm: Ipm,
     rti: IpmSettings,
     settings: IpmSettings,
+    /// Per stage, the row count after the input rows (where the corner rows go).
+    input_end: Vec<usize>,
 }
 
 impl RiccatiQp {
     /// Sized for `layout`'s horizon and for `input_facets` facets of `U1(mu)`: every row `U(mu)` can have,
     /// plus the step limit, fits without reallocation.
     pub fn new(layout: QpLayout, input_facets: usize, settings: &RiccatiSettings) -> Self {
-        let capacity = BOUND_ROWS + (input_facets + BOX_ROWS).max(layout.input_rows) + 1;
+        let capacity = BOUND_ROWS + (input_facets + BOX_ROWS).max(layout.input_rows) + 1 + CORNER_ROWS;
         let rti = *settings;
         Self {
             layout,
@@ -96,6 +98,7 @@ impl RiccatiQp {
             ipm: Ipm::new(layout.horizon, capacity),
             rti,
             settings: rti,
+            input_end: vec![BOUND_ROWS; layout.horizon + 1],
         }
     }
 }
@@ -111,7 +114,8 @@ impl QpSolver for RiccatiQp {
 
     fn relayout(&mut self, layout: QpLayout) {
         self.layout = layout;
-        let needed = BOUND_ROWS + layout.input_rows;
+        let needed = BOUND_ROWS + layout.input_rows + CORNER_ROWS;
+        self.input_end.resize(layout.horizon + 1, BOUND_ROWS);
         if needed > self.qp.row_capacity() {
             // A polytope with more rows than the configured facets: grow once (the data are rewritten
             // by the next preparation anyway).
@@ -184,6 +188,7 @@ impl QpSolver for RiccatiQp {
         if self.qp.set_row_count(k, i).is_err() {
             let _ = self.qp.set_row_count(k, 0);
         }
+        self.input_end[k] = i;
     }
 
     fn set_bounds(&mut self, k: usize, bounds: &StageBounds, x_bar: &[f64; 6]) {
@@ -194,8 +199,26 @@ impl QpSolver for RiccatiQp {
                 .qp
                 .set_row(k, f, Row::single(state, lo - centre, hi - centre, Some(f)));
         }
-        if k == self.layout.horizon {
-            let _ = self.qp.set_row_count(k, BOUND_ROWS);
+        // The active heading-aware obstacle rows after the input rows (an inactive one is left out).
+        let mut i = if k == self.layout.horizon {
+            BOUND_ROWS
+        } else {
+            self.input_end[k]
+        };
+        for corner in bounds.corners.iter().filter(|c| c.active) {
+            let mut coef = [0.0; ocp::NXU];
+            let mut shift = 0.0;
+            for (j, &state) in [idx::S, idx::D, idx::DPSI].iter().enumerate() {
+                coef[state] = corner.coef[j];
+                shift += corner.coef[j] * (x_bar[state] - corner.centre[j]);
+            }
+            let row = Row::new(coef, f64::NEG_INFINITY, corner.upper - shift, Some(1));
+            if self.qp.set_row(k, i, row).is_ok() {
+                i += 1;
+            }
+        }
+        if self.qp.set_row_count(k, i).is_err() {
+            let _ = self.qp.set_row_count(k, 0);
         }
     }
 
