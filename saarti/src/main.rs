@@ -70,6 +70,9 @@ enum Command {
     CompareSss(CompareArgs),
     /// Converged SQP from a guess on either side of the obstacle vs SAA-RTI in closed loop.
     LocalMinima(LocalMinimaArgs),
+    /// For every tick of a run without a feasible candidate: does a feasible trajectory exist (the converged
+    /// SQP from several sampled guesses ends without slack), or did the sampler miss it?
+    Feasibility(FeasibilityArgs),
     /// The QoS of every service and the shared memory each publisher preallocates, for a scenario.
     Shm(ShmArgs),
     /// Print a scenario (a preset or a file) with every number, as TOML to start a scenario file from.
@@ -195,6 +198,28 @@ struct CompareArgs {
     /// Write runs.csv and summary.json into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct FeasibilityArgs {
+    #[command(flatten)]
+    scenario: ScenarioFlags,
+    #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
+    strategy: Strategy,
+    /// Diagnose every run of the default Monte Carlo study instead of one run (the flags of the run are
+    /// then ignored but --qp-solver): the split per road and strategy.
+    #[arg(long)]
+    study: bool,
+    /// With --study: obstacle draws per cell, seed, worker threads (0: all cores).
+    #[arg(long, default_value_t = 100)]
+    runs_per_cell: usize,
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Print the diagnosis as one JSON object on the last line of stdout.
     #[arg(long)]
     json: bool,
 }
@@ -391,6 +416,7 @@ fn main() -> ExitCode {
         Command::Merge(args) => merge(args),
         Command::CompareSss(args) => compare_sss(args),
         Command::LocalMinima(args) => local_minima(args),
+        Command::Feasibility(args) => feasibility(args),
         Command::Shm(args) => shm(args),
         Command::Scenario(args) => scenario(args),
         Command::Layouts => layouts(),
@@ -605,6 +631,66 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
     out!("{}", comparison.render());
     if args.json {
         outln!("{}", serde_json::to_string(&comparison)?);
+    }
+    Ok(())
+}
+
+fn feasibility(args: FeasibilityArgs) -> Result<(), Failure> {
+    let scenario = scenario_of(&args.scenario)?;
+    if args.study {
+        let mut base = Scenario::default();
+        args.scenario.qp.apply(&mut base);
+        let cells = studies::feasibility::diagnose_study(&base, args.runs_per_cell, args.seed, args.jobs)?;
+        for c in &cells {
+            outln!(
+                "{} {}: {} ticks, {} without a feasible candidate: {} the sampler missed, {} none found; \
+                 accident-free runs: {} ticks, {} without, {} missed",
+                c.road,
+                c.strategy,
+                c.ticks,
+                c.infeasible_ticks,
+                c.sampler_missed,
+                c.none_found,
+                c.accident_free_ticks,
+                c.accident_free_infeasible_ticks,
+                c.accident_free_sampler_missed
+            );
+        }
+        if args.json {
+            outln!("{}", serde_json::json!({ "cells": cells }));
+        }
+        return Ok(());
+    }
+    let options = RunOptions::inproc(args.strategy);
+    let diagnosis = studies::feasibility::diagnose_run(&scenario, &options)?;
+    for t in &diagnosis.per_tick {
+        outln!(
+            "tick {:>3} ({:.1} s, {:.2} m/s): {} of {} candidates feasible; {} ({} guesses, smallest slack {:.4})",
+            t.tick,
+            t.time,
+            t.vx,
+            t.feasible_candidates,
+            t.candidates,
+            if t.exists {
+                "a feasible trajectory exists: the sampler missed it"
+            } else {
+                "none found"
+            },
+            t.guesses,
+            t.smallest_slack
+        );
+    }
+    outln!(
+        "{} ({}): {} ticks, {} without a feasible candidate: {} the sampler missed, {} with none found",
+        diagnosis.scenario,
+        diagnosis.strategy,
+        diagnosis.ticks,
+        diagnosis.infeasible_ticks,
+        diagnosis.sampler_missed,
+        diagnosis.none_found
+    );
+    if args.json {
+        outln!("{}", serde_json::to_string(&diagnosis)?);
     }
     Ok(())
 }

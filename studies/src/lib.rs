@@ -6,6 +6,7 @@
 //! (through the runtime's link), to record a pipeline it did not start.
 
 pub mod experiments;
+pub mod feasibility;
 pub mod live;
 pub mod manifest;
 pub mod montecarlo;

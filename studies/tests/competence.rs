@@ -1,0 +1,87 @@
+//! Planner competence (results version 7): the two known failures of version 6 as regression cases, and the
+//! feasibility diagnostic on constructed ticks whose answer is known.
+
+use model::{Input, State};
+use runtime::RunOptions;
+use runtime::options::Strategy;
+use runtime::scenario::{ObstacleSpec, Preset, Scenario};
+use studies::feasibility::{Diagnoser, diagnose_run};
+
+fn scenario(preset: Preset, mu: f64, ds: f64, d: f64) -> Scenario {
+    let mut sc = Scenario::preset(preset);
+    sc.friction = plant::FrictionMap::uniform(mu);
+    sc.obstacles = vec![ObstacleSpec { ds, d, radius: 1.0 }];
+    sc
+}
+
+/// `saarti run --scenario tight-10 --mu-act 0.95 --obstacle-ds 8.489491892919375
+/// --obstacle-d=-0.8475266962744428` (adaptive, dry): in version 6 the plans overlapped the obstacle by
+/// 0.10 m with no lateral slack and the car collided at tick 7. It must end without a collision, with every
+/// plan that used no lateral slack clear of the obstacle.
+#[test]
+fn the_tight_curve_run_of_version_6_ends_without_a_collision_and_with_its_plans_clear() {
+    let sc = scenario(Preset::Tight10, 0.95, 8.489491892919375, -0.8475266962744428);
+    let outcome = runtime::inproc::run_inproc(&sc, &RunOptions::inproc(Strategy::SaaRti)).unwrap();
+    let s = &outcome.summary;
+    assert!(!s.collision, "collision: {s:?}");
+    assert_eq!(
+        s.plan_overlap_ticks, 0,
+        "plans overlapping the obstacle with zero slack"
+    );
+}
+
+/// `saarti run --scenario straight-20 --mu-act 0.55 --obstacle-ds 19.690589478005947
+/// --obstacle-d 0.3022471291056128` (adaptive, wet): at every tick where the diagnostic finds a feasible
+/// trajectory, the sampler must have had a feasible candidate.
+///
+/// Known failure (results version 7, docs/RESULTS.md "Feasibility"): at tick 0 (friction assumed 0.8, the
+/// obstacle 19.7 m ahead at 20 m/s) the converged SQP from a least-violating candidate ends feasible while
+/// none of the 996 candidates is. Run with `--ignored`.
+#[test]
+#[ignore = "known failure: the sampler misses the feasible trajectory of tick 0 (docs/RESULTS.md)"]
+fn the_straight_wet_run_has_a_feasible_candidate_wherever_one_exists() {
+    let sc = scenario(Preset::Straight20, 0.55, 19.690589478005947, 0.3022471291056128);
+    let diagnosis = diagnose_run(&sc, &RunOptions::inproc(Strategy::SaaRti)).unwrap();
+    let missed: Vec<u64> = diagnosis
+        .per_tick
+        .iter()
+        .filter(|t| t.exists)
+        .map(|t| t.tick)
+        .collect();
+    assert!(
+        missed.is_empty(),
+        "ticks where the sampler missed a feasible trajectory: {missed:?}"
+    );
+}
+
+/// An obstacle on the lane a metre ahead of the footprint at 20 m/s on the dry straight: neither braking
+/// (21 m) nor swerving (2 m sideways in 0.05 s) avoids it, so no trajectory exists and the diagnostic finds
+/// none.
+#[test]
+fn the_diagnostic_finds_no_trajectory_where_none_exists() {
+    let sc = scenario(Preset::Straight20, 0.95, 2.19 + 1.0 + 1.0, 0.0);
+    let mut diagnoser = Diagnoser::new(&sc).unwrap();
+    let x = State::new(0.0, 0.0, 0.0, 0.0, 20.0, 0.0);
+    let verdict = diagnoser.diagnose(0, 0.0, &x, &Input::zeros(), 0.95).unwrap();
+    assert_eq!(verdict.feasible_candidates, 0);
+    assert!(!verdict.exists, "{verdict:?}");
+    assert!(verdict.smallest_slack > 0.1, "{verdict:?}");
+}
+
+/// A sampler made to miss: a single lateral target (the lane's centre) and no family, so every candidate
+/// runs into an obstacle on the lane 25 m ahead of a car at 20 m/s on the dry straight (braking takes
+/// 21.5 m, the footprint's front reaches the obstacle's range after 22 m), while swerving is easy. The
+/// diagnostic must find the trajectory the sampler missed.
+#[test]
+fn the_diagnostic_finds_the_trajectory_a_sampler_made_to_miss_misses() {
+    let mut sc = scenario(Preset::Straight20, 0.95, 25.0, 0.0);
+    sc.sampler = sampler::SamplerConfig {
+        lateral_targets: 1,
+        ..sampler::SamplerConfig::grid_only()
+    };
+    let mut diagnoser = Diagnoser::new(&sc).unwrap();
+    let x = State::new(0.0, 0.0, 0.0, 0.0, 20.0, 0.0);
+    let verdict = diagnoser.diagnose(0, 0.0, &x, &Input::zeros(), 0.95).unwrap();
+    assert_eq!(verdict.feasible_candidates, 0, "{verdict:?}");
+    assert!(verdict.exists, "{verdict:?}");
+}
