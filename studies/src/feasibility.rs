@@ -52,6 +52,8 @@ pub struct TickDiagnosis {
 pub struct RunDiagnosis {
     pub scenario: String,
     pub strategy: String,
+    /// Whether the run ended in an accident.
+    pub accident: bool,
     pub ticks: usize,
     pub infeasible_ticks: usize,
     /// Infeasible ticks where a trajectory was found (the sampler missed it) and where none was.
@@ -234,6 +236,7 @@ pub fn diagnose_run(sc: &Scenario, options: &RunOptions) -> Result<RunDiagnosis,
     Ok(RunDiagnosis {
         scenario: sc.name.clone(),
         strategy: options.strategy.name().to_string(),
+        accident: outcome.summary.accident,
         ticks: outcome.records.len(),
         infeasible_ticks: per_tick.len(),
         sampler_missed,
@@ -273,10 +276,8 @@ pub fn diagnose_study(
             .par_iter()
             .map(|spec| {
                 let sc = crate::montecarlo::run_scenario(base, spec);
-                let options = RunOptions::inproc(spec.strategy);
-                let accident = runtime::inproc::run_inproc(&sc, &options)?.summary.accident;
-                let diagnosis = diagnose_run(&sc, &options)?;
-                Ok((spec.road.name().to_string(), accident, diagnosis))
+                let diagnosis = diagnose_run(&sc, &RunOptions::inproc(spec.strategy))?;
+                Ok((spec.road.name().to_string(), diagnosis.accident, diagnosis))
             })
             .collect::<Result<Vec<_>, StudyError>>()
     })?;
