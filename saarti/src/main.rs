@@ -70,6 +70,9 @@ enum Command {
     CompareSss(CompareArgs),
     /// Converged SQP from a guess on either side of the obstacle vs SAA-RTI in closed loop.
     LocalMinima(LocalMinimaArgs),
+    /// For every tick of a run without a feasible candidate: does a feasible trajectory exist (the converged
+    /// SQP from several sampled guesses ends without slack), or did the sampler miss it?
+    Feasibility(FeasibilityArgs),
     /// The QoS of every service and the shared memory each publisher preallocates, for a scenario.
     Shm(ShmArgs),
     /// Print a scenario (a preset or a file) with every number, as TOML to start a scenario file from.
@@ -262,9 +265,42 @@ struct CompareArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct FeasibilityArgs {
+    #[command(flatten)]
+    scenario: ScenarioFlags,
+    #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
+    strategy: Strategy,
+    /// Diagnose every run of the default Monte Carlo study instead of one run (the flags of the run are
+    /// then ignored but --qp-solver): the split per road and strategy.
+    #[arg(long)]
+    study: bool,
+    /// With --study: obstacle draws per cell, seed, worker threads (0: all cores).
+    #[arg(long, default_value_t = 100)]
+    runs_per_cell: usize,
+    #[arg(long, default_value_t = 2019)]
+    seed: u64,
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Print the diagnosis as one JSON object on the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
 struct LocalMinimaArgs {
     #[command(flatten)]
     qp: QpSolverFlag,
+    /// Obstacle distance ahead, m (default: the paper's 14).
+    #[arg(long)]
+    obstacle_ds: Option<f64>,
+    /// Obstacle lateral offset, m (default: the paper's 0.5).
+    #[arg(long, allow_hyphen_values = true)]
+    obstacle_d: Option<f64>,
+    /// Scan obstacle offsets and distances by the rule of `studies::experiments::local_minima_scan` for the
+    /// nearest situation where the converged SQP from each side ends without slack, and run the experiment
+    /// there; the JSON then also holds `scan` (every point looked at).
+    #[arg(long, conflicts_with_all = ["obstacle_ds", "obstacle_d"])]
+    scan: bool,
     /// Write summary.json and local_minima.svg into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -447,6 +483,7 @@ fn main() -> ExitCode {
         Command::Merge(args) => merge(args),
         Command::CompareSss(args) => compare_sss(args),
         Command::LocalMinima(args) => local_minima(args),
+        Command::Feasibility(args) => feasibility(args),
         Command::Shm(args) => shm(args),
         Command::Scenario(args) => scenario(args),
         Command::Layouts => layouts(),
@@ -691,17 +728,117 @@ fn compare_sss(args: CompareArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn feasibility(args: FeasibilityArgs) -> Result<(), Failure> {
+    let scenario = scenario_of(&args.scenario)?;
+    if args.study {
+        let mut base = Scenario::default();
+        args.scenario.qp.apply(&mut base);
+        let cells = studies::feasibility::diagnose_study(&base, args.runs_per_cell, args.seed, args.jobs)?;
+        for c in &cells {
+            outln!(
+                "{} {}: {} ticks, {} without a feasible candidate: {} the sampler missed, {} none found; \
+                 accident-free runs: {} ticks, {} without, {} missed",
+                c.road,
+                c.strategy,
+                c.ticks,
+                c.infeasible_ticks,
+                c.sampler_missed,
+                c.none_found,
+                c.accident_free_ticks,
+                c.accident_free_infeasible_ticks,
+                c.accident_free_sampler_missed
+            );
+        }
+        if args.json {
+            outln!("{}", serde_json::json!({ "cells": cells }));
+        }
+        return Ok(());
+    }
+    let options = RunOptions::inproc(args.strategy);
+    let diagnosis = studies::feasibility::diagnose_run(&scenario, &options)?;
+    for t in &diagnosis.per_tick {
+        outln!(
+            "tick {:>3} ({:.1} s, {:.2} m/s): {} of {} candidates feasible; {} ({} guesses, smallest slack {:.4})",
+            t.tick,
+            t.time,
+            t.vx,
+            t.feasible_candidates,
+            t.candidates,
+            if t.exists {
+                "a feasible trajectory exists: the sampler missed it"
+            } else {
+                "none found"
+            },
+            t.guesses,
+            t.smallest_slack
+        );
+    }
+    outln!(
+        "{} ({}): {} ticks, {} without a feasible candidate: {} the sampler missed, {} with none found",
+        diagnosis.scenario,
+        diagnosis.strategy,
+        diagnosis.ticks,
+        diagnosis.infeasible_ticks,
+        diagnosis.sampler_missed,
+        diagnosis.none_found
+    );
+    if args.json {
+        outln!("{}", serde_json::to_string(&diagnosis)?);
+    }
+    Ok(())
+}
+
 fn local_minima(args: LocalMinimaArgs) -> Result<(), Failure> {
     let mut scenario = studies::experiments::local_minima_scenario();
     args.qp.apply(&mut scenario);
-    let outcome = studies::experiments::local_minima(&scenario)?;
+    for (value, field) in [
+        (args.obstacle_ds, "--obstacle-ds"),
+        (args.obstacle_d, "--obstacle-d"),
+    ] {
+        if value.is_some_and(|v| !v.is_finite()) {
+            return Err(Failure::usage(format!("{field} must be a finite number")));
+        }
+    }
+    if let Some(ds) = args.obstacle_ds {
+        scenario.obstacles[0].ds = ds;
+    }
+    if let Some(d) = args.obstacle_d {
+        scenario.obstacles[0].d = d;
+    }
+    let (scan, outcome) = if args.scan {
+        let (points, chosen) = studies::experiments::local_minima_scan(&scenario)?;
+        for p in &points {
+            outln!(
+                "scan: obstacle {:.0} m ahead at d = {:.2} m: SQP left J = {:.3} (slack {:.4}), right J = {:.3} (slack {:.4})",
+                p.obstacle_ds,
+                p.obstacle_d,
+                p.sqp_left,
+                p.sqp_left_slack,
+                p.sqp_right,
+                p.sqp_right_slack
+            );
+        }
+        let Some(outcome) = chosen else {
+            return Err(Failure::usage(
+                "the scan found no situation where the converged SQP from both sides ends without slack"
+                    .to_string(),
+            ));
+        };
+        (Some(points), outcome)
+    } else {
+        (None, studies::experiments::local_minima(&scenario)?)
+    };
     if let Some(dir) = &args.out {
         write_json(dir, "summary.json", &outcome.result)?;
         studies::output::write_text(&dir.join("local_minima.svg"), &outcome.picture)?;
     }
     out!("{}", outcome.result.render());
     if args.json {
-        outln!("{}", serde_json::to_string(&outcome.result)?);
+        let mut json = serde_json::to_value(&outcome.result)?;
+        if let (Some(points), Some(object)) = (scan, json.as_object_mut()) {
+            object.insert("scan".into(), serde_json::to_value(points)?);
+        }
+        outln!("{}", serde_json::to_string(&json)?);
     }
     Ok(())
 }
