@@ -56,9 +56,11 @@ fn no_tick_allocates_after_start_up() {
     // every initial condition, both strategies that differ in the scene (adaptive U(mu) or not), with ticks
     // that have feasible candidates and ticks that have none
     let mut ticks = 0;
-    for preset in Preset::ALL {
+    for (preset, mu) in Preset::ALL.into_iter().flat_map(|p| [(p, 0.55), (p, 0.95)]) {
         for strategy in [Strategy::SaaRti, Strategy::NonAdaptive] {
-            let scenario = Scenario::preset(preset);
+            let mut scenario = Scenario::preset(preset);
+            // wet and dry roads: the runs end at different ticks and see different checker passes
+            scenario.friction = plant::FrictionMap::uniform(mu);
             let options = RunOptions::inproc(strategy);
             runtime::threads::on_tick_pool(|| {
                 let mut pipeline = InprocPipeline::new(&scenario, &options).expect("the preset is valid");
@@ -74,11 +76,11 @@ fn no_tick_allocates_after_start_up() {
                     }
                     tick += 1;
                 }
-                assert!(tick >= 5, "{preset:?}: only {tick} ticks");
+                assert!(tick >= 5, "{preset:?} mu {mu}: only {tick} ticks");
                 assert_eq!(
                     count() - before_run,
                     0,
-                    "{preset:?} {strategy:?}: (tick, allocations) {allocating:?}"
+                    "{preset:?} mu {mu} {strategy:?}: (tick, allocations) {allocating:?}"
                 );
                 ticks += tick;
             });

@@ -148,6 +148,9 @@ impl BrakingBoundary {
 #[derive(Debug, Clone)]
 pub struct Sampler {
     config: SamplerConfig,
+    /// `config.families`, shared: a tick reads its lists while it fills `specs` (a `&mut self` borrow)
+    /// without copying them, so the tick does not allocate.
+    families: std::sync::Arc<crate::FamilyConfig>,
     model: ControllerModel,
     horizon: usize,
     law: TrackingLaw,
@@ -211,6 +214,7 @@ impl Sampler {
             config.durations.len() * (1 + families.swerve_delays.len()) + families.swerve_durations.len();
         Ok(Self {
             config: config.clone(),
+            families: std::sync::Arc::new(config.families.clone()),
             model,
             horizon,
             law: TrackingLaw::new(&model, &config.tracking),
@@ -357,7 +361,7 @@ impl Sampler {
                 saturate: false,
             };
         }
-        let families = self.config.families.clone();
+        let families = std::sync::Arc::clone(&self.families);
         if families.adapted_targets == 0 {
             return;
         }
