@@ -1,5 +1,7 @@
 //! Helpers shared by the benchmarks and their helper binaries.
 //!
+//! [`sample_scene`]: the scene of the sample-and-check benchmark and its profiling driver.
+//!
 //! [`hop`]: the cross-process hop benchmark (`benches/hops.rs`) and its peer process (`hop_peer`,
 //! `src/bin/hop_peer.rs`): the control protocol between the two, the sample payloads, and the serde mirrors
 //! of the payload types that the Unix-socket baseline serialises.
@@ -643,6 +645,153 @@ pub mod hop {
             batch_count: 1,
             first_index: 0,
             total_candidates: n,
+        }
+    }
+}
+
+pub mod sample_scene {
+    //! The scene of the sample-and-check benchmark (`benches/sample_check.rs`) and its profiling driver
+    //! (`src/bin/sample_check_profile.rs`): the R = 100 m curve at 15 m/s on the wet road (mu 0.55), the
+    //! car at steady cornering, one obstacle on the line `obstacle_ds` m ahead, a first tick's warm start
+    //! as the previous plan.
+
+    use model::{
+        ActuatorLimits, Candidate, CostWeights, Discretization, InputPolytope, Obstacle, Road, RoadConfig,
+        Scene, Trajectory, VehicleParams,
+    };
+    use sampler::{Checker, CheckerConfig, Sampler, SamplerConfig, Selection};
+
+    pub const MU: f64 = 0.55;
+    pub const CURVATURE: f64 = 0.01;
+    pub const SPEED: f64 = 15.0;
+    /// Batches per tick, as the runtime sends them.
+    pub const BATCHES: usize = 4;
+
+    pub struct Tick {
+        pub sampler: Sampler,
+        pub checker: Checker,
+        pub scene: Scene,
+        pub polytope: InputPolytope,
+        pub state: model::State,
+        pub last_input: model::Input,
+        pub previous: Trajectory,
+        pub batch: Vec<Candidate>,
+    }
+
+    pub fn setup(obstacle_ds: f64, config: &SamplerConfig) -> Tick {
+        let vehicle = VehicleParams::default();
+        let trim =
+            plant::steady_cornering(&vehicle, SPEED, CURVATURE, MU).expect("the curve can be held at 15 m/s");
+        let road = Road::new(&RoadConfig::constant_curvature(CURVATURE));
+        let obstacle = Obstacle {
+            s: obstacle_ds,
+            d: 0.0,
+            radius: 1.0,
+        };
+        let scene = Scene::new(road, &[obstacle], MU, 0.0);
+        let mut sampler = Sampler::new(config, vehicle, Discretization::default()).expect("a valid sampler");
+        let checker = Checker::new(&CheckerConfig::default(), vehicle, CostWeights::default())
+            .expect("default checker");
+        let polytope = InputPolytope::new(&vehicle, &ActuatorLimits::default(), MU, 16);
+        // A first tick without a previous plan; its warm start plays the optimizer's previous plan after.
+        sampler.prepare(&trim.state, &trim.command, &scene, None).unwrap();
+        let mut batch = vec![Candidate::zeroed(); config.max_candidates()];
+        let n = sampler.candidate_count();
+        sampler.generate(0, &mut batch[..n]).unwrap();
+        let mut selection = Selection::new();
+        checker.check_full(&batch[..n], &scene, &polytope, &mut selection);
+        let previous = selection.chosen_in(&batch[..n]).expect("a warm start").trajectory;
+        Tick {
+            sampler,
+            checker,
+            scene,
+            polytope,
+            state: trim.state,
+            last_input: trim.command,
+            previous,
+            batch,
+        }
+    }
+
+    impl Tick {
+        pub fn prepare(&mut self) {
+            self.sampler
+                .prepare(&self.state, &self.last_input, &self.scene, Some(&self.previous))
+                .unwrap();
+        }
+
+        /// The fast path: screen the batches one after another, then finish over all of them.
+        pub fn check(&self, parallel: bool) -> Selection {
+            let mut selection = Selection::new();
+            let size = self.batch.len().div_ceil(BATCHES);
+            for batch in self.batch.chunks(size) {
+                if parallel {
+                    self.checker
+                        .screen(batch, &self.scene, &self.polytope, &mut selection);
+                } else {
+                    self.checker
+                        .screen_serial(batch, &self.scene, &self.polytope, &mut selection);
+                }
+            }
+            let batches = self.batch.chunks(size);
+            let chosen = if parallel {
+                self.checker
+                    .finish(batches, &self.scene, &self.polytope, &mut selection)
+            } else {
+                self.checker
+                    .finish_serial(batches, &self.scene, &self.polytope, &mut selection)
+            };
+            std::hint::black_box(chosen);
+            selection
+        }
+
+        /// Prepare, generate and check the tick with the two stages overlapped: the checker screens batch `i`
+        /// while the sampler fills batch `i + 1` (`rayon::join` on the tick pool), as the two processes do in
+        /// ipc mode.
+        pub fn tick_overlapped(&mut self) -> Selection {
+            self.prepare();
+            let size = self.batch.len().div_ceil(BATCHES);
+            let (sampler, checker) = (&self.sampler, &self.checker);
+            let (scene, polytope) = (&self.scene, &self.polytope);
+            let mut selection = Selection::new();
+            let mut batches: Vec<&mut [Candidate]> = self.batch.chunks_mut(size).collect();
+            sampler.generate_parallel(0, batches[0]).unwrap();
+            for i in 0..batches.len() {
+                let (done, rest) = batches.split_at_mut(i + 1);
+                let current: &[Candidate] = done[i];
+                let selection = &mut selection;
+                rayon::join(
+                    || {
+                        if let Some(next) = rest.first_mut() {
+                            sampler.generate_parallel((i + 1) * size, next).unwrap();
+                        }
+                    },
+                    || checker.screen(current, scene, polytope, selection),
+                );
+            }
+            std::hint::black_box(checker.finish(self.batch.chunks(size), scene, polytope, &mut selection));
+            selection
+        }
+
+        /// The reference full check.
+        pub fn check_full(&self, parallel: bool) -> Selection {
+            let mut selection = Selection::new();
+            if parallel {
+                self.checker
+                    .check_full(&self.batch, &self.scene, &self.polytope, &mut selection);
+            } else {
+                self.checker
+                    .check_full_serial(&self.batch, &self.scene, &self.polytope, &mut selection);
+            }
+            selection
+        }
+
+        pub fn generate(&mut self, parallel: bool) {
+            if parallel {
+                self.sampler.generate_parallel(0, &mut self.batch).unwrap();
+            } else {
+                self.sampler.generate(0, &mut self.batch).unwrap();
+            }
         }
     }
 }

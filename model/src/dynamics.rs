@@ -204,7 +204,7 @@ impl ControllerModel {
     /// [`ControllerModel::step`] of `L` independent states given component by component: `x[j][i]` is
     /// component `j` (`idx::S` ...) of lane `i`, likewise `u` and the result. Lane `i` is bit for bit
     /// `step` of that lane (`x_j + Ts f_j`, the same operations as the scalar step).
-    #[inline]
+    #[inline(always)]
     pub fn step_soa<const L: usize>(
         &self,
         x: &[[f64; L]; 6],

@@ -1087,9 +1087,11 @@ impl Checker {
         if theta.abs() > FRENET_MAX_ANGLE {
             return None;
         }
+        // The series' coefficients as products with reciprocals (a division costs ten multiplications here).
         let t2 = theta * theta;
-        let sinc = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0));
-        let versinc = 0.5 * theta * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)));
+        let sinc = 1.0 - t2 * (1.0 / 6.0) * (1.0 - t2 * (1.0 / 20.0) * (1.0 - t2 * (1.0 / 42.0)));
+        let versinc =
+            0.5 * theta * (1.0 - t2 * (1.0 / 12.0) * (1.0 - t2 * (1.0 / 30.0) * (1.0 - t2 * (1.0 / 56.0))));
         let cos_theta = 1.0 - theta * versinc;
         let rx = (1.0 - kappa * obstacle.d) * ds * sinc;
         let ry = obstacle.d * cos_theta + ds * versinc - pose.d;
@@ -1130,21 +1132,13 @@ impl Checker {
     }
 }
 
-/// `(sin a, cos a)`: Taylor series to the 11th and 12th power for `|a| <= 0.5` rad (truncation below 3e-14,
-/// much cheaper than the library call, and headings in a manoeuvre are small), the library beyond.
-#[inline]
+/// `(sin a, cos a)`, a in rad: the controller model's [`model::math::sin_cos`] (within an ulp or two of the
+/// library on every input, no division and no call). It replaced a Taylor series whose eleven divisions by
+/// constants were a fifth of the checker's time; where a value is within `FRENET_CLEARANCE_MARGIN` or
+/// `ROAD_MARGIN_TOLERANCE` of zero the model's own function decides, so the verdicts do not depend on it.
+#[inline(always)]
 fn sin_cos(a: f64) -> (f64, f64) {
-    if a.abs() > 0.5 {
-        return library_sin_cos(a);
-    }
-    let a2 = a * a;
-    let sin =
-        a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0 * (1.0 - a2 / 110.0)))));
-    let cos = 1.0
-        - a2 / 2.0
-            * (1.0
-                - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0 * (1.0 - a2 / 132.0)))));
-    (sin, cos)
+    model::math::sin_cos(a)
 }
 
 /// Whether the footprint at `pose`, every point of it within `reach` (m, [`Checker::lateral_reach`]) of
@@ -1178,15 +1172,6 @@ fn surely_clear(reach: Option<f64>, zone: &ObstacleZone, pose: &Pose) -> bool {
 #[inline]
 fn all_finite<const N: usize>(values: &[f64; N]) -> bool {
     values.iter().fold(0.0, |sum, v| sum + (v - v)) == 0.0
-}
-
-/// The library's `sin_cos`, out of line: inlined, the compiler hoisted the call out of the branch above
-/// (it may, the intrinsic being free of side effects) and made it on every pose, which cost more than the
-/// rest of the feasible candidates' cost loop.
-#[cold]
-#[inline(never)]
-fn library_sin_cos(a: f64) -> (f64, f64) {
-    a.sin_cos()
 }
 
 /// `max_i (n_i . u - h_i)` over the given rows, four at a time.
@@ -1252,8 +1237,8 @@ mod tests {
     }
 
     #[test]
-    fn the_series_sine_and_cosine_match_the_library() {
-        for i in -1000..=1000 {
+    fn the_checkers_sine_and_cosine_match_the_library() {
+        for i in -3000..=3000 {
             let a = 0.0007 * f64::from(i);
             let (s, c) = sin_cos(a);
             assert!((s - a.sin()).abs() < 5e-14 && (c - a.cos()).abs() < 5e-14, "{a}");

@@ -213,7 +213,7 @@ pub use config::{
 };
 pub use error::SamplerError;
 pub use frenet::{FrenetState, LateralQuintic};
-pub use sampler::{Family, Sampler, Spec};
+pub use sampler::{Family, Instructions, Sampler, Spec};
 pub use tracking::{LateralReference, TrackingLaw};
 
 #[cfg(doc)]

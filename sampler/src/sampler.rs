@@ -120,24 +120,34 @@ impl BrakingBoundary {
         out
     }
 
-    /// The largest `|Fyf|` in the set scaled by `scale` at longitudinal force `fx`, N (negative when `fx`
-    /// is outside it).
-    #[inline(always)]
-    fn lateral_capacity(&self, fx: f64, scale: f64) -> f64 {
-        let mut fyf = f64::INFINITY;
-        for i in 0..self.side_rows {
-            fyf = fyf.min(scale * self.side_offset[i] + self.side_slope[i] * fx);
-        }
-        fyf
-    }
-
     /// The most negative `Fx` in the set scaled by `scale` (about the origin) for front force `fyf`, N
     /// (above zero when `fyf` is outside it).
     #[inline(always)]
     fn strongest_braking(&self, fyf: f64, scale: f64) -> f64 {
-        let mut fx = f64::NEG_INFINITY;
+        self.strongest_braking_lanes(&[fyf], &[scale])[0]
+    }
+
+    /// The largest `|Fyf|` in the set scaled by `scale[i]` at longitudinal force `fx[i]`, N (negative
+    /// when `fx[i]` is outside it), for `L` lanes: the rows in the outer loop, so each row is one
+    /// vector operation over the lanes, and every lane takes the minimum over the rows in the same order as
+    /// one lane alone (the same bits).
+    #[inline(always)]
+    fn lateral_capacity_lanes<const L: usize>(&self, fx: &[f64; L], scale: &[f64; L]) -> [f64; L] {
+        let mut fyf = [f64::INFINITY; L];
+        for i in 0..self.side_rows {
+            let (offset, slope) = (self.side_offset[i], self.side_slope[i]);
+            fyf = each::<L>(|lane| fyf[lane].min(scale[lane] * offset + slope * fx[lane]));
+        }
+        fyf
+    }
+
+    /// [`BrakingBoundary::strongest_braking`] of `L` lanes, as [`BrakingBoundary::lateral_capacity_lanes`].
+    #[inline(always)]
+    fn strongest_braking_lanes<const L: usize>(&self, fyf: &[f64; L], scale: &[f64; L]) -> [f64; L] {
+        let mut fx = [f64::NEG_INFINITY; L];
         for i in 0..self.rows {
-            fx = fx.max(scale * self.offset[i] + self.slope[i] * fyf);
+            let (offset, slope) = (self.offset[i], self.slope[i]);
+            fx = each::<L>(|lane| fx[lane].max(scale[lane] * offset + slope * fyf[lane]));
         }
         fx
     }
@@ -527,6 +537,19 @@ impl Sampler {
         Ok(())
     }
 
+    /// As [`Sampler::generate`] in the given instructions rather than the fastest the processor has (for
+    /// comparing them; [`Instructions::Avx2`] falls back to the portable path where the processor lacks it).
+    pub fn generate_in(
+        &self,
+        instructions: Instructions,
+        first_index: usize,
+        out: &mut [Candidate],
+    ) -> Result<(), SamplerError> {
+        self.check_range(first_index, out.len())?;
+        self.fill_run_in(instructions, first_index, out);
+        Ok(())
+    }
+
     fn check_range(&self, first: usize, len: usize) -> Result<(), SamplerError> {
         if !self.prepared {
             return Err(SamplerError::NotPrepared);
@@ -632,7 +655,42 @@ impl Sampler {
 
     /// Fill `out` with candidates `first..first + out.len()`: sampled ones `LANES` at a time, the rest
     /// (a short tail, the previous plan) one by one.
+    ///
+    /// On x86-64 processors with AVX2 the same code is compiled a second time for them and chosen at run
+    /// time: each operation of four lanes is then one instruction instead of two. The bits do not change:
+    /// the roll-out uses only IEEE operations that are correctly rounded (+, -, *, /, sqrt, min, max,
+    /// comparisons and selects) in either instruction set, and Rust never fuses a multiply and an add
+    /// unless asked to (`mul_add`), so enabling FMA lets nothing be contracted (tests/simd.rs compares the
+    /// two paths bit for bit).
     fn fill_run(&self, first: usize, out: &mut [Candidate]) {
+        self.fill_run_in(Instructions::detect(), first, out)
+    }
+
+    fn fill_run_in(&self, instructions: Instructions, first: usize, out: &mut [Candidate]) {
+        match instructions {
+            #[cfg(target_arch = "x86_64")]
+            Instructions::Avx2 if Instructions::detect() == Instructions::Avx2 => {
+                // SAFETY: the processor has the features `fill_run_avx2` is compiled for.
+                unsafe { self.fill_run_avx2(first, out) }
+            }
+            _ => self.fill_run_portable(first, out),
+        }
+    }
+
+    /// [`Sampler::fill_run`] compiled for AVX2 (see there).
+    ///
+    /// # Safety
+    /// The processor must support AVX2 and FMA ([`Instructions::detect`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fill_run_avx2(&self, first: usize, out: &mut [Candidate]) {
+        self.fill_run_portable(first, out)
+    }
+
+    /// [`Sampler::fill_run`] in the instructions of the build's target (SSE2 on a default x86-64 build).
+    /// Inlined into each caller so that [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
+    #[inline(always)]
+    fn fill_run_portable(&self, first: usize, out: &mut [Candidate]) {
         let grid = self.grid_size();
         let mut index = first;
         for chunk in out.chunks_mut(LANES) {
@@ -648,6 +706,7 @@ impl Sampler {
         }
     }
 
+    #[inline(always)]
     fn fill(&self, index: usize, candidate: &mut Candidate) {
         if index < self.grid_size() {
             self.fill_sampled(index, std::array::from_mut(candidate));
@@ -662,6 +721,7 @@ impl Sampler {
     /// Every lane runs exactly the operations a lone candidate would, so the result does not depend on `L`.
     // Step k of every lane is taken before step k + 1 of any, so the loop is over k, not over one lane's items.
     #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
     fn fill_sampled<const L: usize>(&self, first: usize, group: &mut [Candidate; L]) {
         let n = self.horizon;
         let ts = self.model.ts;
@@ -705,14 +765,24 @@ impl Sampler {
             let mut speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
             let mut fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
             // Limit braking: the law plans with the braking the boundary gives at the last front force.
+            // The boundary is evaluated for every lane in vector operations and kept where a lane limits.
             let limiting = each::<L>(|lane| if k >= limit_from[lane] { 1.0 } else { 0.0 });
             if any_limit {
-                for lane in 0..L {
+                let braking = self.limit_braking_lanes(&last_fyf, &limit_scale);
+                fx = each::<L>(|lane| {
                     if limiting[lane] > 0.0 {
-                        fx[lane] = self.limit_braking(last_fyf[lane], limit_scale[lane]);
-                        speed_target[lane] = (x[idx::VX][lane] + fx[lane] / self.mass_per_step).max(0.0);
+                        braking[lane]
+                    } else {
+                        fx[lane]
                     }
-                }
+                });
+                speed_target = each::<L>(|lane| {
+                    if limiting[lane] > 0.0 {
+                        (x[idx::VX][lane] + fx[lane] / self.mass_per_step).max(0.0)
+                    } else {
+                        speed_target[lane]
+                    }
+                });
             }
             let reference: [LateralReference; L] = std::array::from_fn(|lane| {
                 let [free, unit] = references[lane][k];
@@ -728,20 +798,37 @@ impl Sampler {
                 .law
                 .front_force_lanes(&x, &speed_target, &reference, &kappas, &capacity);
             if any_limit || any_saturated {
+                // A limiting lane holds its front force within what the set leaves with no braking, and then
+                // brakes with what the set leaves beside that force; a saturated one within what the set
+                // leaves at its own Fx.
                 let inset = self.config.families.limit_inset;
                 let saturating = k < self.config.families.saturation_steps;
-                for lane in 0..L {
+                let capacity_fx = each::<L>(|lane| if limiting[lane] > 0.0 { 0.0 } else { fx[lane] });
+                let capacity_scale = each::<L>(|lane| {
                     if limiting[lane] > 0.0 {
-                        // the front force the set leaves with no braking, then the braking it leaves
-                        let most = (self.braking.lateral_capacity(0.0, limit_scale[lane]) - inset).max(0.0);
-                        if saturate[lane] && saturating {
-                            fyf[lane] = fyf[lane].clamp(-most, most);
-                        }
-                        fx[lane] = self.limit_braking(fyf[lane], limit_scale[lane]);
-                    } else if saturate[lane] && saturating {
-                        let most = (self.braking.lateral_capacity(fx[lane], 1.0) - inset).max(0.0);
-                        fyf[lane] = fyf[lane].clamp(-most, most);
+                        limit_scale[lane]
+                    } else {
+                        1.0
                     }
+                });
+                let capacity = self.braking.lateral_capacity_lanes(&capacity_fx, &capacity_scale);
+                let most = each::<L>(|lane| (capacity[lane] - inset).max(0.0));
+                fyf = each::<L>(|lane| {
+                    if saturate[lane] && saturating {
+                        fyf[lane].clamp(-most[lane], most[lane])
+                    } else {
+                        fyf[lane]
+                    }
+                });
+                if any_limit {
+                    let braking = self.limit_braking_lanes(&fyf, &limit_scale);
+                    fx = each::<L>(|lane| {
+                        if limiting[lane] > 0.0 {
+                            braking[lane]
+                        } else {
+                            fx[lane]
+                        }
+                    });
                 }
                 last_fyf = fyf;
             }
@@ -773,6 +860,7 @@ impl Sampler {
     /// no-reverse rule); 3/4: `Fyf` lowered/raised by 0.05 `mu_t Fzf` (steers right/left); 5: `Fx` at the
     /// boundary of `U(mu_t)` for the plan's `Fyf` (limit braking along the plan's steering); 6: at the
     /// boundary of `limit_scale U1(mu_t)` (near-limit braking). The plan's inputs are perturbed open loop and re-rolled.
+    #[inline(always)]
     fn fill_previous(&self, index: usize, candidate: &mut Candidate) {
         let plan = &self.previous;
         let last = plan.len as usize - 1;
@@ -838,13 +926,43 @@ impl Sampler {
     /// N inside the boundary, and never a driving force, N.
     #[inline(always)]
     fn limit_braking(&self, fyf: f64, scale: f64) -> f64 {
-        (self.braking.strongest_braking(fyf, scale) + self.config.families.limit_inset).min(0.0)
+        self.limit_braking_lanes(&[fyf], &[scale])[0]
+    }
+
+    /// [`Sampler::limit_braking`] of `L` lanes, each bit for bit the one-lane value.
+    #[inline(always)]
+    fn limit_braking_lanes<const L: usize>(&self, fyf: &[f64; L], scale: &[f64; L]) -> [f64; L] {
+        let strongest = self.braking.strongest_braking_lanes(fyf, scale);
+        let inset = self.config.families.limit_inset;
+        each::<L>(|lane| (strongest[lane] + inset).min(0.0))
     }
 
     /// The braking force, N, that takes the speed `vx` (m/s) down to 1e-9 of itself in one step.
     #[inline(always)]
     fn stopping_force(&self, vx: f64) -> f64 {
         -(self.mass_per_step * vx) * (1.0 - 1e-9)
+    }
+}
+
+/// The instructions the roll-out runs in (see `Sampler::fill_run`): the same operations and the same bits
+/// either way, only the speed differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Instructions {
+    /// The build's target (SSE2 on a default x86-64 build): two lanes of f64 per instruction.
+    Portable,
+    /// AVX2 (x86-64 only, where the processor has it): four lanes of f64 per instruction.
+    Avx2,
+}
+
+impl Instructions {
+    /// The fastest the processor runs (detected once, then cached by std).
+    #[inline]
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            return Self::Avx2;
+        }
+        Self::Portable
     }
 }
 

@@ -11,6 +11,7 @@ use model::{
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sampler::Instructions;
 
 /// A measured state near steady cornering, perturbed: lateral offset, heading, yaw rate and lateral
 /// velocity away from the trim, speeds 5-25 m/s.
@@ -310,4 +311,38 @@ fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
         }
     }
     assert!(stopped > 100, "only {stopped} candidates came to a stop");
+}
+
+/// The roll-out compiled for AVX2 (chosen at run time where the processor has it) against the portable
+/// build (SSE2 on x86-64): the same bits for every candidate, the families and the perturbed previous plans
+/// included, from perturbed states on straight and curved roads, wet and dry. On a processor without AVX2
+/// both calls run the portable path and the test says so.
+#[test]
+fn the_avx2_roll_out_gives_the_portable_bits() {
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let mut sampler = sampler();
+    let n = sampler.config().max_candidates();
+    let (mut portable, mut wide) = (vec![Candidate::zeroed(); n], vec![Candidate::zeroed(); n]);
+    let mut compared = 0;
+    for _ in 0..8 {
+        let (x, u, mu, kappa) = random_tick(&mut rng);
+        let plan = random_plan(&mut rng, 50);
+        let scene = scene(kappa, mu, &[], 0.0);
+        sampler.prepare(&x, &u, &scene, Some(&plan)).unwrap();
+        let count = sampler.candidate_count();
+        sampler
+            .generate_in(Instructions::Portable, 0, &mut portable[..count])
+            .unwrap();
+        sampler
+            .generate_in(Instructions::Avx2, 0, &mut wide[..count])
+            .unwrap();
+        for (i, (a, b)) in portable[..count].iter().zip(&wide[..count]).enumerate() {
+            assert!(same_bits(a, b), "candidate {i}");
+        }
+        compared += count;
+    }
+    assert!(compared > 7000, "compared {compared} candidates");
+    if Instructions::detect() != Instructions::Avx2 {
+        eprintln!("this processor has no AVX2: both roll-outs ran the portable path");
+    }
 }
