@@ -218,21 +218,21 @@ impl Road {
         let front = vehicle.footprint_center_offset() + 0.5 * vehicle.length;
         let rear = vehicle.footprint_center_offset() - 0.5 * vehicle.length;
         let half_w = 0.5 * vehicle.width;
-        let corner = |lx: f64, ly: f64| {
-            // corner in the line's tangent/normal frame at the CoM's foot point
-            let pt = lx * cos - ly * sin;
-            let pn = pose.d + lx * sin + ly * cos;
-            // distance from the arc of curvature kappa, written so it is exact and stable for kappa -> 0:
-            // d = (1 - sqrt((kappa pt)^2 + (1 - kappa pn)^2)) / kappa
-            let root = ((kappa * pt).powi(2) + (1.0 - kappa * pn).powi(2)).sqrt();
-            (2.0 * pn - kappa * (pt * pt + pn * pn)) / (1.0 + root)
-        };
+        let corner = |lx: f64, ly: f64| body_point_offset(kappa, sin, cos, pose.d, lx, ly);
         [
             corner(front, half_w),
             corner(front, -half_w),
             corner(rear, half_w),
             corner(rear, -half_w),
         ]
+    }
+
+    /// Lateral offset of the vehicle-frame point `(lx, ly)` (m from the centre of mass, x forward, y left)
+    /// at `pose`, m: the formula of [`Road::footprint_corner_offsets`] for any point of the body.
+    #[inline]
+    pub fn point_offset(&self, pose: &Pose, lx: f64, ly: f64) -> f64 {
+        let (sin, cos) = pose.dpsi.sin_cos();
+        body_point_offset(self.curvature_at(pose.s), sin, cos, pose.d, lx, ly)
     }
 
     /// How far the footprint stays inside the drivable band, m: the smallest distance from a corner to an
@@ -305,6 +305,18 @@ fn arc_displacement(heading: f64, kappa: f64, ds: f64) -> (f64, f64, f64) {
     let chord = ds * sinc;
     let (sin, cos) = (heading + half).sin_cos();
     (chord * cos, chord * sin, dh)
+}
+
+/// Lateral offset, m, of the vehicle-frame point `(lx, ly)` (m) of a body at offset `d` (m) with heading
+/// `(sin, cos)` relative to a line of local curvature `kappa` (1/m): the point in the line's tangent/normal
+/// frame at the centre of mass's foot point, then its distance from the arc, written so it is exact and
+/// stable for `kappa -> 0`: `(1 - sqrt((kappa pt)^2 + (1 - kappa pn)^2)) / kappa`.
+#[inline(always)]
+fn body_point_offset(kappa: f64, sin: f64, cos: f64, d: f64, lx: f64, ly: f64) -> f64 {
+    let pt = lx * cos - ly * sin;
+    let pn = d + lx * sin + ly * cos;
+    let root = ((kappa * pt).powi(2) + (1.0 - kappa * pn).powi(2)).sqrt();
+    (2.0 * pn - kappa * (pt * pt + pn * pn)) / (1.0 + root)
 }
 
 #[cfg(test)]

@@ -220,6 +220,18 @@ pub fn stage_bounds(
             // at this step; a second one at the same step keeps the band.
             if config.heading_aware_obstacles && !corners[0].active {
                 corners = corner_rows(config, vehicle, &scene.road, x, obstacle, *side, warm_start_clear);
+                // A corner held at its own offset past the band is clear only by being before or after the
+                // obstacle in s: keep the side of the footprint that is past the band out of the obstacle's
+                // s-range too, or a plan that moves along s with its corners held runs into it.
+                let limit = warm_start_clear
+                    .then(|| past_band_s_limit(config, vehicle, &scene.road, x, obstacle, *side, &corners))
+                    .flatten();
+                if let Some(limit) = limit {
+                    match limit {
+                        SLimit::AtMost(s_max) => s_window[1] = s_window[1].min(s_max),
+                        SLimit::AtLeast(s_min) => s_window[0] = s_window[0].max(s_min),
+                    }
+                }
             } else {
                 match side {
                     PassingSide::Left => {
@@ -253,15 +265,58 @@ pub fn stage_bounds(
     }
 }
 
+/// The obstacle-side edge of the footprint and the band it must keep to, for `obstacle` passed on `side` at
+/// arc length `s`: passing right, the left edge (`ly = +w/2`) stays at most `band = d_obs - r - margin`
+/// (`sign` +1); passing left, the right edge at least `d_obs + r + margin` (`sign` -1), with
+/// `margin = obstacle_corner_margin + |kappa| length^2 / 8`.
+struct ObstacleBand {
+    sign: f64,
+    band: f64,
+    /// Lateral position of the edge in the vehicle frame, m.
+    ly: f64,
+    margin: f64,
+}
+
+impl ObstacleBand {
+    fn new(
+        config: &OptimizerConfig,
+        vehicle: &VehicleParams,
+        road: &model::Road,
+        s: f64,
+        obstacle: &Obstacle,
+        side: PassingSide,
+    ) -> Self {
+        let margin = config.obstacle_corner_margin
+            + road.curvature_at(s).abs() * vehicle.length * vehicle.length / 8.0;
+        let (sign, band, ly) = match side {
+            PassingSide::Right => (1.0, obstacle.d - obstacle.radius - margin, 0.5 * vehicle.width),
+            PassingSide::Left => (-1.0, obstacle.d + obstacle.radius + margin, -0.5 * vehicle.width),
+        };
+        Self {
+            sign,
+            band,
+            ly,
+            margin,
+        }
+    }
+
+    /// How far the edge's point at `lx` (m ahead of the centre of mass) is past the band at `pose`, m
+    /// (positive: past).
+    fn past(&self, road: &model::Road, pose: &model::Pose, lx: f64) -> f64 {
+        self.sign * (road.point_offset(pose, lx, self.ly) - self.band)
+    }
+}
+
 /// The heading-aware obstacle rows at state `x` (the bound's centre) for `obstacle` passed on `side`:
 /// passing right, the two left corners' lateral offsets stay at most `d_obs - r - margin`; passing left,
 /// the two right corners' at least `d_obs + r + margin`. Each offset is the model's exact corner formula
 /// (`Road::footprint_corner_offsets`, curvature included), linearised in `(s, d, dpsi)` at `x` by central
 /// differences, so the row is exact at `x`. `margin = obstacle_corner_margin + |kappa| length^2 / 8`
 /// (the linearisation error and the sagitta of the footprint's long side in road coordinates; see
-/// docs/CHOICES.md). Where the warm start is clear of the obstacle (exact footprint test) with a corner
-/// already past the band (the corner is not beside the obstacle in `s`), that corner's bound is its own
-/// offset, so `Delta = 0` needs no slack and the QP may not move the corner nearer.
+/// docs/CHOICES.md). Where the warm start is clear of the obstacle (exact footprint test) with one corner
+/// past the band (the corner is not beside the obstacle in `s`), that corner's row holds the point where
+/// the edge crosses the band instead (results version 8); with both past, each corner's bound is its own
+/// offset. So `Delta = 0` needs no slack and the QP may not move them nearer.
 fn corner_rows(
     config: &OptimizerConfig,
     vehicle: &VehicleParams,
@@ -271,43 +326,119 @@ fn corner_rows(
     side: PassingSide,
     warm_start_clear: bool,
 ) -> [CornerRow; CORNER_ROWS] {
-    let offsets =
-        |s: f64, d: f64, dpsi: f64| road.footprint_corner_offsets(vehicle, &model::Pose { s, d, dpsi });
     let (s, d, dpsi) = (x[idx::S], x[idx::D], x[idx::DPSI]);
-    let at = offsets(s, d, dpsi);
+    let edge = ObstacleBand::new(config, vehicle, road, s, obstacle, side);
+    let (sign, band) = (edge.sign, edge.band);
+    let front = vehicle.footprint_center_offset() + 0.5 * vehicle.length;
+    let rear = vehicle.footprint_center_offset() - 0.5 * vehicle.length;
+    let offset =
+        |lx: f64, s: f64, d: f64, dpsi: f64| road.point_offset(&model::Pose { s, d, dpsi }, lx, edge.ly);
+    let pose = model::Pose { s, d, dpsi };
+    let (past_front, past_rear) = (edge.past(road, &pose, front), edge.past(road, &pose, rear));
+    // The points the two rows hold: the corners; for a clear warm start with one corner past the band, that
+    // corner's row moves to the point of the edge where it crosses the band (the edge is straight, so the
+    // rows keep everything between that point and the other corner inside the band; the part past it is
+    // kept out of the obstacle's s-range by `past_band_s_limit`).
+    let mut points = [front, rear];
+    if warm_start_clear && (past_front > 0.0) != (past_rear > 0.0) {
+        let t = (past_rear / (past_rear - past_front)).clamp(0.0, 1.0);
+        let crossing = rear + t * (front - rear);
+        points[usize::from(past_rear > 0.0)] = crossing;
+    }
     const H: f64 = 1e-6;
-    let grad = |i: usize| -> [f64; 3] {
-        let ds = (offsets(s + H, d, dpsi)[i] - offsets(s - H, d, dpsi)[i]) / (2.0 * H);
-        let dd = (offsets(s, d + H, dpsi)[i] - offsets(s, d - H, dpsi)[i]) / (2.0 * H);
-        let dh = (offsets(s, d, dpsi + H)[i] - offsets(s, d, dpsi - H)[i]) / (2.0 * H);
-        // central differences carry rounding of about 1e-10 (eps |offset| / H): a coefficient below 1e-8
-        // is that noise (on a constant-curvature piece the offset does not depend on s), not a slope
-        [ds, dd, dh].map(|c| if c.abs() < 1e-8 { 0.0 } else { c })
-    };
-    let margin =
-        config.obstacle_corner_margin + road.curvature_at(s).abs() * vehicle.length * vehicle.length / 8.0;
-    // footprint_corner_offsets: front-left, front-right, rear-left, rear-right
-    let (indices, sign, band) = match side {
-        PassingSide::Right => ([0, 2], 1.0, obstacle.d - obstacle.radius - margin),
-        PassingSide::Left => ([1, 3], -1.0, obstacle.d + obstacle.radius + margin),
-    };
-    indices.map(|i| {
-        let value = at[i];
-        // sign * (offset - bound) <= 0
+    points.map(|lx| {
+        let value = offset(lx, s, d, dpsi);
+        // a clear warm start's point already past the band (both corners past it, or the crossing point by
+        // rounding) is held at its own offset, so `Delta = 0` needs no slack
         let past_band = sign * (value - band) > 0.0;
         let bound = if warm_start_clear && past_band {
             value
         } else {
             band
         };
-        let g = grad(i);
+        let grad = [
+            (offset(lx, s + H, d, dpsi) - offset(lx, s - H, d, dpsi)) / (2.0 * H),
+            (offset(lx, s, d + H, dpsi) - offset(lx, s, d - H, dpsi)) / (2.0 * H),
+            (offset(lx, s, d, dpsi + H) - offset(lx, s, d, dpsi - H)) / (2.0 * H),
+        ]
+        // central differences carry rounding of about 1e-10 (eps |offset| / H): a coefficient below 1e-8
+        // is that noise (on a constant-curvature piece the offset does not depend on s), not a slope
+        .map(|c| if c.abs() < 1e-8 { 0.0 } else { c });
         CornerRow {
             active: true,
-            coef: g.map(|c| sign * c),
+            coef: grad.map(|c| sign * c),
             centre: [s, d, dpsi],
             upper: sign * (bound - value),
         }
     })
+}
+
+/// A bound on a step's arc length, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum SLimit {
+    AtMost(f64),
+    AtLeast(f64),
+}
+
+/// The arc-length bound that keeps the part of the footprint's obstacle-side edge that is past the band
+/// (`d_obs - r - margin` passing right) out of the obstacle's s-range `s_obs +- (r + margin)`, for a clear
+/// warm start whose corner rows were relaxed to a corner's own offset (`corner_rows`); `None` when no
+/// corner is past the band. The edge between the two corners is a straight segment: the part past the band runs from
+/// the point where it crosses the band to the corner past it (the whole edge when both are). Its s-extent
+/// at the warm start, `[lo, hi]`, is before the obstacle or after it (the warm start is clear); a plan may
+/// move along s by `s_obs - r - margin - hi` at most (before) or by `s_obs + r + margin - lo` at least
+/// (after), never excluding its own position, so `Delta = 0` stays feasible. Corner arc lengths are the
+/// tangent offsets divided by `1 - kappa d`; the heading's change within one QP step moves them by
+/// `|l| dpsi`, which the margin covers with the lateral one.
+fn past_band_s_limit(
+    config: &OptimizerConfig,
+    vehicle: &VehicleParams,
+    road: &model::Road,
+    x: &[f64; 6],
+    obstacle: &Obstacle,
+    side: PassingSide,
+    rows: &[CornerRow; CORNER_ROWS],
+) -> Option<SLimit> {
+    let pose = model::Pose {
+        s: x[idx::S],
+        d: x[idx::D],
+        dpsi: x[idx::DPSI],
+    };
+    let edge = ObstacleBand::new(config, vehicle, road, pose.s, obstacle, side);
+    let (front, rear) = (
+        vehicle.footprint_center_offset() + 0.5 * vehicle.length,
+        vehicle.footprint_center_offset() - 0.5 * vehicle.length,
+    );
+    let (past_front, past_rear) = (edge.past(road, &pose, front), edge.past(road, &pose, rear));
+    if !rows.iter().all(|r| r.active) || (past_front <= 0.0 && past_rear <= 0.0) {
+        return None;
+    }
+    let (sin, cos) = pose.dpsi.sin_cos();
+    let ly = edge.ly;
+    let stretch = 1.0 / (1.0 - road.curvature_at(pose.s) * pose.d).max(0.5);
+    let corner_s = |lx: f64| pose.s + (lx * cos - ly * sin) * stretch;
+    let (s_front, s_rear) = (corner_s(front), corner_s(rear));
+    // where the edge crosses the band, as a share of the way from the rear corner to the front one
+    let crossing = |from: f64, to: f64| {
+        if past_front > 0.0 && past_rear > 0.0 {
+            from
+        } else {
+            let t = (-past_rear / (past_front - past_rear)).clamp(0.0, 1.0);
+            from + t * (to - from)
+        }
+    };
+    let s_cross = crossing(s_rear, s_front);
+    let (lo, hi) = match (past_front > 0.0, past_rear > 0.0) {
+        (true, true) => (s_rear.min(s_front), s_rear.max(s_front)),
+        (true, false) => (s_cross.min(s_front), s_cross.max(s_front)),
+        (false, _) => (s_cross.min(s_rear), s_cross.max(s_rear)),
+    };
+    let reach = obstacle.radius + edge.margin;
+    if 0.5 * (lo + hi) < obstacle.s {
+        Some(SLimit::AtMost(pose.s + (obstacle.s - reach - hi).max(0.0)))
+    } else {
+        Some(SLimit::AtLeast(pose.s + (obstacle.s + reach - lo).min(0.0)))
+    }
 }
 
 /// For a state whose footprint is outside the obstacle's window (widened by `margin`, m): the arc length of
@@ -571,8 +702,9 @@ mod tests {
     fn the_heading_aware_rows_cut_off_a_plan_that_turns_the_footprint_into_the_obstacle() {
         let (mut config, vehicle, obstacle, scene) = one_obstacle(20, 10.0, 0.0);
         config.heading_aware_obstacles = true;
-        // right of the obstacle with 0.1 m between the footprint's side and it, aligned with the road
-        let d = -(1.0 + 0.92 + 0.1);
+        // right of the obstacle with 0.12 m between the footprint's side and it (more than the margin),
+        // aligned with the road
+        let d = -(1.0 + 0.92 + 0.12);
         let warm = straight_at(d, 10.0, 20);
         let sides = PassingSides::of(&warm, 20, &scene, &vehicle);
         assert_eq!(sides.as_slice(), &[PassingSide::Right]);
@@ -616,5 +748,104 @@ mod tests {
         let mut band = [StageBounds::default(); 21];
         stage_bounds(&config, &vehicle, &warm, &scene, &sides, &mut band);
         assert_eq!(required_slack(&band, &turned, 20), [0.0; 3]);
+    }
+
+    /// A clear warm start after the obstacle, turning back to the left, with its front-left corner past the
+    /// band (beyond the obstacle in s) and its rear-left corner inside it: Delta = 0 needs no slack; the
+    /// front row holds the point where the edge crosses the band (at the band there), so a plan that turns
+    /// the footprint about the front corner and brings that point past the band needs slack (version 7's
+    /// rows held the corner at its own offset and let it through); a plan that slides back along s into the
+    /// obstacle at the warm start's offsets overlaps it by the exact test and is cut off by the s bound.
+    #[test]
+    fn a_corner_past_the_band_holds_the_edge_where_it_crosses_and_keeps_it_out_of_the_obstacle_in_s() {
+        let (mut config, vehicle, obstacle, scene) = one_obstacle(20, 10.0, 0.0);
+        config.heading_aware_obstacles = true;
+        let horizon = 20;
+        let (d, dpsi, s) = (-1.9, 0.2, 12.5);
+        let mut warm = Trajectory::zeroed();
+        warm.len = horizon as u32;
+        for k in 0..=horizon {
+            warm.states[k] = [s, d, dpsi, 0.0, 0.0, 0.0];
+        }
+        let pose = |x: &[f64; 6]| model::Pose {
+            s: x[idx::S],
+            d: x[idx::D],
+            dpsi: x[idx::DPSI],
+        };
+        let clearance = |x: &[f64; 6]| scene.road.obstacle_clearance(&vehicle, &pose(x), &obstacle);
+        assert!(clearance(&warm.states[0]) > 0.1, "the warm start is clear");
+        let band = obstacle.d - obstacle.radius - config.obstacle_corner_margin;
+        let corners = scene
+            .road
+            .footprint_corner_offsets(&vehicle, &pose(&warm.states[0]));
+        assert!(
+            corners[0] > band && corners[2] < band,
+            "front-left past the band, rear-left inside it"
+        );
+        let sides = PassingSides::of(&warm, horizon, &scene, &vehicle);
+        assert_eq!(sides.as_slice(), &[PassingSide::Right]);
+        let mut out = [StageBounds::default(); 21];
+        stage_bounds(&config, &vehicle, &warm, &scene, &sides, &mut out);
+        assert_eq!(
+            required_slack(&out, &warm, horizon),
+            [0.0; 3],
+            "Delta = 0 needs no slack"
+        );
+        assert!(out[0].corners[0].active && out[0].corners[0].excess(&warm.states[0]).abs() < 1e-9);
+        // the s bound: the edge's part past the band must stay after the obstacle's s-range
+        assert!(
+            out[0].s[0] > s - 2.0,
+            "a lower bound on s nearer than the step's window: {:?}",
+            out[0].s
+        );
+
+        // turned 0.06 rad to the right about the front-left corner, which keeps its offset: the rear-left
+        // corner swings 0.26 m left and stays inside the band, so version 7's rows (the corner past the
+        // band held at its own offset, the other at the band) let it through; the point of the edge that
+        // crossed the band moves 0.16 m past it
+        let turn = -0.06;
+        let (front, half_width) = (
+            vehicle.footprint_center_offset() + 0.5 * vehicle.length,
+            0.5 * vehicle.width,
+        );
+        let mut turned = warm;
+        for x in turned.states.iter_mut().take(horizon + 1) {
+            let offset_at = |dd: f64, h: f64| {
+                scene.road.point_offset(
+                    &model::Pose {
+                        s: x[idx::S],
+                        d: dd,
+                        dpsi: h,
+                    },
+                    front,
+                    half_width,
+                )
+            };
+            let held = offset_at(x[idx::D], dpsi);
+            x[idx::D] += held - offset_at(x[idx::D], dpsi + turn);
+            x[idx::DPSI] = dpsi + turn;
+        }
+        let turned_corners = scene
+            .road
+            .footprint_corner_offsets(&vehicle, &pose(&turned.states[0]));
+        assert!(
+            (turned_corners[0] - corners[0]).abs() < 1e-9 && turned_corners[2] < band,
+            "{turned_corners:?}"
+        );
+        let sigma = required_slack(&out, &turned, horizon);
+        assert!(sigma[1] > 0.1, "the turned plan is cut off: {sigma:?}");
+
+        // slid back 2.5 m along s at the warm start's offsets and heading
+        let mut slid = warm;
+        for x in slid.states.iter_mut().take(horizon + 1) {
+            x[idx::S] -= 2.5;
+        }
+        assert!(
+            clearance(&slid.states[0]) < 0.0,
+            "the slid plan overlaps: {}",
+            clearance(&slid.states[0])
+        );
+        let sigma = required_slack(&out, &slid, horizon);
+        assert!(sigma[0] > 0.5, "the slid plan is cut off in s: {sigma:?}");
     }
 }

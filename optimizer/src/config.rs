@@ -144,10 +144,12 @@ pub struct OptimizerConfig {
     /// the centre-of-mass band (which then serves only a second obstacle at the same step). Default true.
     pub heading_aware_obstacles: bool,
     /// Clearance the heading-aware rows keep between a corner and the obstacle's lateral extent, m, on top
-    /// of the sagitta `|kappa| length^2 / 8` of the footprint's side on a curve. Default 0.04: the
-    /// linearisation's error in the heading for a heading change of 0.15 rad from the warm start
-    /// (`rho dpsi^2 / 2` with the corner radius `rho` = 2.38 m: 0.027 m) and the bow of a corner's path
-    /// between two steps (`a Ts^2 / 8` at 10 m/s^2: 0.0125 m); docs/CHOICES.md.
+    /// of the sagitta `|kappa| length^2 / 8` of the footprint's side on a curve. Default 0.11 (results
+    /// version 8): the linearisation's error in the heading for a heading change of 0.15 rad from the warm
+    /// start (`rho dpsi^2 / 2` with the corner radius `rho` = 2.38 m: 0.027 m), the bow of a corner's path
+    /// between two steps (`a Ts^2 / 8` at 10 m/s^2: 0.0125 m), together 0.04 (version 7), and the plant's
+    /// one-tick deviation from the plan's first step at the corners (at most 0.072 m over version 7's
+    /// runs, `cargo run --release -p studies --example plan_geometry`), 0.07; docs/CHOICES.md.
     pub obstacle_corner_margin: f64,
     /// Longitudinal margin added to the window where an obstacle's bound applies, m, on top of the step's `s`
     /// bound `s_bound(k)` (the window covers every step where the QP can bring the footprint into the
@@ -191,7 +193,7 @@ impl Default for OptimizerConfig {
             },
             obstacle_clearance_margin: 0.0,
             heading_aware_obstacles: true,
-            obstacle_corner_margin: 0.04,
+            obstacle_corner_margin: 0.11,
             fx_step_limit: 0.25,
             obstacle_window_margin: 0.0,
             objective: Objective::MinimizeCost,

@@ -151,8 +151,13 @@ fn an_updated_solver_gives_the_same_solution_as_a_freshly_built_one() {
                 next.name
             );
             let difference = max_scaled_difference(&r2.plan, &f.plan, 50);
+            // The objectives must agree to the solver's tolerance (below). The plans agree to 1e-6 but on the
+            // curve, where Clarabel's in-place update and its rebuild reach the optimum along a weakly curved
+            // direction (the inputs' weights are 1e-8) from different first iterates: since results version 8
+            // (an arc-length bound at the steps whose warm-start corner is past the obstacle band) they end
+            // 1e-5 apart (scaled) at objectives equal to 2e-12 relative.
             assert!(
-                difference <= 1e-6,
+                difference <= 1e-5,
                 "{} ({solver:?}): updated and fresh differ by {difference}",
                 next.name
             );
