@@ -126,6 +126,54 @@ impl BatchOutbox {
         }
     }
 
+    /// Make every page of this publisher's data segment resident and writable now, bytes: the kernel's
+    /// `MADV_POPULATE_WRITE` over the mapping of the segment (found in `/proc/self/maps` from a loaned
+    /// slice's address; the contents do not change). A fresh segment's pages are faulted in as they are
+    /// first written, about a megabyte per batch, so without this the first ticks (until every chunk of the
+    /// pool has been used once: 44 in the default QoS) take about a thousand page faults more than the
+    /// others. Call once after start-up, before the first tick; the segment then occupies its reserved size
+    /// in `/dev/shm` (checked against the free space before a run starts, docs/PIPELINE.md).
+    pub fn prefault(&self) -> Result<usize, IpcError> {
+        let segment = self.segment_mapping()?;
+        // SAFETY: `segment` is a mapping of this process (from /proc/self/maps, holding the publisher's
+        // data segment, which lives as long as `self`); MADV_POPULATE_WRITE only faults its pages in.
+        let rc = unsafe {
+            libc::madvise(
+                segment.start as *mut libc::c_void,
+                segment.len(),
+                libc::MADV_POPULATE_WRITE,
+            )
+        };
+        if rc != 0 {
+            return Err(self.segment_error(format!("madvise: {}", std::io::Error::last_os_error())));
+        }
+        Ok(segment.len())
+    }
+
+    /// The address range of this process's mapping of the publisher's data segment: the line of
+    /// `/proc/self/maps` holding a loaned (and returned) slice.
+    pub fn segment_mapping(&self) -> Result<std::ops::Range<usize>, IpcError> {
+        let mut probe = self.loan_uninit(1)?;
+        let address = probe.candidates_mut().as_mut_ptr() as usize;
+        drop(probe);
+        let maps = std::fs::read_to_string("/proc/self/maps")
+            .map_err(|e| self.segment_error(format!("/proc/self/maps: {e}")))?;
+        maps.lines()
+            .filter_map(|line| {
+                let (lo, hi) = line.split_whitespace().next()?.split_once('-')?;
+                Some(usize::from_str_radix(lo, 16).ok()?..usize::from_str_radix(hi, 16).ok()?)
+            })
+            .find(|range| range.contains(&address))
+            .ok_or_else(|| self.segment_error(format!("no mapping holds the loaned slice at {address:#x}")))
+    }
+
+    fn segment_error(&self, detail: String) -> IpcError {
+        IpcError::Batch {
+            service: self.channel.name.clone(),
+            detail: format!("the data segment: {detail}"),
+        }
+    }
+
     /// A slice of `len` uninitialised candidates; initialise them with
     /// [`BatchLoanUninit::write_from_fn`] or write each and call [`BatchLoanUninit::assume_init`].
     pub fn loan_uninit(&self, len: usize) -> Result<BatchLoanUninit<'_>, IpcError> {

@@ -964,3 +964,36 @@ fn every_type_name_carries_the_layout_version() {
         );
     }
 }
+
+/// `BatchOutbox::prefault` makes every page of the candidate publisher's segment resident (`mincore` over
+/// its mapping, `BatchOutbox::segment_mapping`: none resident but the few the allocator wrote before, all after), and
+/// a batch still goes through afterwards.
+#[test]
+fn prefault_makes_the_candidate_segment_resident() {
+    let ns = namespace("prefault");
+    let sampler = stage(&ns, "sampler");
+    let checker = stage(&ns, "checker");
+    let inbox = checker.batch_inbox().unwrap();
+    let outbox = sampler.batch_outbox(BatchConfig::new(64)).unwrap();
+    let resident = |outbox: &transport::BatchOutbox| -> (usize, usize) {
+        let range = outbox.segment_mapping().unwrap();
+        let (lo, hi) = (range.start, range.end);
+        let page = 4096;
+        let mut pages = vec![0u8; (hi - lo).div_ceil(page)];
+        // SAFETY: [lo, hi) is a mapping of this process; `pages` has one byte per page of it.
+        let rc = unsafe { libc::mincore(lo as *mut libc::c_void, hi - lo, pages.as_mut_ptr()) };
+        assert_eq!(rc, 0);
+        (pages.iter().filter(|&&p| p & 1 != 0).count(), pages.len())
+    };
+    let (before, total) = resident(&outbox);
+    assert!(total > 100, "a segment of {total} pages");
+    assert!(before < total / 2, "{before} of {total} pages resident before");
+    let bytes = outbox.prefault().unwrap();
+    assert_eq!(bytes.div_ceil(4096), total);
+    let (after, _) = resident(&outbox);
+    assert_eq!(after, total, "every page resident after");
+    let mut loan = outbox.loan(3).unwrap();
+    loan.header_mut().header.tick = 7;
+    loan.send().unwrap();
+    assert_eq!(inbox.try_receive().unwrap().unwrap().header().header.tick, 7);
+}

@@ -134,7 +134,11 @@ impl Link for IpcLink {
     }
 
     fn batch_outlet(&self, max_len: usize) -> Result<BatchOutbox, LinkError> {
-        Ok(self.endpoint.batch_outbox(BatchConfig::new(max_len))?)
+        let outbox = self.endpoint.batch_outbox(BatchConfig::new(max_len))?;
+        // the batches' pages faulted in at start-up rather than over the first ticks (the issue 12 budgets)
+        let bytes = outbox.prefault()?;
+        tracing::debug!(bytes, "the candidate segment is resident");
+        Ok(outbox)
     }
 
     fn batch_inlet(&self) -> Result<BatchInbox, LinkError> {
