@@ -43,17 +43,20 @@ const RECORDER_FAILED: u8 = 2;
 /// How often the supervisor looks at the stages.
 const SUPERVISE_EVERY: Duration = Duration::from_millis(2);
 
-/// A stage is stalled when it has not reported the newest state's tick for this many ticks of wall time
-/// (DESIGN section 11: detected within two ticks)...
+/// A stage the kernel has stopped (SIGSTOP: /proc state `T`) is stalled once it has made no progress for this
+/// many ticks of wall time (DESIGN section 12: a stalled stage is detected within two ticks). A stopped
+/// process is exact evidence of a stall, so no floor applies to it, whatever the tick.
 const STALL_TICKS: f64 = 2.0;
 
-/// ... and for at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a slow tick of a
-/// loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores, docs/PERFORMANCE.md), and
-/// restarting a stage that is only slow costs far more ticks than waiting for it.
+/// A stage that is running but makes no progress (only slow, or hung) counts as stalled only after
+/// [`STALL_TICKS`] ticks and at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a
+/// slow tick of a loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores,
+/// docs/PERFORMANCE.md), and restarting a stage that is only slow costs far more ticks than waiting for it.
 const STALL_MIN_S: f64 = 0.1;
 
-/// How long a running realtime stage may be quiet and behind before it counts as hung, s (a stopped one:
-/// [`stall_limit_ns`]).
+/// How long a running realtime stage may be quiet and behind before it counts as hung, s (the plant ticks on
+/// in realtime, so a slow chain goes quiet too; restarting slow stages at 0.1 s started restart storms on
+/// the loaded 2-core machine, docs/RELIABILITY.md).
 const HANG_S: f64 = 1.0;
 
 /// Whether the kernel has stopped process `pid` (state `T`, e.g. SIGSTOP; `t`, traced).
@@ -65,8 +68,15 @@ fn process_stopped(pid: u32) -> bool {
     })
 }
 
-/// How long a stage may go without progress before it counts as stalled, ns.
-fn stall_limit_ns(ts: f64) -> u64 {
+/// How long a stage the kernel has stopped may go without progress before it counts as stalled, ns: two
+/// ticks.
+fn stopped_limit_ns(ts: f64) -> u64 {
+    (STALL_TICKS * ts * 1e9) as u64
+}
+
+/// How long a running stage may go without progress before it counts as stalled, ns: two ticks, but at least
+/// [`STALL_MIN_S`] (in realtime it must also be quiet for [`HANG_S`]).
+fn running_limit_ns(ts: f64) -> u64 {
     ((STALL_TICKS * ts).max(STALL_MIN_S) * 1e9) as u64
 }
 
@@ -305,6 +315,16 @@ struct Injection {
     injected: bool,
     /// For a stall: when to send SIGCONT (unless the stage was restarted first).
     resume_at: Option<Instant>,
+    /// When the signal was sent, CLOCK_MONOTONIC ns.
+    injected_ns: u64,
+}
+
+impl Injection {
+    /// The supervisor noticed the fault at `tick` (the newest state it had seen), now.
+    fn detected(&mut self, tick: u64) {
+        self.report.detected_tick = Some(tick);
+        self.report.detection_us = Some(monotonic_ns().saturating_sub(self.injected_ns) / 1000);
+    }
 }
 
 /// What the runner's recorder thread hands back.
@@ -481,10 +501,12 @@ pub fn run_pipeline(
                     stage: fault.stage.name().into(),
                     at_tick: fault.tick(scenario.discretization.ts),
                     detected_tick: None,
+                    detection_us: None,
                     recovered_tick: None,
                 },
                 injected: false,
                 resume_at: None,
+                injected_ns: 0,
             })
             .collect(),
         restarts: 0,
@@ -637,7 +659,7 @@ impl Supervisor<'_> {
                 self.down.push((stage, report, tick));
             }
             self.note_recovered();
-            self.plant_stall(tick);
+            self.plant_stall(tick, children.pid(StageId::Plant));
         }
     }
 
@@ -666,6 +688,7 @@ impl Supervisor<'_> {
             };
             i.injected = true;
             i.report.at_tick = tick;
+            i.injected_ns = monotonic_ns();
             tracing::warn!(fault = %i.fault, tick, "injecting");
             match i.fault.kind {
                 FaultKind::Kill => signal(pid, libc::SIGKILL),
@@ -689,8 +712,10 @@ impl Supervisor<'_> {
         }
     }
 
-    /// Whether `stage` has not reported the newest state's tick for [`STALL_TICKS`] ticks while the stages
-    /// before it have (the first such stage in pipeline order is the one holding the others up).
+    /// Whether `stage` (process `pid`) is stalled: behind the newest state with nothing reported for two ticks
+    /// of wall time while the kernel has stopped it ([`stopped_limit_ns`]); running, holding the others up for
+    /// [`running_limit_ns`] while no stage before it does (the first such stage in pipeline order is the one
+    /// holding the others up), and in realtime for [`HANG_S`] too.
     fn stalled(&self, stage: StageId, pid: Option<u32>) -> bool {
         let Some(newest) = self.progress.newest_state() else {
             return false;
@@ -699,59 +724,76 @@ impl Supervisor<'_> {
             // restarted, still connecting: give it the connect timeout
             return false;
         }
-        let limit_ns = stall_limit_ns(self.ts);
         let now = monotonic_ns();
         let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
-        if self.options.clock == Clock::Realtime {
-            // the plant ticks on whatever happens, so states keep coming: a stage is stalled when it has
-            // reported nothing new for the limit while behind, and no stage before it is in that state
-            let quiet_for = |s: StageId| {
-                let since = self
-                    .progress
-                    .stage_tick(s)
-                    .map_or(0, |(_, at)| at)
-                    .max(self.started_ns);
-                if behind(s) { now.saturating_sub(since) } else { 0 }
-            };
-            let upstream_quiet = StageId::ALL
-                .iter()
-                .take_while(|s| **s != stage)
-                .filter(|s| **s != StageId::Plant)
-                .any(|s| quiet_for(*s) >= limit_ns);
-            if upstream_quiet {
-                return false;
+        let reported_at = |s: StageId| self.progress.active_at_ns(s);
+        let behind_since = |s: StageId, since: u64| -> u64 {
+            if behind(s) {
+                now.saturating_sub(since.max(self.started_ns))
+            } else {
+                0
             }
-            // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds
-            // its inputs overtaken and skips the tick. So quiet counts as a stall at once only for a process
-            // the kernel has stopped (SIGSTOP); a running one must be quiet for HANG_S (a hang).
-            let quiet = quiet_for(stage);
-            return quiet >= limit_ns && (pid.is_some_and(process_stopped) || quiet >= (HANG_S * 1e9) as u64);
+        };
+        // a process the kernel has stopped makes no progress whatever the others do: behind and nothing
+        // reported for two ticks, in either clock, no floor (/proc is read only once that holds)
+        if behind_since(stage, reported_at(stage)) >= stopped_limit_ns(self.ts)
+            && pid.is_some_and(process_stopped)
+        {
+            return true;
         }
-        // lockstep: the plant waits for the plan, so the newest state ages while a stage holds the others up
-        let waiting_ns = now.saturating_sub(self.progress.newest_state_at_ns());
-        if waiting_ns < limit_ns {
+        // How long a running stage has been holding the others up. In realtime the plant ticks on whatever
+        // happens, so the newest state is always fresh and what ages is the stage's own last report. In
+        // lockstep the plant waits for the plan, so a stage holds the others up from the newest state or the
+        // last report of the stages before it, whichever came later (a stage after a restarted one waited for
+        // that one, not for itself).
+        let quiet_for = |s: StageId| -> u64 {
+            let since = match self.options.clock {
+                Clock::Realtime => reported_at(s),
+                Clock::Lockstep => StageId::ALL
+                    .iter()
+                    .take_while(|u| **u != s)
+                    .filter(|u| **u != StageId::Plant)
+                    .map(|u| reported_at(*u))
+                    .fold(self.progress.newest_state_at_ns(), u64::max),
+            };
+            behind_since(s, since)
+        };
+        let quiet = quiet_for(stage);
+        let limit_ns = running_limit_ns(self.ts);
+        if quiet < limit_ns {
             return false;
         }
-        let upstream_done = StageId::ALL
+        let upstream_quiet = StageId::ALL
             .iter()
             .take_while(|s| **s != stage)
             .filter(|s| **s != StageId::Plant)
-            .all(|s| !behind(*s));
-        behind(stage) && upstream_done
+            .any(|s| quiet_for(*s) >= limit_ns);
+        if upstream_quiet {
+            return false;
+        }
+        // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds its
+        // inputs overtaken and skips the tick. A running one must be quiet for HANG_S to count as hung.
+        self.options.clock == Clock::Lockstep || quiet >= (HANG_S * 1e9) as u64
     }
 
-    /// A stalled plant cannot be restarted: note it (the run goes on when it resumes).
-    fn plant_stall(&mut self, tick: u64) {
-        let limit_ns = stall_limit_ns(self.ts);
+    /// A stalled plant cannot be restarted: note it (the run goes on when it resumes). The plant is stalled
+    /// when no newer state has come for two ticks and the kernel has stopped it (process `pid`), or, running,
+    /// for [`running_limit_ns`] with every stage caught up with its newest state.
+    fn plant_stall(&mut self, tick: u64, pid: Option<u32>) {
+        let waited_ns = monotonic_ns().saturating_sub(self.progress.newest_state_at_ns());
+        let caught_up = StageId::ALL[1..]
+            .iter()
+            .all(|s| self.progress.stage_tick(*s).is_some_and(|(t, _)| t >= tick));
+        // a stopped plant publishes nothing whatever the stages do; a running one counts only once they have
+        // caught up (until then it is waiting for their plan)
         let plant_waiting = self.progress.newest_state().is_some()
-            && StageId::ALL[1..]
-                .iter()
-                .all(|s| self.progress.stage_tick(*s).is_some_and(|(t, _)| t >= tick))
-            && monotonic_ns().saturating_sub(self.progress.newest_state_at_ns()) > limit_ns;
+            && ((caught_up && waited_ns > running_limit_ns(self.ts))
+                || (waited_ns >= stopped_limit_ns(self.ts) && pid.is_some_and(process_stopped)));
         if plant_waiting {
             for i in &mut self.injections {
                 if i.fault.stage == StageId::Plant && i.injected && i.report.detected_tick.is_none() {
-                    i.report.detected_tick = Some(tick);
+                    tracing::warn!(stage = %StageId::Plant, tick, "plant stalled; waiting for it");
+                    i.detected(tick);
                 }
             }
         }
@@ -773,7 +815,7 @@ impl Supervisor<'_> {
             .iter()
             .position(|i| i.fault.stage == stage && i.injected && i.report.detected_tick.is_none());
         if let Some(i) = index {
-            self.injections[i].report.detected_tick = Some(tick);
+            self.injections[i].detected(tick);
         }
         index
     }
@@ -783,7 +825,7 @@ impl Supervisor<'_> {
         let progress = self.progress;
         let injections = &mut self.injections;
         self.down.retain(|(stage, report, down_at)| {
-            let back = progress.stage_tick(*stage).is_some_and(|(t, _)| t >= *down_at);
+            let back = progress.reported_since_restart(*stage, *down_at);
             if back && let Some(i) = report {
                 injections[*i].report.recovered_tick =
                     Some(progress.stage_tick(*stage).map_or(*down_at, |(t, _)| t));

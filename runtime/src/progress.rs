@@ -9,11 +9,25 @@ use transport::monotonic_ns;
 
 const NONE: u64 = u64::MAX;
 
+/// When a message was sent: its publication stamp, not when the recorder got to it (a recorder behind on a
+/// loaded machine would make every stage look later than it was, and a stall longer); now if unstamped.
+fn sent_at(published_ns: u64) -> u64 {
+    let now = monotonic_ns();
+    if published_ns == 0 {
+        now
+    } else {
+        published_ns.min(now)
+    }
+}
+
 /// One stage's progress.
 #[derive(Debug)]
 struct StageProgress {
     tick: AtomicU64,
+    /// When the report of `tick` was sent, CLOCK_MONOTONIC ns.
     at_ns: AtomicU64,
+    /// When the supervisor last restarted the stage, CLOCK_MONOTONIC ns (0: never).
+    restarted_ns: AtomicU64,
     refused: AtomicU32,
 }
 
@@ -22,6 +36,7 @@ impl StageProgress {
         Self {
             tick: AtomicU64::new(NONE),
             at_ns: AtomicU64::new(0),
+            restarted_ns: AtomicU64::new(0),
             refused: AtomicU32::new(0),
         }
     }
@@ -49,25 +64,26 @@ impl Progress {
         }
     }
 
-    /// The recorder saw the plant's state of `tick`.
-    pub fn state(&self, tick: u64) {
+    /// The recorder saw the plant's state of `tick`, published at `published_ns` (CLOCK_MONOTONIC, 0: unknown).
+    pub fn state(&self, tick: u64, published_ns: u64) {
         if self.newest_state().is_none_or(|t| tick > t) {
-            self.state_at_ns.store(monotonic_ns(), Ordering::Relaxed);
+            self.state_at_ns.store(sent_at(published_ns), Ordering::Relaxed);
             self.state_tick.store(tick, Ordering::Release);
         }
     }
 
-    /// A stage reported its work on `tick`, having refused `refused` messages so far.
-    pub fn stage(&self, stage: StageId, tick: u64, refused: u32) {
+    /// A stage reported its work on `tick` at `published_ns` (CLOCK_MONOTONIC, 0: unknown), having refused
+    /// `refused` messages so far.
+    pub fn stage(&self, stage: StageId, tick: u64, refused: u32, published_ns: u64) {
         let p = &self.stages[stage as usize];
         if p.tick.load(Ordering::Acquire) == NONE || tick > p.tick.load(Ordering::Acquire) {
-            p.at_ns.store(monotonic_ns(), Ordering::Relaxed);
+            p.at_ns.store(sent_at(published_ns), Ordering::Relaxed);
             p.tick.store(tick, Ordering::Release);
         }
         p.refused.fetch_max(refused, Ordering::Relaxed);
     }
 
-    /// The newest state tick seen, and when it was first seen (CLOCK_MONOTONIC ns).
+    /// The newest state tick seen, and when it was published (CLOCK_MONOTONIC ns).
     pub fn newest_state(&self) -> Option<u64> {
         let t = self.state_tick.load(Ordering::Acquire);
         (t != NONE).then_some(t)
@@ -77,11 +93,28 @@ impl Progress {
         self.state_at_ns.load(Ordering::Relaxed)
     }
 
-    /// The newest tick `stage` reported, and when.
+    /// The newest tick `stage` reported, and when it sent that report.
     pub fn stage_tick(&self, stage: StageId) -> Option<(u64, u64)> {
         let p = &self.stages[stage as usize];
         let t = p.tick.load(Ordering::Acquire);
         (t != NONE).then(|| (t, p.at_ns.load(Ordering::Relaxed)))
+    }
+
+    /// The later of `stage`'s newest report and its restart, CLOCK_MONOTONIC ns (0: neither yet): where its
+    /// silence began.
+    pub fn active_at_ns(&self, stage: StageId) -> u64 {
+        let p = &self.stages[stage as usize];
+        p.at_ns
+            .load(Ordering::Relaxed)
+            .max(p.restarted_ns.load(Ordering::Relaxed))
+    }
+
+    /// Whether `stage` reported a tick at or after `tick` since its last restart (a report the process before
+    /// it had sent, read after the restart, does not count).
+    pub fn reported_since_restart(&self, stage: StageId, tick: u64) -> bool {
+        let p = &self.stages[stage as usize];
+        self.stage_tick(stage)
+            .is_some_and(|(t, at)| t >= tick && at >= p.restarted_ns.load(Ordering::Relaxed))
     }
 
     /// Messages `stage` refused so far.
@@ -89,10 +122,11 @@ impl Progress {
         self.stages[stage as usize].refused.load(Ordering::Relaxed)
     }
 
-    /// A restarted stage starts reporting from scratch; keep its newest tick, reset nothing else.
+    /// The supervisor restarted `stage` now: its silence counts from here, and only the new process's
+    /// reports show it back.
     pub fn restarted(&self, stage: StageId) {
         self.stages[stage as usize]
-            .at_ns
+            .restarted_ns
             .store(monotonic_ns(), Ordering::Relaxed);
     }
 }

@@ -43,8 +43,14 @@ pub struct FaultReport {
     pub stage: String,
     /// The tick at which it was injected.
     pub at_tick: u64,
-    /// The tick at which the supervisor (or, for a corrupt message, a reader) noticed it.
+    /// The tick at which the supervisor (or, for a corrupt message, a reader) noticed it: the newest plant
+    /// state the runner had seen then, as `at_tick` is the newest at the injection.
     pub detected_tick: Option<u64>,
+    /// Wall time from the injection (the signal sent) to the supervisor's noticing it, µs; what "within two
+    /// ticks" means in lockstep, where the plant waits and the ticks do not advance. None for a corrupt
+    /// message (its own stage sends it; a reader notices it).
+    #[serde(default)]
+    pub detection_us: Option<u64>,
     /// The tick from which the stage worked again.
     pub recovered_tick: Option<u64>,
 }

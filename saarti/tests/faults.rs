@@ -22,24 +22,36 @@ fn unique(tag: &str) -> (String, PathBuf) {
     (ns, dir)
 }
 
-/// `saarti run --mode ipc` on the tight curve (short runs) with `extra` flags, writing into `dir`.
-fn run_ipc(ns: &str, dir: &Path, extra: &[&str]) -> Output {
-    saarti()
+/// `saarti run --mode ipc` of `scenario` with `extra` flags, writing into `dir` (to run or to spawn).
+fn ipc_command(ns: &str, dir: &Path, scenario: &str, extra: &[&str]) -> Command {
+    let mut command = saarti();
+    command
         .args([
             "run",
             "--mode",
             "ipc",
             "--scenario",
-            "tight-10",
+            scenario,
             "--namespace",
             ns,
             "--json",
         ])
         .arg("--out")
         .arg(dir)
-        .args(extra)
+        .args(extra);
+    command
+}
+
+/// `saarti run --mode ipc` of `scenario` with `extra` flags, to its end.
+fn run_scenario(ns: &str, dir: &Path, scenario: &str, extra: &[&str]) -> Output {
+    ipc_command(ns, dir, scenario, extra)
         .output()
         .expect("saarti runs")
+}
+
+/// `saarti run --mode ipc` on the tight curve (short runs) with `extra` flags, writing into `dir`.
+fn run_ipc(ns: &str, dir: &Path, extra: &[&str]) -> Output {
+    run_scenario(ns, dir, "tight-10", extra)
 }
 
 /// The records of a run: every tick from 0, each with a finite applied command.
@@ -69,8 +81,13 @@ fn fingerprint(rows: &[csv::StringRecord]) -> Vec<String> {
 
 /// The fault-free lockstep run of the tight curve, the reference of restart equivalence.
 fn reference() -> Vec<String> {
+    reference_of("tight-10")
+}
+
+/// The fault-free lockstep run of `scenario`.
+fn reference_of(scenario: &str) -> Vec<String> {
     let (ns, dir) = unique("ref");
-    let out = run_ipc(&ns, &dir, &[]);
+    let out = run_scenario(&ns, &dir, scenario, &[]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     fingerprint(&records(&dir))
 }
@@ -153,13 +170,99 @@ fn a_stalled_stage_is_detected_within_two_ticks_and_restarted() {
         );
         let s = summary(&out);
         assert_eq!(s["faults"][0]["kind"], "stall");
-        assert!(s["restarts"].as_u64().unwrap() >= 1, "{fault}: {s}");
+        assert_detected_within_two_ticks(&s, 0.1, &fault);
+        assert_eq!(s["restarts"], 1, "{fault}: one restart, no storm: {s}");
         // restarted rather than waited for: a 3 s stall does not make the run 3 s longer
         if pause == "3" {
             assert!(started.elapsed() < Duration::from_secs(20), "{fault}");
         }
         assert_eq!(fingerprint(&records(&dir)), want, "{fault}");
         assert_clean(&ns);
+    }
+}
+
+/// The wall time the supervisor may take beyond two ticks to notice a stopped stage, µs: its 2 ms poll, and
+/// the wake-up of its thread on the 2-core machine loaded by the tests beside it (up to 6 ms seen). Well
+/// below the 0.1 s a running stage gets, which is what this tells apart at Ts = 0.01 s.
+const POLL_SLACK_US: u64 = 10_000;
+
+/// The run's one fault was noticed within two ticks of `ts` s: by ticks (the newest state the runner had
+/// seen at the injection and at the detection; in realtime the plant ticks on meanwhile) and by wall time
+/// from the signal to the detection (in lockstep the plant waits, so the ticks hardly advance).
+fn assert_detected_within_two_ticks(s: &serde_json::Value, ts: f64, fault: &str) {
+    let f = &s["faults"][0];
+    let (at, detected, after_us) = (
+        f["at_tick"].as_u64().unwrap(),
+        f["detected_tick"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{fault}: not detected: {s}")),
+        f["detection_us"].as_u64().unwrap(),
+    );
+    eprintln!(
+        "{fault}: detected {} ticks and {after_us} us after the injection",
+        detected.saturating_sub(at)
+    );
+    assert!(
+        detected <= at + 2,
+        "{fault}: injected at tick {at}, detected at {detected}"
+    );
+    let two_ticks_us = (2.0 * ts * 1e6) as u64;
+    assert!(
+        after_us <= two_ticks_us + POLL_SLACK_US,
+        "{fault}: detected {after_us} us after the injection (two ticks: {two_ticks_us} us)"
+    );
+    assert!(f["recovered_tick"].as_u64().unwrap() >= detected, "{fault}: {s}");
+}
+
+#[test]
+fn a_stopped_stage_is_detected_within_two_ticks_at_short_and_default_ticks_in_both_clocks() {
+    // Ts = 0.01 s, where two ticks are shorter than the 0.1 s a running stage gets, in both clocks; the
+    // default Ts = 0.1 s in realtime (lockstep: the test above)
+    let short = "scenarios/curve-15-ts-0.01.toml";
+    let scenario_path = format!("{}/../{short}", env!("CARGO_MANIFEST_DIR"));
+    let want = reference_of(&scenario_path);
+    let cases = [
+        (scenario_path.as_str(), 0.01, "lockstep"),
+        (scenario_path.as_str(), 0.01, "realtime"),
+        ("tight-10", 0.1, "realtime"),
+    ];
+    for (scenario, ts, clock) in cases {
+        for stage in ["publisher", "sampler", "checker", "optimizer", "plant"] {
+            let (ns, dir) = unique("stop");
+            let fault = format!("stall:{stage}@0.6+0.5");
+            let out = run_scenario(&ns, &dir, scenario, &["--clock", clock, "--inject", &fault]);
+            let what = format!("{fault} at Ts = {ts} s, {clock}");
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{what}: {stderr}");
+            let s = summary(&out);
+            assert_eq!(s["faults"][0]["stage"], stage, "{what}");
+            assert_detected_within_two_ticks(&s, ts, &what);
+            // the plant is waited for; any other stage is restarted once, and nothing else is
+            let restarts = u64::from(stage != "plant");
+            let noticed: Vec<&str> = stderr.lines().filter(|l| l.contains("stalled")).collect();
+            assert_eq!(s["restarts"], restarts, "{what}: {noticed:?}");
+            if stage == "plant" {
+                assert!(
+                    stderr.contains("plant stalled"),
+                    "{what}: the plant is named: {stderr}"
+                );
+            } else {
+                assert!(
+                    stderr.contains(&format!("{stage} stalled")),
+                    "{what}: the stage is named: {stderr}"
+                );
+            }
+            let rows = records(&dir);
+            assert_eq!(rows.len() as u64, s["ticks"].as_u64().unwrap(), "{what}");
+            if clock == "lockstep" {
+                assert_eq!(
+                    fingerprint(&rows),
+                    want,
+                    "{what}: the records differ from the fault-free run"
+                );
+            }
+            assert_clean(&ns);
+        }
     }
 }
 
@@ -226,25 +329,18 @@ fn a_corrupt_message_on_any_service_is_refused_and_the_run_is_unchanged() {
     }
 }
 
-fn spawn_run(ns: &str, dir: &Path, clock: &str) -> Child {
-    saarti()
-        .args([
-            "run",
-            "--mode",
-            "ipc",
-            "--scenario",
-            "curve-15",
-            "--namespace",
-            ns,
-            "--json",
-        ])
-        .args(["--clock", clock])
-        .arg("--out")
-        .arg(dir)
+/// `saarti run --mode ipc` of `scenario` with `extra` flags, started, its output piped.
+fn spawn_ipc(ns: &str, dir: &Path, scenario: &str, extra: &[&str]) -> Child {
+    ipc_command(ns, dir, scenario, extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// `saarti run --mode ipc` of curve-15 on `clock`, started.
+fn spawn_run(ns: &str, dir: &Path, clock: &str) -> Child {
+    spawn_ipc(ns, dir, "curve-15", &["--clock", clock])
 }
 
 /// Wait until the run has recorded at least `ticks` ticks.
@@ -429,7 +525,7 @@ fn a_stalled_plant_is_waited_for_and_the_run_records_what_the_fault_free_run_doe
             (Some("stall"), Some(0)),
             "{s}"
         );
-        assert!(s["faults"][0]["recovered_tick"].is_u64(), "{fault}: {s}");
+        assert_detected_within_two_ticks(&s, 0.1, &fault);
         assert_eq!(fingerprint(&records(&dir)), want, "{fault}");
         assert_clean(&ns);
     }
@@ -440,23 +536,7 @@ fn a_foreign_service_created_during_start_up_is_not_read_as_the_runs() {
     let want = reference();
     let (ns, dir) = unique("fstart");
     let namespace = Namespace::new(&ns).unwrap();
-    let child = saarti()
-        .args([
-            "run",
-            "--mode",
-            "ipc",
-            "--scenario",
-            "tight-10",
-            "--namespace",
-            &ns,
-            "--json",
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_ipc(&ns, &dir, "tight-10", &[]);
     // once the runner has created its services, another application tries to create the plant's and to
     // write a forged state into it (vx = 25 m/s) while the stages connect
     let started = Instant::now();

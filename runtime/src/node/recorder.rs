@@ -293,7 +293,7 @@ impl<L: Link> Recorder<L> {
 
     fn telemetry(&mut self, t: &TelemetryMsg) {
         if let (Some(progress), Some(stage)) = (&self.progress, StageId::from_code(t.stage)) {
-            progress.stage(stage, t.header.tick, t.refused);
+            progress.stage(stage, t.header.tick, t.refused, t.header.publish_time_ns);
         }
         let tick = t.header.tick as usize;
         let timings = &mut self.recording.timings;
@@ -515,7 +515,7 @@ impl<L: Link> Node<L> for Recorder<L> {
         }
         for state in states.drain(..) {
             if let Some(progress) = &self.progress {
-                progress.state(state.header.tick);
+                progress.state(state.header.tick, state.header.publish_time_ns);
             }
             self.states.push_back(state);
             busy = true;
