@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A 10-minute soak, not in CI: 60 000 ticks at Ts = 0.01 s of episodes back to back on one multi-process
-# pipeline, a fault every 30 s (cycling through kills, SIGTERMs and stalls of the four restartable stages),
+# pipeline, a fault every 30 s (cycling through kills, SIGTERMs and stalls of the four restartable stages and
+# corrupt messages on two services),
 # beside a busy iceoryx2 neighbour (`saarti flood`: 10 000 messages of 4 KiB a second on a service of its own).
 # docs/RELIABILITY.md reports a run of it.
 #
@@ -26,7 +27,7 @@ flood=$!
 trap 'kill -TERM "$flood" 2>/dev/null || true' EXIT
 set +e
 "$saarti" soak --seconds "$seconds" --ts 0.01 --scenario curve-15 \
-    --inject kill:publisher,term:sampler,stall:checker+0.5,kill:optimizer,stall:sampler+3,term:checker,kill:sampler,stall:optimizer+0.5,term:publisher,kill:checker \
+    --inject kill:publisher,term:sampler,stall:checker+0.5,corrupt:scene,kill:optimizer,stall:sampler+3,term:checker,kill:sampler,stall:optimizer+0.5,corrupt:checker/warm_start,term:publisher,kill:checker \
     --fault-every 30 --namespace "$ns" --out "$out" --json 2> "$out/soak.log" | tee "$out/stdout.txt"
 code=${PIPESTATUS[0]}
 set -e

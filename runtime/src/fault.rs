@@ -53,6 +53,33 @@ pub fn corrupt_batch(header: &mut CandidateBatchHeader, candidates: &mut [Candid
     }
 }
 
+/// The ticks at which a stage sends a corrupt message before its real one (`corrupt:SERVICE@T`, once per
+/// tick listed; a soak lists one per repetition). Each goes out on the first tick at or after it that the
+/// stage publishes: the same tick in lockstep, the next one in realtime if the stage skipped that tick.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CorruptTicks {
+    /// Still to send, latest first.
+    pending: Vec<u64>,
+}
+
+impl CorruptTicks {
+    pub fn new(ticks: impl IntoIterator<Item = u64>) -> Self {
+        let mut pending: Vec<u64> = ticks.into_iter().collect();
+        pending.sort_unstable_by(|a, b| b.cmp(a));
+        Self { pending }
+    }
+
+    /// Whether to send a corrupt message before the real one of `tick` (then it is sent: not again for the
+    /// same listed tick).
+    pub fn due(&mut self, tick: u64) -> bool {
+        if self.pending.last().is_some_and(|&next| next <= tick) {
+            self.pending.pop();
+            return true;
+        }
+        false
+    }
+}
+
 /// What a fault does to its target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FaultKind {
@@ -245,6 +272,18 @@ mod tests {
             let e = bad.parse::<Fault>().unwrap_err();
             assert!(e.to_string().starts_with(&format!("--inject `{bad}`")), "{e}");
         }
+    }
+
+    #[test]
+    fn corrupt_ticks_go_out_once_each_at_or_after_their_tick() {
+        let mut ticks = CorruptTicks::new([30, 10]);
+        let sent: Vec<u64> = (0..40).filter(|&t| ticks.due(t)).collect();
+        assert_eq!(sent, [10, 30]);
+        // a stage that skipped tick 10 sends it on the next tick it publishes
+        let mut skipped = CorruptTicks::new([10]);
+        assert!(!skipped.due(9));
+        assert!(skipped.due(12));
+        assert!(!skipped.due(13));
     }
 
     #[test]

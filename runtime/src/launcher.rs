@@ -151,12 +151,12 @@ struct Launch<'a> {
     scenario_path: &'a Path,
     options: &'a RunOptions,
     run: &'a RunIdentity,
-    ts: f64,
     ready: mpsc::Sender<StageId>,
 }
 
 impl Launch<'_> {
-    fn spawn(&self, stage: StageId, restart: bool) -> Result<Child, PipelineError> {
+    /// Start `stage`; `corrupt_at`: the ticks at which it is to send a corrupt message (fault injection).
+    fn spawn(&self, stage: StageId, restart: bool, corrupt_at: &[u64]) -> Result<Child, PipelineError> {
         let path = self.bin_dir.join(stage.name());
         if !path.exists() {
             return Err(PipelineError::MissingBinary {
@@ -203,14 +203,10 @@ impl Launch<'_> {
                 command.arg("--episode").arg(format!("{episode}@{start}"));
             }
         }
-        // a corrupt-message fault is the stage's own to inject (once: not again after a restart)
-        if !restart
-            && let Some(fault) = options
-                .faults
-                .iter()
-                .find(|f| f.kind == FaultKind::Corrupt && f.stage == stage)
-        {
-            command.arg("--corrupt-at").arg(fault.tick(self.ts).to_string());
+        // a corrupt-message fault is the stage's own to inject
+        if !corrupt_at.is_empty() {
+            let ticks: Vec<String> = corrupt_at.iter().map(u64::to_string).collect();
+            command.arg("--corrupt-at").arg(ticks.join(","));
         }
         let mut child = command
             .spawn()
@@ -437,13 +433,18 @@ pub fn run_pipeline(
         scenario_path: &scenario_path,
         options,
         run: &run,
-        ts: scenario.discretization.ts,
         ready: ready_tx,
     };
     let mut children = Children { children: Vec::new() };
     let started = (|| {
         for stage in StageId::ALL {
-            let child = launch.spawn(stage, false)?;
+            let corrupt_at: Vec<u64> = options
+                .faults
+                .iter()
+                .filter(|f| f.kind == FaultKind::Corrupt && f.stage == stage)
+                .map(|f| f.tick(scenario.discretization.ts))
+                .collect();
+            let child = launch.spawn(stage, false, &corrupt_at)?;
             children.children.push((stage, Some(child)));
         }
         // Start-up barrier: every stage has its services connected; before the run every exit is a failure.
@@ -510,6 +511,7 @@ pub fn run_pipeline(
             })
             .collect(),
         restarts: 0,
+        refusals_seen: 0,
         started_ns: monotonic_ns(),
         down: Vec::new(),
     };
@@ -566,6 +568,8 @@ struct Supervisor<'a> {
     progress: &'a Progress,
     injections: Vec<Injection>,
     restarts: u32,
+    /// Messages the stages had refused at the last look (each corrupt fault takes the first new ones).
+    refusals_seen: u64,
     /// When supervision began, CLOCK_MONOTONIC ns (a stage that has not reported yet counts from here).
     started_ns: u64,
     /// Stages down and restarted, waiting to work again: (stage, fault report index or none, tick it went
@@ -649,7 +653,19 @@ impl Supervisor<'_> {
                         i.resume_at = None;
                     }
                 }
-                match launch.spawn(stage, true) {
+                // the corrupt messages it has yet to send (one not noticed yet may have gone out: then a
+                // reader refuses a second one)
+                let corrupt_at: Vec<u64> = self
+                    .injections
+                    .iter()
+                    .filter(|i| {
+                        i.fault.kind == FaultKind::Corrupt
+                            && i.fault.stage == stage
+                            && i.report.detected_tick.is_none()
+                    })
+                    .map(|i| i.report.at_tick)
+                    .collect();
+                match launch.spawn(stage, true, &corrupt_at) {
                     Ok(child) => children.replace(stage, child),
                     Err(e) => return Some((End::Failed, format!("cannot restart {stage}: {e}"))),
                 }
@@ -700,14 +716,22 @@ impl Supervisor<'_> {
                 FaultKind::Corrupt => {}
             }
         }
-        // a corrupt message is noticed when a reader refuses it
-        for i in &mut self.injections {
-            if i.fault.kind == FaultKind::Corrupt && i.report.detected_tick.is_none() {
-                let refused = StageId::ALL.iter().any(|s| self.progress.refused(*s) > 0);
-                if refused {
-                    i.report.detected_tick = Some(tick);
-                    i.report.recovered_tick = Some(tick);
-                }
+        // A corrupt message is noticed when a reader refuses it: new refusals go to the earliest corrupt fault
+        // due and not noticed yet (its stage sends it on the first tick at or after its own: the supervisor may
+        // see the refusal a poll before the state of that tick), and are otherwise the readers' second
+        // refusals of one already noticed (several stages read most services).
+        let refused = self.progress.refused_total();
+        if refused > self.refusals_seen {
+            self.refusals_seen = refused;
+            if let Some(i) = self.injections.iter_mut().find(|i| {
+                i.fault.kind == FaultKind::Corrupt
+                    && i.report.detected_tick.is_none()
+                    && tick + 1 >= i.report.at_tick
+            }) {
+                let at = tick.max(i.report.at_tick);
+                i.injected = true;
+                i.report.detected_tick = Some(at);
+                i.report.recovered_tick = Some(at);
             }
         }
     }

@@ -49,8 +49,8 @@ pub struct StageSettings {
     /// A stage the supervisor restarted: it does not wait for the start signal and takes up the run from
     /// what the services hold.
     pub restart: bool,
-    /// Send one corrupt message on the stage's output service at this tick (fault injection).
-    pub corrupt_at: Option<u64>,
+    /// Send one corrupt message on the stage's output service at each of these ticks (fault injection).
+    pub corrupt_at: Vec<u64>,
     /// The runner's pid: the stage ends when it is gone.
     pub parent: Option<u32>,
     /// A soak (the plant and the publisher): its seed, length and the episode to take up.
@@ -384,6 +384,7 @@ pub fn run_stage(stage: StageId, settings: &StageSettings) -> Result<(), Process
 fn run_stage_here(stage: StageId, settings: &StageSettings) -> Result<(), ProcessError> {
     let scenario = &settings.scenario;
     let nothing = || Ok(());
+    let corrupt_at = || crate::fault::CorruptTicks::new(settings.corrupt_at.iter().copied());
     match stage {
         StageId::Plant => {
             let mut plant = PlantStage::new(scenario)?;
@@ -396,7 +397,7 @@ fn run_stage_here(stage: StageId, settings: &StageSettings) -> Result<(), Proces
                 settings.clock,
                 scenario.discretization.ts,
             )
-            .with_corruption_at(settings.corrupt_at);
+            .with_corruption_at(corrupt_at());
             open_and_drive(node, settings, wait_for_go)
         }
         StageId::Publisher => {
@@ -405,7 +406,7 @@ fn run_stage_here(stage: StageId, settings: &StageSettings) -> Result<(), Proces
                 let episodes = crate::episodes::Episodes::new(scenario, soak.seed);
                 publisher = publisher.with_soak(episodes, settings.strategy, soak.episode, soak.start_tick);
             }
-            let node = PublisherNode::new(publisher).with_corruption_at(settings.corrupt_at);
+            let node = PublisherNode::new(publisher).with_corruption_at(corrupt_at());
             open_and_drive(node, settings, nothing)
         }
         StageId::Sampler => {
@@ -414,16 +415,16 @@ fn run_stage_here(stage: StageId, settings: &StageSettings) -> Result<(), Proces
                 settings.clock,
                 BatchPlan::of(scenario),
             )
-            .with_corruption_at(settings.corrupt_at);
+            .with_corruption_at(corrupt_at());
             open_and_drive(node, settings, nothing)
         }
         StageId::Checker => {
-            let node = CheckerNode::new(CheckerStage::new(scenario)?).with_corruption_at(settings.corrupt_at);
+            let node = CheckerNode::new(CheckerStage::new(scenario)?).with_corruption_at(corrupt_at());
             open_and_drive(node, settings, nothing)
         }
         StageId::Optimizer => {
             let node = OptimizerNode::new(OptimizerStage::new(scenario, settings.strategy)?)
-                .with_corruption_at(settings.corrupt_at);
+                .with_corruption_at(corrupt_at());
             open_and_drive(node, settings, nothing)
         }
     }

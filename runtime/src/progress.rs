@@ -28,7 +28,10 @@ struct StageProgress {
     at_ns: AtomicU64,
     /// When the supervisor last restarted the stage, CLOCK_MONOTONIC ns (0: never).
     restarted_ns: AtomicU64,
+    /// The count of refused messages in the stage's newest report (a restarted process counts from 0).
     refused: AtomicU32,
+    /// Messages refused over the run, every process of the stage.
+    refused_total: AtomicU64,
 }
 
 impl StageProgress {
@@ -38,6 +41,7 @@ impl StageProgress {
             at_ns: AtomicU64::new(0),
             restarted_ns: AtomicU64::new(0),
             refused: AtomicU32::new(0),
+            refused_total: AtomicU64::new(0),
         }
     }
 }
@@ -80,7 +84,14 @@ impl Progress {
             p.at_ns.store(sent_at(published_ns), Ordering::Relaxed);
             p.tick.store(tick, Ordering::Release);
         }
-        p.refused.fetch_max(refused, Ordering::Relaxed);
+        // the stage counts its refusals from its start: a count below the last one is a new process's
+        let before = p.refused.swap(refused, Ordering::Relaxed);
+        let new = if refused >= before {
+            refused - before
+        } else {
+            refused
+        };
+        p.refused_total.fetch_add(u64::from(new), Ordering::Relaxed);
     }
 
     /// The newest state tick seen, and when it was published (CLOCK_MONOTONIC ns).
@@ -117,9 +128,12 @@ impl Progress {
             .is_some_and(|(t, at)| t >= tick && at >= p.restarted_ns.load(Ordering::Relaxed))
     }
 
-    /// Messages `stage` refused so far.
-    pub fn refused(&self, stage: StageId) -> u32 {
-        self.stages[stage as usize].refused.load(Ordering::Relaxed)
+    /// Messages the stages refused so far, all of them, restarted processes included.
+    pub fn refused_total(&self) -> u64 {
+        self.stages
+            .iter()
+            .map(|p| p.refused_total.load(Ordering::Relaxed))
+            .sum()
     }
 
     /// The supervisor restarted `stage` now: its silence counts from here, and only the new process's

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::episodes::{EpisodeTracker, Episodes, SoakRun, SoakStage, episode_start};
 use crate::error::RunError;
-use crate::fault::{Fault, FaultKind};
+use crate::fault::Fault;
 use crate::options::{Clock, RunOptions, Strategy};
 use crate::record::{Percentiles, RecordSink, TickRecord};
 use crate::scenario::Scenario;
@@ -49,15 +49,16 @@ pub struct SoakSpecError(pub String);
 pub const MAX_SECONDS: f64 = 86_400.0;
 
 impl SoakOptions {
-    /// Parse `--inject` for a soak: faults without `@T` (`kill:STAGE`, `term:STAGE`, `stall:STAGE+D`), since
-    /// `--fault-every` times them.
+    /// Parse `--inject` for a soak: faults without `@T` (`kill:STAGE`, `term:STAGE`, `stall:STAGE+D`,
+    /// `corrupt:SERVICE`), since `--fault-every` times them.
     pub fn parse_faults(text: &str) -> Result<Vec<Fault>, SoakSpecError> {
         let mut faults = Vec::new();
         for spec in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             let refuse = |why: &str| SoakSpecError(format!("--inject `{spec}`: {why}"));
             if spec.contains('@') {
                 return Err(refuse(
-                    "a soak times its faults by --fault-every: drop the @T (kill:STAGE, term:STAGE, stall:STAGE+D)",
+                    "a soak times its faults by --fault-every: drop the @T (kill:STAGE, term:STAGE, \
+                     stall:STAGE+D, corrupt:SERVICE)",
                 ));
             }
             // the run's syntax with T = 0: stall:STAGE+D becomes stall:STAGE@0+D
@@ -65,15 +66,11 @@ impl SoakOptions {
                 Some((target, duration)) => format!("{target}@0+{duration}"),
                 None => format!("{spec}@0"),
             };
+            // corrupt:SERVICE: the stage that publishes SERVICE sends one corrupt message each time it comes
+            // round, as `saarti run --inject corrupt:SERVICE@T` does once
             let fault: Fault = timed
                 .parse()
                 .map_err(|e: crate::fault::FaultSpecError| refuse(&e.reason))?;
-            if fault.kind == FaultKind::Corrupt {
-                return Err(refuse(
-                    "a corrupt message is a one-off of `saarti run --inject corrupt:SERVICE@T`; a soak repeats \
-                     kill, term and stall",
-                ));
-            }
             faults.push(fault);
         }
         Ok(faults)
@@ -202,6 +199,8 @@ pub struct SoakSummary {
     pub degraded_ticks: u64,
     pub restarts: u32,
     pub faults: Vec<SoakFault>,
+    /// How many of the faults were of each kind (kill, term, stall, corrupt).
+    pub faults_by_kind: BTreeMap<String, u64>,
     /// Ticks from injection to recovery over the faults that recovered.
     pub recovery_ticks: Percentiles,
     /// Faults that never recovered.
@@ -222,7 +221,7 @@ impl SoakSummary {
     pub fn human(&self) -> String {
         format!(
             "soak {} {} [{}]: {} after {} ticks ({:.0} s wall), {} episodes, {} restarts, {} faults \
-             (recovery p50 {:.0} max {:.0} ticks), {} degraded ticks, {} deadline misses, {} services left",
+             ({}; recovery p50 {:.0} max {:.0} ticks), {} degraded ticks, {} deadline misses, {} services left",
             self.scenario,
             self.strategy,
             self.clock,
@@ -237,6 +236,11 @@ impl SoakSummary {
             self.episodes,
             self.restarts,
             self.faults.len(),
+            self.faults_by_kind
+                .iter()
+                .map(|(kind, n)| format!("{n} {kind}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             self.recovery_ticks.p50,
             self.recovery_ticks.max,
             self.degraded_ticks,
@@ -467,8 +471,10 @@ pub fn run_soak(
     }
     let cycle: Vec<f64> = pipeline.recording.timings.iter().map(|t| t.cycle_us).collect();
     let mut by_stage: BTreeMap<String, u64> = BTreeMap::new();
+    let mut faults_by_kind: BTreeMap<String, u64> = BTreeMap::new();
     for f in &faults {
         *by_stage.entry(f.report.stage.clone()).or_default() += 1;
+        *faults_by_kind.entry(f.report.kind.clone()).or_default() += 1;
     }
     tracing::info!(faults = ?by_stage, "soak faults by stage");
     Ok(SoakSummary {
@@ -493,6 +499,7 @@ pub fn run_soak(
         unrecovered_faults: faults.iter().filter(|f| f.recovery_ticks.is_none()).count() as u64,
         recovery_ticks: Percentiles::of(&recovered),
         faults,
+        faults_by_kind,
         cycle_us: Percentiles::of(&cycle),
         memory_start,
         memory_end,
@@ -504,10 +511,13 @@ pub fn run_soak(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fault::FaultKind;
 
     #[test]
     fn soak_faults_are_cycled_every_f_seconds_and_bad_ones_are_named() {
-        let faults = SoakOptions::parse_faults("kill:publisher,stall:sampler+0.5,term:optimizer").unwrap();
+        let faults =
+            SoakOptions::parse_faults("kill:publisher,stall:sampler+0.5,term:optimizer,corrupt:scene")
+                .unwrap();
         let options = SoakOptions {
             seconds: 20.0,
             fault_every: 4.0,
@@ -519,11 +529,20 @@ mod tests {
         let schedule = options.schedule();
         let at: Vec<f64> = schedule.iter().map(|f| f.at).collect();
         assert_eq!(at, [4.0, 8.0, 12.0, 16.0]);
-        assert_eq!(schedule[3].stage, msg::StageId::Publisher);
         assert_eq!((schedule[1].kind, schedule[1].duration), (FaultKind::Stall, 0.5));
+        // a corrupt scene comes from the publisher
+        assert_eq!(
+            (schedule[3].kind, schedule[3].stage, schedule[3].topic),
+            (
+                FaultKind::Corrupt,
+                msg::StageId::Publisher,
+                Some(msg::Topic::Scene)
+            )
+        );
         for bad in [
             "kill:publisher@3",
-            "corrupt:scene",
+            "corrupt:scene@3",
+            "corrupt:nowhere",
             "stall:sampler",
             "kill:nobody",
         ] {

@@ -108,7 +108,7 @@ struct SoakArgs {
     #[arg(long, default_value_t = 2019)]
     seed: u64,
     /// Faults, comma-separated, cycled through, one every --fault-every seconds: kill:STAGE, term:STAGE,
-    /// stall:STAGE+D (no @T: the soak times them).
+    /// stall:STAGE+D, corrupt:SERVICE (no @T: the soak times them).
     #[arg(long)]
     inject: Option<String>,
     /// Seconds of run time between faults.

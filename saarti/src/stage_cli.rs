@@ -39,9 +39,10 @@ struct StageArgs {
     /// The supervisor restarted this stage: take up the run from what the services hold.
     #[arg(long)]
     restart: bool,
-    /// Send one corrupt message on the stage's output service at this tick (fault injection).
-    #[arg(long)]
-    corrupt_at: Option<u64>,
+    /// Send one corrupt message on the stage's output service at each of these ticks, comma-separated (fault
+    /// injection).
+    #[arg(long, value_delimiter = ',')]
+    corrupt_at: Vec<u64>,
     /// The runner's pid: end when it is gone.
     #[arg(long)]
     parent_pid: Option<u32>,

@@ -1,7 +1,7 @@
 //! `saarti soak` with real processes: a lockstep soak runs the study's draws back to back and each episode
 //! records what a plain run of its draw does; a realtime soak at Ts = 0.01 s with a fault per restartable
-//! stage and a busy iceoryx2 neighbour commands the vehicle at every tick, records every tick and leaves
-//! nothing of its namespace in shared memory.
+//! stage, corrupt messages and a busy iceoryx2 neighbour commands the vehicle at every tick, records every
+//! tick and leaves nothing of its namespace in shared memory.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -108,7 +108,8 @@ fn a_lockstep_soak_runs_the_study_draws_and_each_episode_records_what_a_plain_ru
 }
 
 #[test]
-fn a_realtime_soak_with_a_fault_per_stage_beside_a_busy_neighbour_commands_every_tick_and_leaves_nothing() {
+fn a_realtime_soak_with_a_fault_per_stage_and_corrupt_messages_beside_a_busy_neighbour_commands_every_tick_and_leaves_nothing()
+ {
     let (ns, dir) = unique("rt");
     let neighbour = format!("{ns}fl");
     // another application flooding a service of its own beside the pipeline
@@ -130,9 +131,9 @@ fn a_realtime_soak_with_a_fault_per_stage_beside_a_busy_neighbour_commands_every
             "--scenario",
             "curve-15",
             "--inject",
-            "kill:publisher,term:sampler,stall:checker+0.5,kill:optimizer",
+            "kill:publisher,corrupt:plant/state,term:sampler,stall:checker+0.5,kill:optimizer,corrupt:sampler/candidates",
             "--fault-every",
-            "4",
+            "3",
         ],
     );
     let wall = started.elapsed();
@@ -144,7 +145,7 @@ fn a_realtime_soak_with_a_fault_per_stage_beside_a_busy_neighbour_commands_every
     assert_eq!(s["uncommanded_ticks"], 0);
     let rows = records(&dir);
     assert_eq!(rows.len(), 2000);
-    // one fault per restartable stage, each injected where the schedule says
+    // one fault per restartable stage and two corrupt messages, each injected where the schedule says
     let faults = s["faults"].as_array().unwrap();
     let hit: Vec<(&str, &str, u64)> = faults
         .iter()
@@ -160,25 +161,37 @@ fn a_realtime_soak_with_a_fault_per_stage_beside_a_busy_neighbour_commands_every
         hit.iter().map(|(k, st, _)| (*k, *st)).collect::<Vec<_>>(),
         [
             ("kill", "publisher"),
+            ("corrupt", "plant"),
             ("term", "sampler"),
             ("stall", "checker"),
-            ("kill", "optimizer")
+            ("kill", "optimizer"),
+            ("corrupt", "sampler")
         ]
     );
     for (i, (_, stage, at)) in hit.iter().enumerate() {
         assert!(
-            (400 * (i as u64 + 1)..400 * (i as u64 + 1) + 5).contains(at),
+            (300 * (i as u64 + 1)..300 * (i as u64 + 1) + 5).contains(at),
             "{stage} at {at}"
         );
     }
-    // a dead stage is restarted: the kills and the SIGTERM at least
-    assert!(s["restarts"].as_u64().unwrap() >= 3, "{s}");
-    for f in faults.iter().filter(|f| f["kind"] != "stall") {
+    assert_eq!(s["faults_by_kind"]["corrupt"], 2, "{s}");
+    // every fault is noticed and over: a corrupt message refused by its readers, a dead or stopped stage
+    // restarted, once each (no restart storm)
+    for f in faults {
         assert!(f["detected_tick"].is_u64() && f["recovered_tick"].is_u64(), "{f}");
     }
+    assert_eq!(s["unrecovered_faults"], 0, "{s}");
+    assert_eq!(s["restarts"], 4, "one restart per kill, term and stall: {s}");
+    // the stopped checker within two ticks
+    let stall = &faults[3];
+    assert!(
+        stall["detected_tick"].as_u64().unwrap() <= stall["at_tick"].as_u64().unwrap() + 2,
+        "{stall}"
+    );
     // counted, not asserted: a loaded 2-core machine misses deadlines at Ts = 0.01 s
     eprintln!(
-        "soak: {} deadline misses, {} degraded ticks, {} episodes, recovery {:?} ticks, {:.1} s wall",
+        "soak: {} restarts, {} deadline misses, {} degraded ticks, {} episodes, recovery {:?} ticks, {:.1} s wall",
+        s["restarts"],
         s["deadline_misses"],
         s["degraded_ticks"],
         s["episodes"],
@@ -217,7 +230,7 @@ fn bad_soak_flags_are_refused_with_exit_2_naming_the_flag() {
         (vec!["--seconds", "nan"], "--seconds"),
         (vec!["--seconds", "10", "--fault-every", "-1"], "--fault-every"),
         (vec!["--seconds", "10", "--inject", "kill:publisher@3"], "@T"),
-        (vec!["--seconds", "10", "--inject", "corrupt:scene"], "corrupt"),
+        (vec!["--seconds", "10", "--inject", "corrupt:nowhere"], "nowhere"),
         (vec!["--seconds", "10", "--inject", "kill:nobody"], "nobody"),
         (vec!["--seconds", "100", "--inject", "stall:checker+40"], "stall"),
         (

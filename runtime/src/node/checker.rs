@@ -7,6 +7,7 @@ use msg::{MAX_BATCHES_PER_TICK, SceneMsg, StageId, TelemetryMsg, Topic, WarmStar
 
 use super::protocol::{MAX_TICK_JUMP, Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use super::recent::Recent;
+use crate::fault::CorruptTicks;
 use crate::link::{BatchInlet, HeldBatch, Link, LinkError, Outlet, Received};
 use crate::stages::{CheckerBatch, CheckerStage, Stage};
 
@@ -34,7 +35,7 @@ pub struct CheckerNode<L: Link> {
     /// The best candidate so far of the current tick.
     best: WarmStartMsg,
     refusals: Refusals,
-    corrupt_at: Option<u64>,
+    corrupt: CorruptTicks,
     done: bool,
 }
 
@@ -49,14 +50,14 @@ impl<L: Link> CheckerNode<L> {
             current: None,
             best: <WarmStartMsg as msg::Payload>::zeroed(),
             refusals: Refusals::default(),
-            corrupt_at: None,
+            corrupt: CorruptTicks::default(),
             done: false,
         }
     }
 
-    /// Send one corrupt warm start before the real one of `tick` (fault injection).
-    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
-        self.corrupt_at = tick;
+    /// Send one corrupt warm start before the real one of each of `ticks` (fault injection).
+    pub fn with_corruption_at(mut self, ticks: CorruptTicks) -> Self {
+        self.corrupt = ticks;
         self
     }
 }
@@ -168,7 +169,7 @@ impl<L: Link> Node<L> for CheckerNode<L> {
             self.stage.finish(checked, scene, &mut self.best)?;
             self.checked.clear();
             measured.refused = self.refusals.count();
-            if self.corrupt_at == Some(tick) {
+            if self.corrupt.due(tick) {
                 ports
                     .warm_starts
                     .publish(|w| *w = crate::fault::corrupted(tick))?;

@@ -6,6 +6,7 @@ use msg::{PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic, WarmSt
 
 use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
 use super::recent::Recent;
+use crate::fault::CorruptTicks;
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{OptimizerInput, OptimizerStage, Stage};
 
@@ -26,7 +27,7 @@ pub struct OptimizerNode<L: Link> {
     states: Recent<PlantStateMsg>,
     scenes: Recent<SceneMsg>,
     refusals: Refusals,
-    corrupt_at: Option<u64>,
+    corrupt: CorruptTicks,
     done: bool,
 }
 
@@ -40,14 +41,14 @@ impl<L: Link> OptimizerNode<L> {
             states: Recent::new(),
             scenes: Recent::new(),
             refusals: Refusals::default(),
-            corrupt_at: None,
+            corrupt: CorruptTicks::default(),
             done: false,
         }
     }
 
-    /// Send one corrupt plan before the real one of `tick` (fault injection).
-    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
-        self.corrupt_at = tick;
+    /// Send one corrupt plan before the real one of each of `ticks` (fault injection).
+    pub fn with_corruption_at(mut self, ticks: CorruptTicks) -> Self {
+        self.corrupt = ticks;
         self
     }
 }
@@ -91,7 +92,7 @@ impl<L: Link> Node<L> for OptimizerNode<L> {
         else {
             return idle;
         };
-        if self.corrupt_at == Some(a) {
+        if self.corrupt.due(a) {
             ports.plans.publish(|plan| *plan = crate::fault::corrupted(a))?;
         }
         let compute = Instant::now();

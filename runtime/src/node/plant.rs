@@ -7,6 +7,7 @@ use msg::{PlanMsg, PlantStateMsg, StageId, TelemetryMsg, Topic};
 use transport::monotonic_ns;
 
 use super::protocol::{Measured, Node, NodeError, Poll, Refusals, accept, ns_since};
+use crate::fault::CorruptTicks;
 use crate::link::{Inlet, Link, LinkError, Outlet};
 use crate::options::Clock;
 use crate::stages::{Command, DegradedPolicy, PlantStage, RunEnd, Stage};
@@ -37,7 +38,7 @@ pub struct PlantNode {
     started: Option<Instant>,
     deadline_misses: u64,
     refusals: Refusals,
-    corrupt_at: Option<u64>,
+    corrupt: CorruptTicks,
     done: bool,
 }
 
@@ -55,14 +56,14 @@ impl PlantNode {
             started: None,
             deadline_misses: 0,
             refusals: Refusals::default(),
-            corrupt_at: None,
+            corrupt: CorruptTicks::default(),
             done: false,
         }
     }
 
-    /// Send one corrupt state before the real one of `tick` (fault injection).
-    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
-        self.corrupt_at = tick;
+    /// Send one corrupt state before the real one of each of `ticks` (fault injection).
+    pub fn with_corruption_at(mut self, ticks: CorruptTicks) -> Self {
+        self.corrupt = ticks;
         self
     }
 
@@ -152,7 +153,7 @@ impl PlantNode {
                 });
             }
         }
-        if self.corrupt_at == Some(tick) {
+        if self.corrupt.due(tick) {
             ports.states.publish(|out| *out = crate::fault::corrupted(tick))?;
         }
         let now_ns = monotonic_ns();

@@ -5,6 +5,7 @@ use std::time::Instant;
 use msg::{FLAG_RUN_OVER, MsgHeader, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
 use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
+use crate::fault::CorruptTicks;
 use crate::link::{Link, LinkError, Outlet};
 use crate::stages::{PublisherStage, Stage};
 
@@ -21,7 +22,7 @@ pub struct PublisherNode<L: Link> {
     /// The newest state whose position the friction estimate has seen.
     observed_tick: Option<u64>,
     refusals: Refusals,
-    corrupt_at: Option<u64>,
+    corrupt: CorruptTicks,
     done: bool,
 }
 
@@ -33,14 +34,14 @@ impl<L: Link> PublisherNode<L> {
             last_tick: None,
             observed_tick: None,
             refusals: Refusals::default(),
-            corrupt_at: None,
+            corrupt: CorruptTicks::default(),
             done: false,
         }
     }
 
-    /// Send one corrupt scene before the real one of `tick` (fault injection).
-    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
-        self.corrupt_at = tick;
+    /// Send one corrupt scene before the real one of each of `ticks` (fault injection).
+    pub fn with_corruption_at(mut self, ticks: CorruptTicks) -> Self {
+        self.corrupt = ticks;
         self
     }
 }
@@ -89,7 +90,7 @@ impl<L: Link> Node<L> for PublisherNode<L> {
             self.done = true;
             return Ok(Poll::Done);
         }
-        if self.corrupt_at == Some(tick) {
+        if self.corrupt.due(tick) {
             ports
                 .scenes
                 .publish(|scene| *scene = crate::fault::corrupted(tick))?;

@@ -6,6 +6,7 @@ use std::time::Instant;
 use msg::{CandidateBatchHeader, MsgHeader, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg, Topic};
 
 use super::protocol::{Measured, Node, NodeError, Poll, Refusals, Slot, ns_since};
+use crate::fault::CorruptTicks;
 use crate::link::{BatchOutlet, Link, LinkError};
 use crate::options::Clock;
 use crate::stages::{BatchPlan, SamplerBatch, SamplerStage, Stage};
@@ -29,7 +30,7 @@ pub struct SamplerNode<L: Link> {
     next_tick: u64,
     last_plan_tick: Option<u64>,
     refusals: Refusals,
-    corrupt_at: Option<u64>,
+    corrupt: CorruptTicks,
     done: bool,
 }
 
@@ -46,14 +47,14 @@ impl<L: Link> SamplerNode<L> {
             next_tick: 0,
             last_plan_tick: None,
             refusals: Refusals::default(),
-            corrupt_at: None,
+            corrupt: CorruptTicks::default(),
             done: false,
         }
     }
 
-    /// Send one corrupt batch before the real ones of `tick` (fault injection).
-    pub fn with_corruption_at(mut self, tick: Option<u64>) -> Self {
-        self.corrupt_at = tick;
+    /// Send one corrupt batch before the real ones of each of `ticks` (fault injection).
+    pub fn with_corruption_at(mut self, ticks: CorruptTicks) -> Self {
+        self.corrupt = ticks;
         self
     }
 }
@@ -116,7 +117,7 @@ impl<L: Link> Node<L> for SamplerNode<L> {
             per_batch: self.max_batch,
         };
         let mut compute_ns = ns_since(compute);
-        if self.corrupt_at == Some(t) {
+        if self.corrupt.due(t) {
             ports
                 .candidates
                 .publish(layout.per_batch.min(total), |header, candidates| {
