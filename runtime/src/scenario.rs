@@ -267,6 +267,19 @@ impl Scenario {
             .collect()
     }
 
+    /// The state-space sampler of the scenario: its sampler settings, vehicle and discretisation, with the
+    /// actuator box and the friction facets of U(mu_t) the limit-braking families brake at (the sampler
+    /// stage and the studies that sample outside a run build the same one).
+    pub fn build_sampler(&self) -> Result<sampler::Sampler, ConfigError> {
+        sampler::Sampler::with_input_limits(
+            &self.sampler,
+            self.vehicle,
+            self.discretization,
+            self.limits,
+            self.polytope.n_facets,
+        )
+    }
+
     /// Ticks a run of the scenario can last (the time limit over the tick, and the final state).
     pub fn max_ticks(&self) -> usize {
         (self.termination.max_time / self.discretization.ts).ceil() as usize + 2

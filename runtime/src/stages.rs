@@ -516,13 +516,7 @@ pub struct SamplerBatch {
 impl SamplerStage {
     pub fn new(scenario: &Scenario) -> Result<Self, StageError> {
         Ok(Self {
-            sampler: sampler::Sampler::with_input_limits(
-                &scenario.sampler,
-                scenario.vehicle,
-                scenario.discretization,
-                scenario.limits,
-                scenario.polytope.n_facets,
-            )?,
+            sampler: scenario.build_sampler()?,
             previous_plan: model::Trajectory::zeroed(),
             has_previous_plan: false,
             previous_plan_tick: 0,

@@ -85,6 +85,10 @@ enum Command {
     /// Run the planner again on a recording's states and scenes; check every tick's plan bit for bit.
     Replay(ReplayArgs),
     /// Episodes back to back on one long-lived multi-process pipeline, with faults injected again and again.
+    #[command(
+        mut_arg("out", |a| a.help("Write records.csv (every tick, as the soak goes) and summary.json (the soak's summary) here")),
+        mut_arg("spin", |a| a.help("Busy-poll instead of waiting on events (for isolated cores)"))
+    )]
     Soak(SoakArgs),
     /// A busy neighbour for soak tests: flood an iceoryx2 service of its own (not a run's) with 4 KiB
     /// messages and read them back.
@@ -118,21 +122,38 @@ struct SoakArgs {
     strategy: Strategy,
     #[arg(long, default_value = "realtime", value_parser = enum_parser::<Clock>(Clock::NAMES))]
     clock: Clock,
-    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
-    namespace: Namespace,
-    /// Busy-poll instead of waiting on events (for isolated cores).
-    #[arg(long)]
-    spin: bool,
-    #[arg(long, default_value = "restart", value_parser = enum_parser::<OnFailure>(OnFailure::NAMES))]
-    on_failure: OnFailure,
     #[command(flatten)]
     qp: QpSolverFlag,
-    /// Write records.csv (every tick, as the soak goes) and summary.json (the soak's summary) here.
+    #[command(flatten)]
+    pipeline: PipelineFlags,
+}
+
+/// The flags `run` and `soak` share: the multi-process pipeline's namespace, waiting and failure policy, and
+/// where the results go. (`soak` words --out and --spin for itself: see [`Command::Soak`].)
+#[derive(clap::Args, Debug)]
+struct PipelineFlags {
+    /// iceoryx2 namespace of the pipeline's services (ipc mode).
+    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
+    namespace: Namespace,
+    /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
+    #[arg(long)]
+    spin: bool,
+    /// What to do when a stage dies or stalls (ipc mode): restart it (any stage but the plant) or stop the run.
+    #[arg(long, default_value = "restart", value_parser = enum_parser::<OnFailure>(OnFailure::NAMES))]
+    on_failure: OnFailure,
+    /// Write the per-tick records (as the run goes), timings, the summary, a picture and the MCAP recording
+    /// into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the summary as one JSON object on the last line of stdout.
     #[arg(long)]
     json: bool,
+}
+
+impl PipelineFlags {
+    fn waiting(&self) -> Waiting {
+        if self.spin { Waiting::Spin } else { Waiting::Event }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -379,12 +400,8 @@ struct RunArgs {
     mode: Mode,
     #[arg(long, default_value = "lockstep", value_parser = enum_parser::<Clock>(Clock::NAMES))]
     clock: Clock,
-    /// iceoryx2 namespace of the pipeline's services (ipc mode).
-    #[arg(long, default_value = "saarti", value_parser = namespace_parser)]
-    namespace: Namespace,
-    /// Busy-poll instead of waiting on events (for isolated cores; ipc mode).
-    #[arg(long)]
-    spin: bool,
+    #[command(flatten)]
+    pipeline: PipelineFlags,
     /// Real-time options of a vehicle computer: each stage (in process: each tick-pool worker) pinned to a
     /// core and SCHED_FIFO where permitted (a warning where not), and a bounded spin before blocking on a
     /// wake-up.
@@ -397,19 +414,9 @@ struct RunArgs {
     /// corrupt:SERVICE@T (T, D in seconds of run time; STAGE plant, publisher, sampler, checker, optimizer).
     #[arg(long, value_parser = parse_faults)]
     inject: Option<FaultList>,
-    /// What to do when a stage dies or stalls (ipc mode): restart it (any stage but the plant) or stop the run.
-    #[arg(long, default_value = "restart", value_parser = enum_parser::<OnFailure>(OnFailure::NAMES))]
-    on_failure: OnFailure,
-    /// Write the per-tick records (as the run goes), timings, the summary, a picture and the MCAP recording
-    /// into this folder.
-    #[arg(long)]
-    out: Option<PathBuf>,
     /// Whether --out also writes run.mcap (the recording for Foxglove and `saarti replay`).
     #[arg(long, value_enum, default_value = "on")]
     mcap: OnOff,
-    /// Print the summary as one JSON object on the last line of stdout.
-    #[arg(long)]
-    json: bool,
 }
 
 /// The faults of one `--inject` flag (one value for clap, a list for the run).
@@ -560,11 +567,11 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
         strategy: args.strategy,
         mode: args.mode,
         clock: args.clock,
-        namespace: args.namespace.clone(),
-        waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
+        namespace: args.pipeline.namespace.clone(),
+        waiting: args.pipeline.waiting(),
         observers: args.observers,
         faults,
-        on_failure: args.on_failure,
+        on_failure: args.pipeline.on_failure,
         rt: args.rt,
         soak: None,
     };
@@ -575,9 +582,9 @@ fn run_settings(args: &RunArgs) -> Result<(Scenario, RunOptions), Failure> {
 /// summary and files were written.
 fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
     let (scenario, options) = run_settings(&args)?;
-    let sink = records_sink(args.out.as_deref(), studies::output::prepare_run_dir)?;
+    let sink = records_sink(args.pipeline.out.as_deref(), studies::output::prepare_run_dir)?;
     let outcome = runtime::run_with(&scenario, &options, sink)?;
-    if let Some(dir) = &args.out {
+    if let Some(dir) = &args.pipeline.out {
         studies::output::write_run(dir, &scenario, &options, &outcome)?;
         if args.mcap == OnOff::On {
             studies::recording::write_run_mcap(dir, &scenario, &options, &outcome)?;
@@ -586,7 +593,7 @@ fn run(args: RunArgs) -> Result<Option<u8>, Failure> {
     }
     let summary = &outcome.summary;
     outln!("{}", summary.human());
-    if args.json {
+    if args.pipeline.json {
         outln!("{}", serde_json::to_string(summary)?);
     }
     Ok(early_end_code(
@@ -980,9 +987,9 @@ fn soak_settings(args: &SoakArgs) -> Result<(Scenario, runtime::soak::SoakOption
         seed: args.seed,
         run: RunOptions {
             clock: args.clock,
-            waiting: if args.spin { Waiting::Spin } else { Waiting::Event },
-            on_failure: args.on_failure,
-            ..RunOptions::ipc(args.strategy, args.namespace.clone())
+            waiting: args.pipeline.waiting(),
+            on_failure: args.pipeline.on_failure,
+            ..RunOptions::ipc(args.strategy, args.pipeline.namespace.clone())
         },
     };
     options
@@ -995,13 +1002,13 @@ fn soak_settings(args: &SoakArgs) -> Result<(Scenario, runtime::soak::SoakOption
 /// was written.
 fn soak(args: SoakArgs) -> Result<Option<u8>, Failure> {
     let (scenario, options) = soak_settings(&args)?;
-    let sink = records_sink(args.out.as_deref(), studies::output::prepare_soak_dir)?;
+    let sink = records_sink(args.pipeline.out.as_deref(), studies::output::prepare_soak_dir)?;
     let summary = runtime::soak::run_soak(&scenario, &options, sink)?;
-    if let Some(dir) = &args.out {
+    if let Some(dir) = &args.pipeline.out {
         write_json(dir, "summary.json", &summary)?;
     }
     outln!("{}", summary.human());
-    if args.json {
+    if args.pipeline.json {
         outln!("{}", serde_json::to_string(&summary)?);
     }
     Ok(early_end_code(

@@ -284,13 +284,7 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
 
     // The guesses: the cheapest feasible sampled candidate on each side of the obstacle, or, where no
     // candidate on that side is feasible, the least-violating one (the SQP's slacks absorb the violation).
-    let mut sampler = sampler::Sampler::with_input_limits(
-        &sc.sampler,
-        sc.vehicle,
-        sc.discretization,
-        sc.limits,
-        sc.polytope.n_facets,
-    )?;
+    let mut sampler = sc.build_sampler()?;
     sampler.prepare(&trim.state, &trim.command, &scene, None)?;
     let mut candidates = vec![Candidate::zeroed(); sampler.candidate_count()];
     sampler.generate(0, &mut candidates)?;

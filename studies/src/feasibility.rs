@@ -74,13 +74,7 @@ pub struct Diagnoser {
 
 impl Diagnoser {
     pub fn new(sc: &Scenario) -> Result<Self, StudyError> {
-        let sampler = sampler::Sampler::with_input_limits(
-            &sc.sampler,
-            sc.vehicle,
-            sc.discretization,
-            sc.limits,
-            sc.polytope.n_facets,
-        )?;
+        let sampler = sc.build_sampler()?;
         let checker = sampler::Checker::new(&sc.checker, sc.vehicle, sc.cost)?;
         let mut config = sc.optimizer;
         config.horizon = sc.discretization.horizon;
