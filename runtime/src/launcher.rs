@@ -748,6 +748,10 @@ impl Supervisor<'_> {
             // restarted, still connecting: give it the connect timeout
             return false;
         }
+        if self.progress.run_over() {
+            // the stages end on the final state without reporting it; one slow to exit is not stalled
+            return false;
+        }
         let now = monotonic_ns();
         let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
         let reported_at = |s: StageId| self.progress.active_at_ns(s);

@@ -2,7 +2,7 @@
 //! newest state of the plant and, per stage, the newest tick it reported work on and how many messages it
 //! refused. All plain atomics, updated by the recorder's thread and read by the supervisor's.
 
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
 use msg::StageId;
 use transport::monotonic_ns;
@@ -50,6 +50,8 @@ impl StageProgress {
 pub struct Progress {
     state_tick: AtomicU64,
     state_at_ns: AtomicU64,
+    /// The recorder saw the run's final state (the stages are ending).
+    run_over: AtomicBool,
     stages: [StageProgress; 5],
 }
 
@@ -64,16 +66,26 @@ impl Progress {
         Self {
             state_tick: AtomicU64::new(NONE),
             state_at_ns: AtomicU64::new(0),
+            run_over: AtomicBool::new(false),
             stages: std::array::from_fn(|_| StageProgress::new()),
         }
     }
 
-    /// The recorder saw the plant's state of `tick`, published at `published_ns` (CLOCK_MONOTONIC, 0: unknown).
-    pub fn state(&self, tick: u64, published_ns: u64) {
+    /// The recorder saw the plant's state of `tick`, published at `published_ns` (CLOCK_MONOTONIC, 0: unknown);
+    /// `last`: the run's final state.
+    pub fn state(&self, tick: u64, published_ns: u64, last: bool) {
         if self.newest_state().is_none_or(|t| tick > t) {
             self.state_at_ns.store(sent_at(published_ns), Ordering::Relaxed);
             self.state_tick.store(tick, Ordering::Release);
         }
+        if last {
+            self.run_over.store(true, Ordering::Release);
+        }
+    }
+
+    /// Whether the run's final state is out: the stages end on it without working on it, so none is behind.
+    pub fn run_over(&self) -> bool {
+        self.run_over.load(Ordering::Acquire)
     }
 
     /// A stage reported its work on `tick` at `published_ns` (CLOCK_MONOTONIC, 0: unknown), having refused

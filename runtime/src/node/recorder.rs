@@ -515,7 +515,11 @@ impl<L: Link> Node<L> for Recorder<L> {
         }
         for state in states.drain(..) {
             if let Some(progress) = &self.progress {
-                progress.state(state.header.tick, state.header.publish_time_ns);
+                progress.state(
+                    state.header.tick,
+                    state.header.publish_time_ns,
+                    state.header.run_over(),
+                );
             }
             self.states.push_back(state);
             busy = true;
