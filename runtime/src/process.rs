@@ -343,8 +343,11 @@ where
         None => None,
     };
     let result = drive(&mut node, &ports, &link, settings.parent, spin, || false);
-    if matches!(result, Err(ProcessError::Orphaned(_))) {
-        // the runner died without cleaning up: its node's resources go with the last of its stages
+    // The runner died without cleaning up: its node's resources go with the last of its stages. Found
+    // while idle (orphaned), or by the SIGTERM the kernel sends on its death (PR_SET_PDEATHSIG), which
+    // ends the loop as a stop: without this check that stage left the dead runner's node, and with it the
+    // run's services, in shared memory.
+    if matches!(result, Err(ProcessError::Orphaned(_))) || settings.parent.is_some_and(parent_gone) {
         drop(ports);
         drop(link);
         let _ = transport::cleanup_dead_nodes();
