@@ -43,17 +43,20 @@ const RECORDER_FAILED: u8 = 2;
 /// How often the supervisor looks at the stages.
 const SUPERVISE_EVERY: Duration = Duration::from_millis(2);
 
-/// A stage is stalled when it has not reported the newest state's tick for this many ticks of wall time
-/// (DESIGN section 11: detected within two ticks)...
+/// A stage the kernel has stopped (SIGSTOP: /proc state `T`) is stalled once it has made no progress for this
+/// many ticks of wall time (DESIGN section 12: a stalled stage is detected within two ticks). A stopped
+/// process is exact evidence of a stall, so no floor applies to it, whatever the tick.
 const STALL_TICKS: f64 = 2.0;
 
-/// ... and for at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a slow tick of a
-/// loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores, docs/PERFORMANCE.md), and
-/// restarting a stage that is only slow costs far more ticks than waiting for it.
+/// A stage that is running but makes no progress (only slow, or hung) counts as stalled only after
+/// [`STALL_TICKS`] ticks and at least this long, s: at short ticks (Ts = 0.01 s) two ticks are shorter than a
+/// slow tick of a loaded machine (cycle p99 14 ms idle, over 20 ms with other work on the 2 cores,
+/// docs/PERFORMANCE.md), and restarting a stage that is only slow costs far more ticks than waiting for it.
 const STALL_MIN_S: f64 = 0.1;
 
-/// How long a running realtime stage may be quiet and behind before it counts as hung, s (a stopped one:
-/// [`stall_limit_ns`]).
+/// How long a running realtime stage may be quiet and behind before it counts as hung, s (the plant ticks on
+/// in realtime, so a slow chain goes quiet too; restarting slow stages at 0.1 s started restart storms on
+/// the loaded 2-core machine, docs/RELIABILITY.md).
 const HANG_S: f64 = 1.0;
 
 /// Whether the kernel has stopped process `pid` (state `T`, e.g. SIGSTOP; `t`, traced).
@@ -65,8 +68,15 @@ fn process_stopped(pid: u32) -> bool {
     })
 }
 
-/// How long a stage may go without progress before it counts as stalled, ns.
-fn stall_limit_ns(ts: f64) -> u64 {
+/// How long a stage the kernel has stopped may go without progress before it counts as stalled, ns: two
+/// ticks.
+fn stopped_limit_ns(ts: f64) -> u64 {
+    (STALL_TICKS * ts * 1e9) as u64
+}
+
+/// How long a running stage may go without progress before it counts as stalled, ns: two ticks, but at least
+/// [`STALL_MIN_S`] (in realtime it must also be quiet for [`HANG_S`]).
+fn running_limit_ns(ts: f64) -> u64 {
     ((STALL_TICKS * ts).max(STALL_MIN_S) * 1e9) as u64
 }
 
@@ -141,12 +151,12 @@ struct Launch<'a> {
     scenario_path: &'a Path,
     options: &'a RunOptions,
     run: &'a RunIdentity,
-    ts: f64,
     ready: mpsc::Sender<StageId>,
 }
 
 impl Launch<'_> {
-    fn spawn(&self, stage: StageId, restart: bool) -> Result<Child, PipelineError> {
+    /// Start `stage`; `corrupt_at`: the ticks at which it is to send a corrupt message (fault injection).
+    fn spawn(&self, stage: StageId, restart: bool, corrupt_at: &[u64]) -> Result<Child, PipelineError> {
         let path = self.bin_dir.join(stage.name());
         if !path.exists() {
             return Err(PipelineError::MissingBinary {
@@ -193,14 +203,10 @@ impl Launch<'_> {
                 command.arg("--episode").arg(format!("{episode}@{start}"));
             }
         }
-        // a corrupt-message fault is the stage's own to inject (once: not again after a restart)
-        if !restart
-            && let Some(fault) = options
-                .faults
-                .iter()
-                .find(|f| f.kind == FaultKind::Corrupt && f.stage == stage)
-        {
-            command.arg("--corrupt-at").arg(fault.tick(self.ts).to_string());
+        // a corrupt-message fault is the stage's own to inject
+        if !corrupt_at.is_empty() {
+            let ticks: Vec<String> = corrupt_at.iter().map(u64::to_string).collect();
+            command.arg("--corrupt-at").arg(ticks.join(","));
         }
         let mut child = command
             .spawn()
@@ -305,6 +311,16 @@ struct Injection {
     injected: bool,
     /// For a stall: when to send SIGCONT (unless the stage was restarted first).
     resume_at: Option<Instant>,
+    /// When the signal was sent, CLOCK_MONOTONIC ns.
+    injected_ns: u64,
+}
+
+impl Injection {
+    /// The supervisor noticed the fault at `tick` (the newest state it had seen), now.
+    fn detected(&mut self, tick: u64) {
+        self.report.detected_tick = Some(tick);
+        self.report.detection_us = Some(monotonic_ns().saturating_sub(self.injected_ns) / 1000);
+    }
 }
 
 /// What the runner's recorder thread hands back.
@@ -417,13 +433,18 @@ pub fn run_pipeline(
         scenario_path: &scenario_path,
         options,
         run: &run,
-        ts: scenario.discretization.ts,
         ready: ready_tx,
     };
     let mut children = Children { children: Vec::new() };
     let started = (|| {
         for stage in StageId::ALL {
-            let child = launch.spawn(stage, false)?;
+            let corrupt_at: Vec<u64> = options
+                .faults
+                .iter()
+                .filter(|f| f.kind == FaultKind::Corrupt && f.stage == stage)
+                .map(|f| f.tick(scenario.discretization.ts))
+                .collect();
+            let child = launch.spawn(stage, false, &corrupt_at)?;
             children.children.push((stage, Some(child)));
         }
         // Start-up barrier: every stage has its services connected; before the run every exit is a failure.
@@ -481,13 +502,16 @@ pub fn run_pipeline(
                     stage: fault.stage.name().into(),
                     at_tick: fault.tick(scenario.discretization.ts),
                     detected_tick: None,
+                    detection_us: None,
                     recovered_tick: None,
                 },
                 injected: false,
                 resume_at: None,
+                injected_ns: 0,
             })
             .collect(),
         restarts: 0,
+        refusals_seen: 0,
         started_ns: monotonic_ns(),
         down: Vec::new(),
     };
@@ -544,6 +568,8 @@ struct Supervisor<'a> {
     progress: &'a Progress,
     injections: Vec<Injection>,
     restarts: u32,
+    /// Messages the stages had refused at the last look (each corrupt fault takes the first new ones).
+    refusals_seen: u64,
     /// When supervision began, CLOCK_MONOTONIC ns (a stage that has not reported yet counts from here).
     started_ns: u64,
     /// Stages down and restarted, waiting to work again: (stage, fault report index or none, tick it went
@@ -627,7 +653,19 @@ impl Supervisor<'_> {
                         i.resume_at = None;
                     }
                 }
-                match launch.spawn(stage, true) {
+                // the corrupt messages it has yet to send (one not noticed yet may have gone out: then a
+                // reader refuses a second one)
+                let corrupt_at: Vec<u64> = self
+                    .injections
+                    .iter()
+                    .filter(|i| {
+                        i.fault.kind == FaultKind::Corrupt
+                            && i.fault.stage == stage
+                            && i.report.detected_tick.is_none()
+                    })
+                    .map(|i| i.report.at_tick)
+                    .collect();
+                match launch.spawn(stage, true, &corrupt_at) {
                     Ok(child) => children.replace(stage, child),
                     Err(e) => return Some((End::Failed, format!("cannot restart {stage}: {e}"))),
                 }
@@ -637,7 +675,7 @@ impl Supervisor<'_> {
                 self.down.push((stage, report, tick));
             }
             self.note_recovered();
-            self.plant_stall(tick);
+            self.plant_stall(tick, children.pid(StageId::Plant));
         }
     }
 
@@ -666,6 +704,7 @@ impl Supervisor<'_> {
             };
             i.injected = true;
             i.report.at_tick = tick;
+            i.injected_ns = monotonic_ns();
             tracing::warn!(fault = %i.fault, tick, "injecting");
             match i.fault.kind {
                 FaultKind::Kill => signal(pid, libc::SIGKILL),
@@ -677,20 +716,30 @@ impl Supervisor<'_> {
                 FaultKind::Corrupt => {}
             }
         }
-        // a corrupt message is noticed when a reader refuses it
-        for i in &mut self.injections {
-            if i.fault.kind == FaultKind::Corrupt && i.report.detected_tick.is_none() {
-                let refused = StageId::ALL.iter().any(|s| self.progress.refused(*s) > 0);
-                if refused {
-                    i.report.detected_tick = Some(tick);
-                    i.report.recovered_tick = Some(tick);
-                }
+        // A corrupt message is noticed when a reader refuses it: new refusals go to the earliest corrupt fault
+        // due and not noticed yet (its stage sends it on the first tick at or after its own: the supervisor may
+        // see the refusal a poll before the state of that tick), and are otherwise the readers' second
+        // refusals of one already noticed (several stages read most services).
+        let refused = self.progress.refused_total();
+        if refused > self.refusals_seen {
+            self.refusals_seen = refused;
+            if let Some(i) = self.injections.iter_mut().find(|i| {
+                i.fault.kind == FaultKind::Corrupt
+                    && i.report.detected_tick.is_none()
+                    && tick + 1 >= i.report.at_tick
+            }) {
+                let at = tick.max(i.report.at_tick);
+                i.injected = true;
+                i.report.detected_tick = Some(at);
+                i.report.recovered_tick = Some(at);
             }
         }
     }
 
-    /// Whether `stage` has not reported the newest state's tick for [`STALL_TICKS`] ticks while the stages
-    /// before it have (the first such stage in pipeline order is the one holding the others up).
+    /// Whether `stage` (process `pid`) is stalled: behind the newest state with nothing reported for two ticks
+    /// of wall time while the kernel has stopped it ([`stopped_limit_ns`]); running, holding the others up for
+    /// [`running_limit_ns`] while no stage before it does (the first such stage in pipeline order is the one
+    /// holding the others up), and in realtime for [`HANG_S`] too.
     fn stalled(&self, stage: StageId, pid: Option<u32>) -> bool {
         let Some(newest) = self.progress.newest_state() else {
             return false;
@@ -699,59 +748,80 @@ impl Supervisor<'_> {
             // restarted, still connecting: give it the connect timeout
             return false;
         }
-        let limit_ns = stall_limit_ns(self.ts);
-        let now = monotonic_ns();
-        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
-        if self.options.clock == Clock::Realtime {
-            // the plant ticks on whatever happens, so states keep coming: a stage is stalled when it has
-            // reported nothing new for the limit while behind, and no stage before it is in that state
-            let quiet_for = |s: StageId| {
-                let since = self
-                    .progress
-                    .stage_tick(s)
-                    .map_or(0, |(_, at)| at)
-                    .max(self.started_ns);
-                if behind(s) { now.saturating_sub(since) } else { 0 }
-            };
-            let upstream_quiet = StageId::ALL
-                .iter()
-                .take_while(|s| **s != stage)
-                .filter(|s| **s != StageId::Plant)
-                .any(|s| quiet_for(*s) >= limit_ns);
-            if upstream_quiet {
-                return false;
-            }
-            // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds
-            // its inputs overtaken and skips the tick. So quiet counts as a stall at once only for a process
-            // the kernel has stopped (SIGSTOP); a running one must be quiet for HANG_S (a hang).
-            let quiet = quiet_for(stage);
-            return quiet >= limit_ns && (pid.is_some_and(process_stopped) || quiet >= (HANG_S * 1e9) as u64);
-        }
-        // lockstep: the plant waits for the plan, so the newest state ages while a stage holds the others up
-        let waiting_ns = now.saturating_sub(self.progress.newest_state_at_ns());
-        if waiting_ns < limit_ns {
+        if self.progress.run_over() {
+            // the stages end on the final state without reporting it; one slow to exit is not stalled
             return false;
         }
-        let upstream_done = StageId::ALL
+        let now = monotonic_ns();
+        let behind = |s: StageId| self.progress.stage_tick(s).is_none_or(|(t, _)| t < newest);
+        let reported_at = |s: StageId| self.progress.active_at_ns(s);
+        let behind_since = |s: StageId, since: u64| -> u64 {
+            if behind(s) {
+                now.saturating_sub(since.max(self.started_ns))
+            } else {
+                0
+            }
+        };
+        // a process the kernel has stopped makes no progress whatever the others do: behind and nothing
+        // reported for two ticks, in either clock, no floor (/proc is read only once that holds)
+        if behind_since(stage, reported_at(stage)) >= stopped_limit_ns(self.ts)
+            && pid.is_some_and(process_stopped)
+        {
+            return true;
+        }
+        // How long a running stage has been holding the others up. In realtime the plant ticks on whatever
+        // happens, so the newest state is always fresh and what ages is the stage's own last report. In
+        // lockstep the plant waits for the plan, so a stage holds the others up from the newest state or the
+        // last report of the stages before it, whichever came later (a stage after a restarted one waited for
+        // that one, not for itself).
+        let quiet_for = |s: StageId| -> u64 {
+            let since = match self.options.clock {
+                Clock::Realtime => reported_at(s),
+                Clock::Lockstep => StageId::ALL
+                    .iter()
+                    .take_while(|u| **u != s)
+                    .filter(|u| **u != StageId::Plant)
+                    .map(|u| reported_at(*u))
+                    .fold(self.progress.newest_state_at_ns(), u64::max),
+            };
+            behind_since(s, since)
+        };
+        let quiet = quiet_for(stage);
+        let limit_ns = running_limit_ns(self.ts);
+        if quiet < limit_ns {
+            return false;
+        }
+        let upstream_quiet = StageId::ALL
             .iter()
             .take_while(|s| **s != stage)
             .filter(|s| **s != StageId::Plant)
-            .all(|s| !behind(*s));
-        behind(stage) && upstream_done
+            .any(|s| quiet_for(*s) >= limit_ns);
+        if upstream_quiet {
+            return false;
+        }
+        // A realtime stage that is only slow also goes quiet: one whose chain takes longer than a tick finds its
+        // inputs overtaken and skips the tick. A running one must be quiet for HANG_S to count as hung.
+        self.options.clock == Clock::Lockstep || quiet >= (HANG_S * 1e9) as u64
     }
 
-    /// A stalled plant cannot be restarted: note it (the run goes on when it resumes).
-    fn plant_stall(&mut self, tick: u64) {
-        let limit_ns = stall_limit_ns(self.ts);
+    /// A stalled plant cannot be restarted: note it (the run goes on when it resumes). The plant is stalled
+    /// when no newer state has come for two ticks and the kernel has stopped it (process `pid`), or, running,
+    /// for [`running_limit_ns`] with every stage caught up with its newest state.
+    fn plant_stall(&mut self, tick: u64, pid: Option<u32>) {
+        let waited_ns = monotonic_ns().saturating_sub(self.progress.newest_state_at_ns());
+        let caught_up = StageId::ALL[1..]
+            .iter()
+            .all(|s| self.progress.stage_tick(*s).is_some_and(|(t, _)| t >= tick));
+        // a stopped plant publishes nothing whatever the stages do; a running one counts only once they have
+        // caught up (until then it is waiting for their plan)
         let plant_waiting = self.progress.newest_state().is_some()
-            && StageId::ALL[1..]
-                .iter()
-                .all(|s| self.progress.stage_tick(*s).is_some_and(|(t, _)| t >= tick))
-            && monotonic_ns().saturating_sub(self.progress.newest_state_at_ns()) > limit_ns;
+            && ((caught_up && waited_ns > running_limit_ns(self.ts))
+                || (waited_ns >= stopped_limit_ns(self.ts) && pid.is_some_and(process_stopped)));
         if plant_waiting {
             for i in &mut self.injections {
                 if i.fault.stage == StageId::Plant && i.injected && i.report.detected_tick.is_none() {
-                    i.report.detected_tick = Some(tick);
+                    tracing::warn!(stage = %StageId::Plant, tick, "plant stalled; waiting for it");
+                    i.detected(tick);
                 }
             }
         }
@@ -773,7 +843,7 @@ impl Supervisor<'_> {
             .iter()
             .position(|i| i.fault.stage == stage && i.injected && i.report.detected_tick.is_none());
         if let Some(i) = index {
-            self.injections[i].report.detected_tick = Some(tick);
+            self.injections[i].detected(tick);
         }
         index
     }
@@ -783,7 +853,7 @@ impl Supervisor<'_> {
         let progress = self.progress;
         let injections = &mut self.injections;
         self.down.retain(|(stage, report, down_at)| {
-            let back = progress.stage_tick(*stage).is_some_and(|(t, _)| t >= *down_at);
+            let back = progress.reported_since_restart(*stage, *down_at);
             if back && let Some(i) = report {
                 injections[*i].report.recovered_tick =
                     Some(progress.stage_tick(*stage).map_or(*down_at, |(t, _)| t));
