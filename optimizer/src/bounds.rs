@@ -224,7 +224,7 @@ pub fn stage_bounds(
                 // obstacle in s: keep the side of the footprint that is past the band out of the obstacle's
                 // s-range too, or a plan that moves along s with its corners held runs into it.
                 let limit = warm_start_clear
-                    .then(|| past_band_s_limit(config, vehicle, &scene.road, x, obstacle, *side, &corners))
+                    .then(|| past_band_s_limit(config, vehicle, &scene.road, x, obstacle, *side))
                     .flatten();
                 if let Some(limit) = limit {
                     match limit {
@@ -397,7 +397,6 @@ fn past_band_s_limit(
     x: &[f64; 6],
     obstacle: &Obstacle,
     side: PassingSide,
-    rows: &[CornerRow; CORNER_ROWS],
 ) -> Option<SLimit> {
     let pose = model::Pose {
         s: x[idx::S],
@@ -410,7 +409,7 @@ fn past_band_s_limit(
         vehicle.footprint_center_offset() - 0.5 * vehicle.length,
     );
     let (past_front, past_rear) = (edge.past(road, &pose, front), edge.past(road, &pose, rear));
-    if !rows.iter().all(|r| r.active) || (past_front <= 0.0 && past_rear <= 0.0) {
+    if past_front <= 0.0 && past_rear <= 0.0 {
         return None;
     }
     let (sin, cos) = pose.dpsi.sin_cos();
@@ -418,21 +417,16 @@ fn past_band_s_limit(
     let stretch = 1.0 / (1.0 - road.curvature_at(pose.s) * pose.d).max(0.5);
     let corner_s = |lx: f64| pose.s + (lx * cos - ly * sin) * stretch;
     let (s_front, s_rear) = (corner_s(front), corner_s(rear));
-    // where the edge crosses the band, as a share of the way from the rear corner to the front one
-    let crossing = |from: f64, to: f64| {
-        if past_front > 0.0 && past_rear > 0.0 {
-            from
-        } else {
-            let t = (-past_rear / (past_front - past_rear)).clamp(0.0, 1.0);
-            from + t * (to - from)
-        }
+    // the s-extent of the part past the band: the whole edge, or from where it crosses the band (a share
+    // `t` of the way from the rear corner to the front one) to the corner past it
+    let (from, to) = if past_front > 0.0 && past_rear > 0.0 {
+        (s_rear, s_front)
+    } else {
+        let t = (-past_rear / (past_front - past_rear)).clamp(0.0, 1.0);
+        let s_cross = s_rear + t * (s_front - s_rear);
+        (s_cross, if past_front > 0.0 { s_front } else { s_rear })
     };
-    let s_cross = crossing(s_rear, s_front);
-    let (lo, hi) = match (past_front > 0.0, past_rear > 0.0) {
-        (true, true) => (s_rear.min(s_front), s_rear.max(s_front)),
-        (true, false) => (s_cross.min(s_front), s_cross.max(s_front)),
-        (false, _) => (s_cross.min(s_rear), s_cross.max(s_rear)),
-    };
+    let (lo, hi) = (from.min(to), from.max(to));
     let reach = obstacle.radius + edge.margin;
     if 0.5 * (lo + hi) < obstacle.s {
         Some(SLimit::AtMost(pose.s + (obstacle.s - reach - hi).max(0.0)))

@@ -521,19 +521,18 @@ impl Sampler {
     /// Fill `out` with candidates `first_index .. first_index + out.len()` of this tick, one after another
     /// on the calling thread. Entries of a trajectory past the horizon are left as they were.
     pub fn generate(&self, first_index: usize, out: &mut [Candidate]) -> Result<(), SamplerError> {
-        self.check_range(first_index, out.len())?;
-        self.fill_run(first_index, out);
-        Ok(())
+        self.generate_in(Instructions::detect(), first_index, out)
     }
 
     /// As [`Sampler::generate`], spread over the rayon pool; the result is bit-identical (each candidate is
     /// computed by the same code from the same inputs, independently of the others).
     pub fn generate_parallel(&self, first_index: usize, out: &mut [Candidate]) -> Result<(), SamplerError> {
         self.check_range(first_index, out.len())?;
+        let instructions = Instructions::detect();
         out.par_chunks_mut(LANES)
             .with_min_len(2)
             .enumerate()
-            .for_each(|(i, chunk)| self.fill_run(first_index + i * LANES, chunk));
+            .for_each(|(i, chunk)| self.fill_run_in(instructions, first_index + i * LANES, chunk));
         Ok(())
     }
 
@@ -654,18 +653,14 @@ impl Sampler {
     }
 
     /// Fill `out` with candidates `first..first + out.len()`: sampled ones `LANES` at a time, the rest
-    /// (a short tail, the previous plan) one by one.
+    /// (a short tail, the previous plan) one by one, in `instructions` (the portable path where the
+    /// processor lacks them).
     ///
-    /// On x86-64 processors with AVX2 the same code is compiled a second time for them and chosen at run
-    /// time: each operation of four lanes is then one instruction instead of two. The bits do not change:
-    /// the roll-out uses only IEEE operations that are correctly rounded (+, -, *, /, sqrt, min, max,
-    /// comparisons and selects) in either instruction set, and Rust never fuses a multiply and an add
-    /// unless asked to (`mul_add`), so enabling FMA lets nothing be contracted (tests/simd.rs compares the
-    /// two paths bit for bit).
-    fn fill_run(&self, first: usize, out: &mut [Candidate]) {
-        self.fill_run_in(Instructions::detect(), first, out)
-    }
-
+    /// On x86-64 processors with AVX2 the same code is compiled a second time for them: each operation of
+    /// four lanes is then one instruction instead of two. The bits do not change: the roll-out uses only
+    /// IEEE operations that are correctly rounded (+, -, *, /, sqrt, min, max, comparisons and selects) in
+    /// either instruction set, and Rust never fuses a multiply and an add unless asked to (`mul_add`), so
+    /// enabling FMA lets nothing be contracted (tests/consistency.rs compares the two paths bit for bit).
     fn fill_run_in(&self, instructions: Instructions, first: usize, out: &mut [Candidate]) {
         match instructions {
             #[cfg(target_arch = "x86_64")]
@@ -677,7 +672,7 @@ impl Sampler {
         }
     }
 
-    /// [`Sampler::fill_run`] compiled for AVX2 (see there).
+    /// [`Sampler::fill_run_in`] compiled for AVX2 (see there).
     ///
     /// # Safety
     /// The processor must support AVX2 and FMA ([`Instructions::detect`]).
@@ -687,7 +682,7 @@ impl Sampler {
         self.fill_run_portable(first, out)
     }
 
-    /// [`Sampler::fill_run`] in the instructions of the build's target (SSE2 on a default x86-64 build).
+    /// [`Sampler::fill_run_in`] in the instructions of the build's target (SSE2 on a default x86-64 build).
     /// Inlined into each caller so that [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
     #[inline(always)]
     fn fill_run_portable(&self, first: usize, out: &mut [Candidate]) {
@@ -944,7 +939,7 @@ impl Sampler {
     }
 }
 
-/// The instructions the roll-out runs in (see `Sampler::fill_run`): the same operations and the same bits
+/// The instructions the roll-out runs in (see `Sampler::fill_run_in`): the same operations and the same bits
 /// either way, only the speed differs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Instructions {
