@@ -209,11 +209,20 @@ impl Connected for crate::node::RecorderPorts<IpcLink> {
 }
 
 /// Wait until nothing is missing, polling; an error names what did not connect.
-fn wait_for_connections(ports: &impl Connected, observers: usize) -> Result<(), ProcessError> {
+fn wait_for_connections(
+    ports: &impl Connected,
+    observers: usize,
+    parent: Option<u32>,
+) -> Result<(), ProcessError> {
     let started = Instant::now();
     while let Some(missing) = ports.missing(observers)? {
         if shutdown_requested() {
             return Err(ProcessError::StoppedWhileConnecting { missing });
+        }
+        if let Some(pid) = parent
+            && parent_gone(pid)
+        {
+            return Err(ProcessError::Orphaned(pid));
         }
         if started.elapsed() > CONNECT_TIMEOUT {
             return Err(ProcessError::ConnectTimeout { missing });
@@ -250,7 +259,9 @@ where
                 if stop() {
                     return Err(ProcessError::Stopped);
                 }
-                if refreshed.elapsed() >= REFRESH_EVERY {
+                if refreshed.elapsed() >= REFRESH_EVERY
+                    || PARENT_SIGNALLED.swap(false, std::sync::atomic::Ordering::Relaxed)
+                {
                     ports.refresh()?;
                     if let Some(pid) = parent
                         && parent_gone(pid)
@@ -295,12 +306,41 @@ fn parent_gone(parent: u32) -> bool {
     u32::try_from(ppid).is_ok_and(|p| p != parent) || ppid <= 0
 }
 
-/// Ask the kernel to send SIGTERM to this process when its parent dies, and end at once if that has already
+/// The signal the kernel sends a stage when the thread of the runner that started it ends
+/// (PR_SET_PDEATHSIG). Not SIGTERM: the kernel sends it at every re-parenting, first to another thread of
+/// a dying multi-threaded runner (getppid() still names the runner, whose node still lives) and then to
+/// the reaper, and a second SIGTERM kills a stage outright (the termination handler's "second request"),
+/// before it could remove the dead runner's node, so the run's services stayed in shared memory. SIGHUP
+/// only makes the stage look at its parent now ([`PARENT_SIGNALLED`]); it ends once the runner is really
+/// gone, and cleans up.
+const PARENT_DEATH_SIGNAL: libc::c_int = libc::SIGHUP;
+
+/// Set by [`PARENT_DEATH_SIGNAL`]: check the parent at the next idle moment, not after [`REFRESH_EVERY`].
+static PARENT_SIGNALLED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_parent_signal(_: libc::c_int) {
+    PARENT_SIGNALLED.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Ask the kernel to signal this process when its parent dies, and end at once if that has already
 /// happened: the stage processes of a run never outlive their runner.
 pub fn die_with_parent(parent: u32) -> Result<(), ProcessError> {
-    // SAFETY: prctl(2) with PR_SET_PDEATHSIG and a signal number has no memory effects.
+    // SAFETY: a zero-initialised, then filled sigaction whose handler only stores to an atomic; prctl(2)
+    // with PR_SET_PDEATHSIG and a signal number has no memory effects. The handler is in place before the
+    // kernel may send the signal.
     unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        let mut action: libc::sigaction = core::mem::zeroed();
+        action.sa_sigaction = on_parent_signal as *const () as libc::sighandler_t;
+        libc::sigemptyset(&mut action.sa_mask);
+        action.sa_flags = libc::SA_RESTART;
+        libc::sigaction(PARENT_DEATH_SIGNAL, &action, core::ptr::null_mut());
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            PARENT_DEATH_SIGNAL as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
     }
     if parent_gone(parent) {
         return Err(ProcessError::Orphaned(parent));
@@ -327,12 +367,6 @@ where
         Some(run) => IpcLink::open_for_run(&settings.namespace, N::NAME, settings.waiting.into(), run)?,
         None => IpcLink::open(&settings.namespace, N::NAME, settings.waiting.into())?,
     };
-    let ports = node.open(&link)?;
-    wait_for_connections(&ports, settings.observers)?;
-    announce_ready()?;
-    if !settings.restart {
-        before_start()?;
-    }
     let spin = match settings.rt.then(crate::threads::spin_before_block) {
         Some(None) => {
             return Err(ProcessError::Threads(
@@ -342,11 +376,15 @@ where
         Some(spin) => spin,
         None => None,
     };
-    let result = drive(&mut node, &ports, &link, settings.parent, spin, || false);
+    let ports = node.open(&link)?;
+    let result = wait_for_connections(&ports, settings.observers, settings.parent)
+        .and_then(|()| announce_ready())
+        .and_then(|()| if settings.restart { Ok(()) } else { before_start() })
+        .and_then(|()| drive(&mut node, &ports, &link, settings.parent, spin, || false));
     // The runner died without cleaning up: its node's resources go with the last of its stages. Found
-    // while idle (orphaned), or by the SIGTERM the kernel sends on its death (PR_SET_PDEATHSIG), which
-    // ends the loop as a stop: without this check that stage left the dead runner's node, and with it the
-    // run's services, in shared memory.
+    // while idle or connecting (orphaned, looked at at once when the kernel signals the parent's death), or
+    // after an end for another reason (the plant's start signal cut off, a signal) that came with the
+    // runner's death.
     if matches!(result, Err(ProcessError::Orphaned(_))) || settings.parent.is_some_and(parent_gone) {
         drop(ports);
         drop(link);
