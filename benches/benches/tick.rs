@@ -86,7 +86,7 @@ fn bench_select(c: &mut Criterion) {
         .expect("prepare");
     let mut candidates = vec![Candidate::zeroed(); s.candidate_count()];
     s.generate(0, &mut candidates).expect("generate");
-    let checker = sampler::Checker::new(&scenario.checker, vehicle, scenario.cost).expect("checker");
+    let checker = scenario.build_checker().expect("checker");
     let quarter = candidates.len().div_ceil(4);
     let parts: Vec<Selection> = candidates
         .chunks(quarter)

@@ -280,6 +280,15 @@ impl Scenario {
         )
     }
 
+    /// The candidate checker of the scenario: its checker settings, vehicle and cost, preferring warm
+    /// starts that keep the QP's obstacle margin (`optimizer.obstacle_corner_margin`, see
+    /// [`sampler::Checker::with_preferred_clearance`]); the checker stage and the studies that check
+    /// outside a run build the same one.
+    pub fn build_checker(&self) -> Result<sampler::Checker, ConfigError> {
+        sampler::Checker::new(&self.checker, self.vehicle, self.cost)?
+            .with_preferred_clearance(self.optimizer.obstacle_corner_margin)
+    }
+
     /// Ticks a run of the scenario can last (the time limit over the tick, and the final state).
     pub fn max_ticks(&self) -> usize {
         (self.termination.max_time / self.discretization.ts).ceil() as usize + 2

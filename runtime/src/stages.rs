@@ -573,7 +573,7 @@ pub struct CheckerStage {
 impl CheckerStage {
     pub fn new(scenario: &Scenario) -> Result<Self, StageError> {
         Ok(Self {
-            checker: sampler::Checker::new(&scenario.checker, scenario.vehicle, scenario.cost)?,
+            checker: scenario.build_checker()?,
             selection: sampler::Selection::new(),
             tick: 0,
             seen: 0,

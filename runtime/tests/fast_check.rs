@@ -12,7 +12,7 @@ use runtime::stages::{
     BatchPlan, Command, OptimizerInput, OptimizerStage, PlantStage, PublisherStage, SamplerBatch,
     SamplerStage, Stage,
 };
-use sampler::{Checker, Selection, SelectionStatus};
+use sampler::{Selection, SelectionStatus};
 
 #[test]
 fn the_fast_path_chooses_what_the_full_check_chooses_on_closed_loop_ticks() {
@@ -47,7 +47,7 @@ fn compare_run(scenario: &Scenario, strategy: Strategy) -> (usize, usize) {
     let mut publisher = PublisherStage::new(scenario, strategy);
     let mut sampler = SamplerStage::new(scenario).unwrap();
     let mut optimizer = OptimizerStage::new(scenario, strategy).unwrap();
-    let checker = Checker::new(&scenario.checker, scenario.vehicle, scenario.cost).unwrap();
+    let checker = scenario.build_checker().unwrap();
     let batches = BatchPlan::of(scenario);
     let mut candidates = vec![Candidate::zeroed(); batches.total];
     let mut state = plant.initial_state();

@@ -73,6 +73,12 @@ pub struct Choice {
     /// `violation` and `min_clearance` are NaN: pass 1 stops at the first violation and computes none of
     /// them (such a verdict is counted, never ranked).
     pub min_clearance: f64,
+    /// 1 when the candidate is feasible but comes nearer an obstacle than the checker's preferred
+    /// clearance ([`Checker::with_preferred_clearance`]): it ranks after every feasible candidate that
+    /// keeps it. 0 otherwise (also for every infeasible candidate).
+    pub within_margin: u32,
+    /// Always 0 (keeps the struct free of padding).
+    pub reserved: u32,
 }
 
 impl Choice {
@@ -82,6 +88,8 @@ impl Choice {
         cost: f64::INFINITY,
         violation: f64::INFINITY,
         min_clearance: f64::INFINITY,
+        within_margin: 0,
+        reserved: 0,
     };
 
     /// The verdict on a candidate that cannot be assessed.
@@ -92,6 +100,8 @@ impl Choice {
             cost: f64::INFINITY,
             violation: f64::INFINITY,
             min_clearance: f64::NEG_INFINITY,
+            within_margin: 0,
+            reserved: 0,
         }
     }
 
@@ -99,11 +109,13 @@ impl Choice {
         self.reasons == 0
     }
 
-    /// Feasible candidates rank by (cost, index); the index breaks ties so the result does not depend on
-    /// the order of checking.
+    /// Feasible candidates rank by (within the margin, cost, index): the cheapest of those that keep the
+    /// preferred clearance, else the cheapest of the others; the index breaks ties so the result does not
+    /// depend on the order of checking.
     fn cheaper_than(&self, other: &Choice) -> bool {
-        self.cost
-            .total_cmp(&other.cost)
+        self.within_margin
+            .cmp(&other.within_margin)
+            .then(self.cost.total_cmp(&other.cost))
             .then(self.index.cmp(&other.index))
             .is_lt()
     }
@@ -296,6 +308,8 @@ pub struct Checker {
     vehicle: VehicleParams,
     weights: CostWeights,
     footprint: Footprint,
+    /// A feasible candidate nearer an obstacle than this ranks after those that are not, m.
+    preferred_clearance: f64,
 }
 
 /// The rectangle of the vehicle relative to its centre of mass, m.
@@ -376,7 +390,31 @@ impl Checker {
                 half_length,
                 half_width,
             },
+            preferred_clearance: 0.0,
         })
+    }
+
+    /// Prefer feasible candidates that keep `clearance` (m, >= 0; 0 by default: every feasible candidate
+    /// alike) from every obstacle: the cheapest of them is chosen, and the cheapest of the others only when
+    /// none does. The feasible set and the counts do not change. A scenario's checker prefers the QP's
+    /// obstacle margin (`Scenario::build_checker`, docs/CHOICES.md): a warm start nearer than that leaves
+    /// the QP no margin (its rows then keep the warm start's own clearance, so that `Delta = 0` needs no
+    /// slack), and the plant's state one tick later can be up to 0.07 m nearer than the plan's.
+    pub fn with_preferred_clearance(mut self, clearance: f64) -> Result<Self, ConfigError> {
+        model::error::check::non_negative("preferred_clearance", clearance)?;
+        self.preferred_clearance = clearance;
+        Ok(self)
+    }
+
+    /// The clearance (m) a feasible candidate must keep to rank first (see
+    /// [`Checker::with_preferred_clearance`]).
+    pub fn preferred_clearance(&self) -> f64 {
+        self.preferred_clearance
+    }
+
+    /// [`Choice::within_margin`] of a feasible candidate whose smallest clearance is `min_clearance`.
+    fn within_margin(&self, min_clearance: f64) -> u32 {
+        u32::from(min_clearance < self.preferred_clearance)
     }
 
     pub fn config(&self) -> &CheckerConfig {
@@ -761,6 +799,12 @@ impl Checker {
             cost,
             violation,
             min_clearance,
+            within_margin: if failed == 0 {
+                self.within_margin(min_clearance)
+            } else {
+                0
+            },
+            reserved: 0,
         }
     }
 
@@ -780,6 +824,8 @@ impl Checker {
                     cost,
                     violation: 0.0,
                     min_clearance,
+                    within_margin: self.within_margin(min_clearance),
+                    reserved: 0,
                 }
             }
             reasons::MALFORMED => Choice::malformed(candidate.index),
@@ -789,6 +835,8 @@ impl Checker {
                 cost: f64::NAN,
                 violation: f64::NAN,
                 min_clearance: f64::NAN,
+                within_margin: 0,
+                reserved: 0,
             },
         }
     }

@@ -102,6 +102,7 @@ fn same_choice(a: &Choice, b: &Choice) -> bool {
         && a.cost.to_bits() == b.cost.to_bits()
         && a.violation.to_bits() == b.violation.to_bits()
         && a.min_clearance.to_bits() == b.min_clearance.to_bits()
+        && a.within_margin == b.within_margin
 }
 
 /// The tick's candidates cut at random places into batches.
@@ -220,15 +221,24 @@ fn assert_equivalent(checker: &Checker, t: &Tick, rng: &mut ChaCha8Rng, what: &s
     full.has_feasible != 0
 }
 
+/// The clearance a scenario's checker prefers (the QP's obstacle margin, `optimizer.obstacle_corner_margin`).
+const PREFERRED_CLEARANCE: f64 = 0.11;
+
 #[test]
 fn the_fast_path_chooses_what_the_full_check_chooses_on_many_ticks() {
-    let checker = checker();
+    // every other tick with the scenarios' preferred clearance, so the ranking of both paths is compared
+    // with and without it
+    let checkers = [
+        checker(),
+        checker().with_preferred_clearance(PREFERRED_CLEARANCE).unwrap(),
+    ];
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     let (mut with_feasible, mut without) = (0, 0);
     let mut pruned_by = [0u32; 3]; // off-road, collision, friction or actuator as first failure
     for tick in 0..160 {
         let t = random_tick(&mut rng, tick % 4 == 3);
-        if assert_equivalent(&checker, &t, &mut rng, &format!("tick {tick}")) {
+        let checker = &checkers[tick % 2];
+        if assert_equivalent(checker, &t, &mut rng, &format!("tick {tick}")) {
             with_feasible += 1;
         } else {
             without += 1;
@@ -398,4 +408,83 @@ fn a_malformed_candidate_stops_at_its_first_failure_and_is_never_preferred() {
         .finish([&batch[..]], &scene, &set, &mut selection)
         .unwrap();
     assert_eq!(chosen.index, candidates[3].index);
+}
+
+/// The preferred clearance changes only the ranking: the feasible set and the counts stay, the chosen
+/// candidate is the cheapest feasible one that keeps the clearance whenever one does, and otherwise the
+/// cheapest feasible one; without feasible candidates the least-violating choice does not change.
+#[test]
+fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
+    let plain = checker();
+    let preferring = checker().with_preferred_clearance(PREFERRED_CLEARANCE).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2019);
+    let mut changed = 0;
+    let mut checked = 0;
+    while checked < 400 {
+        let t = random_tick(&mut rng, checked % 4 == 3);
+        checked += 1;
+        let (mut a, mut b) = (Selection::new(), Selection::new());
+        plain.check_full(&t.candidates, &t.scene, &t.set, &mut a);
+        preferring.check_full(&t.candidates, &t.scene, &t.set, &mut b);
+        assert_eq!(a.counts, b.counts, "tick {checked}");
+        assert_eq!(a.status(), b.status(), "tick {checked}");
+        if a.has_feasible == 0 {
+            assert!(same_choice(a.chosen().unwrap(), b.chosen().unwrap()));
+            continue;
+        }
+        // the reference by hand: every feasible verdict, those keeping the clearance first
+        let verdicts: Vec<Choice> = t
+            .candidates
+            .iter()
+            .map(|c| preferring.assess_full(c, &t.scene, &t.set))
+            .filter(Choice::feasible)
+            .collect();
+        let keeping: Vec<&Choice> = verdicts
+            .iter()
+            .filter(|v| v.min_clearance >= PREFERRED_CLEARANCE)
+            .collect();
+        let pool: Vec<&Choice> = if keeping.is_empty() {
+            verdicts.iter().collect()
+        } else {
+            keeping
+        };
+        let cheapest = pool
+            .iter()
+            .min_by(|x, y| x.cost.total_cmp(&y.cost).then(x.index.cmp(&y.index)))
+            .unwrap();
+        let got = b.chosen().unwrap();
+        assert_eq!(got.index, cheapest.index, "tick {checked}");
+        assert_eq!(
+            got.within_margin,
+            u32::from(got.min_clearance < PREFERRED_CLEARANCE)
+        );
+        assert!(got.cost >= a.chosen().unwrap().cost);
+        if a.chosen().unwrap().index != got.index {
+            changed += 1;
+            assert!(a.chosen().unwrap().min_clearance < PREFERRED_CLEARANCE);
+            assert!(got.min_clearance >= PREFERRED_CLEARANCE);
+        }
+    }
+    // the generated ticks include warm starts that pass within the clearance
+    assert!(
+        changed >= 3,
+        "the preference changed {changed} of {checked} choices"
+    );
+}
+
+#[test]
+fn a_preferred_clearance_must_be_a_distance() {
+    for bad in [-0.01, f64::NAN, f64::INFINITY] {
+        let Err(err) = checker().with_preferred_clearance(bad) else {
+            panic!("{bad} m accepted as a preferred clearance");
+        };
+        assert!(err.to_string().contains("preferred_clearance"), "{err}");
+    }
+    assert_eq!(
+        checker()
+            .with_preferred_clearance(0.0)
+            .unwrap()
+            .preferred_clearance(),
+        0.0
+    );
 }

@@ -288,7 +288,7 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
     sampler.prepare(&trim.state, &trim.command, &scene, None)?;
     let mut candidates = vec![Candidate::zeroed(); sampler.candidate_count()];
     sampler.generate(0, &mut candidates)?;
-    let checker = sampler::Checker::new(&sc.checker, sc.vehicle, sc.cost)?;
+    let checker = sc.build_checker()?;
     // per side: (feasible, key, index) where the key is the cost for feasible and the violation otherwise
     let mut best: [Option<(bool, f64, usize)>; 2] = [None, None];
     for (i, c) in candidates.iter().enumerate() {

@@ -75,7 +75,7 @@ pub struct Diagnoser {
 impl Diagnoser {
     pub fn new(sc: &Scenario) -> Result<Self, StudyError> {
         let sampler = sc.build_sampler()?;
-        let checker = sampler::Checker::new(&sc.checker, sc.vehicle, sc.cost)?;
+        let checker = sc.build_checker()?;
         let mut config = sc.optimizer;
         config.horizon = sc.discretization.horizon;
         config.input_facets = sc.polytope.n_facets;

@@ -19,13 +19,11 @@ fn scenario(preset: Preset, mu: f64, ds: f64, d: f64) -> Scenario {
 /// 0.10 m with no lateral slack and the car collided at tick 7. It must end without a collision, with every
 /// plan that used no lateral slack clear of the obstacle.
 ///
-/// Known failure (results version 8, docs/RESULTS.md "Table II"): every plan is clear of the obstacle
-/// (0.017-0.095 m) and none overlaps at zero slack, but the car collides at tick 7 (-0.016 m): the warm
-/// starts pass within the clearance margin, the QP keeps their own clearance there (so `Delta = 0` needs no
-/// slack), and the plant's one-tick deviation (0.04 m here) is larger than what is left. Run with
-/// `--ignored`.
+/// In results version 8 every plan was clear (0.017-0.095 m) and none overlapped at zero slack, but the car
+/// collided at tick 7 (-0.016 m): the warm starts passed within the clearance margin, where the QP keeps
+/// their own clearance (so `Delta = 0` needs no slack), and the plant's one-tick deviation (0.04 m there)
+/// was larger than what was left. Since version 9 the checker prefers warm starts that keep the margin.
 #[test]
-#[ignore = "known failure in results version 8: the plant's deviation within the warm start's own clearance (docs/RESULTS.md)"]
 fn the_tight_curve_run_of_version_6_ends_without_a_collision_and_with_its_plans_clear() {
     let sc = scenario(Preset::Tight10, 0.95, 8.489491892919375, -0.8475266962744428);
     let outcome = runtime::inproc::run_inproc(&sc, &RunOptions::inproc(Strategy::SaaRti)).unwrap();
