@@ -295,13 +295,9 @@ struct FeasibilityArgs {
     /// then ignored but --qp-solver): the split per road and strategy.
     #[arg(long)]
     study: bool,
-    /// With --study: obstacle draws per cell, seed, worker threads (0: all cores).
-    #[arg(long, default_value_t = 100)]
-    runs_per_cell: usize,
-    #[arg(long, default_value_t = 2019)]
-    seed: u64,
-    #[arg(long, default_value_t = 0)]
-    jobs: usize,
+    /// With --study: the study's draws.
+    #[command(flatten)]
+    draws: StudyDrawFlags,
     /// Print the diagnosis as one JSON object on the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -329,16 +325,34 @@ struct LocalMinimaArgs {
     json: bool,
 }
 
+/// The draws of the Monte Carlo study and the threads that run them (`montecarlo`, `feasibility --study`).
 #[derive(clap::Args, Debug)]
-struct MonteCarloArgs {
+struct StudyDrawFlags {
     /// Obstacle draws per cell (initial condition x road x strategy).
     #[arg(long, default_value_t = 100)]
     runs_per_cell: usize,
+    /// Seed of the draws.
     #[arg(long, default_value_t = 2019)]
     seed: u64,
     /// Worker threads (0: all cores).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
+}
+
+impl StudyDrawFlags {
+    /// The flags, or a usage error when they describe no study.
+    fn checked(&self) -> Result<&Self, Failure> {
+        if self.runs_per_cell == 0 {
+            return Err(Failure::usage("--runs-per-cell must be at least 1"));
+        }
+        Ok(self)
+    }
+}
+
+#[derive(clap::Args, Debug)]
+struct MonteCarloArgs {
+    #[command(flatten)]
+    draws: StudyDrawFlags,
     /// Run only slice K of N of the draws (1-based), e.g. 2/4, or `auto`: K from the scheduler
     /// (SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX) and N from --shards; combine with `saarti merge`.
     #[arg(long)]
@@ -649,9 +663,7 @@ fn print_table(table: &studies::montecarlo::Table, json: bool) -> Result<(), Fai
 
 fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
     use studies::montecarlo::{Shard, execute_all, table_specs, tabulate, write_study};
-    if args.runs_per_cell == 0 {
-        return Err(Failure::usage("--runs-per-cell must be at least 1"));
-    }
+    let draws = args.draws.checked()?;
     let shard = match (args.shard.as_deref(), args.shards) {
         (Some("auto"), Some(n)) => Some(Shard::from_scheduler(n, |name| std::env::var(name).ok())?),
         (Some("auto"), None) => return Err(Failure::usage("--shard auto needs --shards N")),
@@ -664,17 +676,17 @@ fn montecarlo(args: MonteCarloArgs) -> Result<(), Failure> {
     }
     let mut base = base_scenario(args.base.as_deref())?;
     args.qp.apply(&mut base);
-    let specs = table_specs(&base, args.runs_per_cell, args.seed, shard);
-    tracing::info!(runs = specs.len(), jobs = args.jobs, "Monte Carlo study");
+    let specs = table_specs(&base, draws.runs_per_cell, draws.seed, shard);
+    tracing::info!(runs = specs.len(), jobs = draws.jobs, "Monte Carlo study");
     let started = std::time::Instant::now();
-    let rows = execute_all(&base, &specs, args.jobs)?;
+    let rows = execute_all(&base, &specs, draws.jobs)?;
     tracing::info!(seconds = started.elapsed().as_secs_f64(), "runs done");
-    let table = tabulate(&rows, args.runs_per_cell, args.seed);
+    let table = tabulate(&rows, draws.runs_per_cell, draws.seed);
     if let Some(dir) = &args.out {
         write_study(dir, &rows, &table)?;
         let base_toml = toml::to_string(&base).map_err(|e| Failure::usage(format!("--base: {e}")))?;
         let part = shard.map_or((1, 1), |s| (s.index, s.count));
-        studies::manifest::Manifest::new(&base_toml, args.seed, args.runs_per_cell, part).write(dir)?;
+        studies::manifest::Manifest::new(&base_toml, draws.seed, draws.runs_per_cell, part).write(dir)?;
     }
     print_table(&table, args.json)
 }
@@ -740,7 +752,8 @@ fn feasibility(args: FeasibilityArgs) -> Result<(), Failure> {
     if args.study {
         let mut base = Scenario::default();
         args.scenario.qp.apply(&mut base);
-        let cells = studies::feasibility::diagnose_study(&base, args.runs_per_cell, args.seed, args.jobs)?;
+        let draws = args.draws.checked()?;
+        let cells = studies::feasibility::diagnose_study(&base, draws.runs_per_cell, draws.seed, draws.jobs)?;
         for c in &cells {
             outln!(
                 "{} {}: {} ticks, {} without a feasible candidate: {} the sampler missed, {} none found; \

@@ -248,7 +248,7 @@ fn malformed_candidates_are_refused_and_never_preferred() {
 fn selection_and_counts_are_plain_data_without_padding() {
     // u32/f64 fields only, laid out without holes, so they can be copied into a shared-memory message
     assert_eq!(std::mem::size_of::<sampler::CheckCounts>(), 8 * 4);
-    assert_eq!(std::mem::size_of::<sampler::Choice>(), 2 * 4 + 3 * 8);
-    assert_eq!(std::mem::size_of::<Selection>(), 32 + 2 * 4 + 2 * 32);
+    assert_eq!(std::mem::size_of::<sampler::Choice>(), 2 * 4 + 3 * 8 + 2 * 4);
+    assert_eq!(std::mem::size_of::<Selection>(), 32 + 2 * 4 + 2 * 40);
     assert_eq!(std::mem::align_of::<Selection>(), 8);
 }
