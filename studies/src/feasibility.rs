@@ -45,6 +45,14 @@ pub struct TickDiagnosis {
     /// Why the checker refused the roll-outs of the zero-slack SQP results (bits of `sampler::reasons`, or
     /// of them; 0 when there was none or one was accepted).
     pub rollout_reasons: u32,
+    /// The trajectory found (the accepted roll-out) when one exists, to see what the sampler missed.
+    #[serde(skip)]
+    pub found: Option<Box<model::Trajectory>>,
+    /// The friction estimate and the previous command the tick was sampled with (to sample it again).
+    #[serde(skip)]
+    pub mu_t: f64,
+    #[serde(skip)]
+    pub last_input: [f64; 2],
 }
 
 /// The diagnosis of one run: every tick without a feasible candidate.
@@ -137,6 +145,7 @@ impl Diagnoser {
         let mut exists = false;
         let mut smallest_slack = f64::INFINITY;
         let mut rollout_reasons = 0;
+        let mut found = None;
         for &i in &guesses {
             let guess = self.candidates[i].trajectory;
             let result =
@@ -153,6 +162,7 @@ impl Diagnoser {
                 if verdict.feasible() {
                     exists = true;
                     rollout_reasons = 0;
+                    found = Some(Box::new(rolled.trajectory));
                     break;
                 }
                 rollout_reasons |= verdict.reasons;
@@ -168,6 +178,9 @@ impl Diagnoser {
             exists,
             smallest_slack,
             rollout_reasons,
+            found,
+            mu_t: mu,
+            last_input: [last_input[model::idx::FYF], last_input[model::idx::FX]],
         })
     }
 }
