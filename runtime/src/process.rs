@@ -80,6 +80,13 @@ pub enum ProcessError {
     NoGo(String),
     #[error("worker threads: {0}")]
     Threads(String),
+    /// The stage could not arrange to hear of its runner's death; it refuses to run rather than outlive
+    /// the runner unnoticed.
+    #[error("cannot watch for the runner's death: {call} failed: {cause}")]
+    ParentWatch {
+        call: &'static str,
+        cause: std::io::Error,
+    },
 }
 
 /// Readers a node's services must have, and writers its inputs must have, before it starts.
@@ -311,11 +318,12 @@ fn parent_gone(parent: u32) -> bool {
 /// a dying multi-threaded runner (getppid() still names the runner, whose node still lives) and then to
 /// the reaper, and a second SIGTERM kills a stage outright (the termination handler's "second request"),
 /// before it could remove the dead runner's node, so the run's services stayed in shared memory. SIGHUP
-/// only makes the stage look at its parent now ([`PARENT_SIGNALLED`]); it ends once the runner is really
+/// only makes the stage look at its parent when its current wait ends ([`PARENT_SIGNALLED`]); it ends once the runner is really
 /// gone, and cleans up.
 const PARENT_DEATH_SIGNAL: libc::c_int = libc::SIGHUP;
 
-/// Set by [`PARENT_DEATH_SIGNAL`]: check the parent at the next idle moment, not after [`REFRESH_EVERY`].
+/// Set by [`PARENT_DEATH_SIGNAL`]: check the parent at the next idle moment (when the current wait, at most
+/// [`REFRESH_EVERY`], ends), not only at the next [`REFRESH_EVERY`] round.
 static PARENT_SIGNALLED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 extern "C" fn on_parent_signal(_: libc::c_int) {
@@ -327,20 +335,36 @@ extern "C" fn on_parent_signal(_: libc::c_int) {
 pub fn die_with_parent(parent: u32) -> Result<(), ProcessError> {
     // SAFETY: a zero-initialised, then filled sigaction whose handler only stores to an atomic; prctl(2)
     // with PR_SET_PDEATHSIG and a signal number has no memory effects. The handler is in place before the
-    // kernel may send the signal.
-    unsafe {
+    // kernel may send the signal: without it SIGHUP's default action would end the stage before it could
+    // clean up, so a failed sigaction must stop the stage before prctl is called.
+    let installed = unsafe {
         let mut action: libc::sigaction = core::mem::zeroed();
         action.sa_sigaction = on_parent_signal as *const () as libc::sighandler_t;
         libc::sigemptyset(&mut action.sa_mask);
         action.sa_flags = libc::SA_RESTART;
-        libc::sigaction(PARENT_DEATH_SIGNAL, &action, core::ptr::null_mut());
+        libc::sigaction(PARENT_DEATH_SIGNAL, &action, core::ptr::null_mut())
+    };
+    if installed != 0 {
+        return Err(ProcessError::ParentWatch {
+            call: "sigaction(SIGHUP)",
+            cause: std::io::Error::last_os_error(),
+        });
+    }
+    // SAFETY: see above.
+    let asked = unsafe {
         libc::prctl(
             libc::PR_SET_PDEATHSIG,
             PARENT_DEATH_SIGNAL as libc::c_ulong,
             0,
             0,
             0,
-        );
+        )
+    };
+    if asked != 0 {
+        return Err(ProcessError::ParentWatch {
+            call: "prctl(PR_SET_PDEATHSIG)",
+            cause: std::io::Error::last_os_error(),
+        });
     }
     if parent_gone(parent) {
         return Err(ProcessError::Orphaned(parent));

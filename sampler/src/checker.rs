@@ -134,7 +134,8 @@ impl Choice {
 pub enum SelectionStatus {
     /// No candidate was checked.
     Empty,
-    /// The cheapest feasible candidate was chosen.
+    /// A feasible candidate was chosen: the cheapest of those that keep the preferred clearance, else the
+    /// cheapest of all ([`Checker::with_preferred_clearance`]).
     Feasible,
     /// No candidate was feasible; the least-violating one was chosen.
     LeastViolating,
@@ -157,7 +158,7 @@ pub struct Selection {
     pub has_feasible: u32,
     /// 1 when `least_violating` holds a candidate, else 0.
     pub has_infeasible: u32,
-    /// Cheapest feasible candidate so far.
+    /// Best feasible candidate so far, by (within the preferred clearance, J, index).
     pub best_feasible: Choice,
     /// Least-violating infeasible candidate so far.
     pub least_violating: Choice,
@@ -242,7 +243,8 @@ impl Selection {
         }
     }
 
-    /// The warm start: the cheapest feasible candidate, else the least-violating one.
+    /// The warm start: the best feasible candidate by (within the preferred clearance, J, index), else the
+    /// least-violating one.
     pub fn chosen(&self) -> Option<&Choice> {
         match self.status() {
             SelectionStatus::Feasible => Some(&self.best_feasible),
@@ -399,7 +401,9 @@ impl Checker {
     /// none does. The feasible set and the counts do not change. A scenario's checker prefers the QP's
     /// obstacle margin (`Scenario::build_checker`, docs/CHOICES.md): a warm start nearer than that leaves
     /// the QP no margin (its rows then keep the warm start's own clearance, so that `Delta = 0` needs no
-    /// slack), and the plant's state one tick later can be up to 0.07 m nearer than the plan's.
+    /// slack), and the plant's state one tick later can be up to 0.07 m nearer than the plan's. A proxy for
+    /// the QP's margin: this is the footprint's exact clearance, while the QP's band on a curve adds the
+    /// footprint's sagitta.
     pub fn with_preferred_clearance(mut self, clearance: f64) -> Result<Self, ConfigError> {
         model::error::check::non_negative("preferred_clearance", clearance)?;
         self.preferred_clearance = clearance;
@@ -430,9 +434,10 @@ impl Checker {
     }
 
     /// Pass 1 of the fast path on one batch, in parallel on the rayon pool: each candidate is stopped at its
-    /// first violation, feasible ones are ranked by J into `selection`, and every candidate is counted by
+    /// first violation, feasible ones are ranked by (within the preferred clearance, J, index) into
+    /// `selection`, and every candidate is counted by
     /// its first failure (see the crate documentation). Call it on every batch of the tick as the batch
-    /// arrives, then [`Checker::finish`] once. The feasible set, the cheapest feasible candidate and its
+    /// arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate and its
     /// [`Choice`] are bit for bit those of [`Checker::check_full`].
     pub fn screen(
         &self,

@@ -226,8 +226,8 @@ const PREFERRED_CLEARANCE: f64 = 0.11;
 
 #[test]
 fn the_fast_path_chooses_what_the_full_check_chooses_on_many_ticks() {
-    // every other tick with the scenarios' preferred clearance, so the ranking of both paths is compared
-    // with and without it
+    // every tick with and without the scenarios' preferred clearance, so the ranking of both paths is
+    // compared with and without it, and the ticks where the preference decides are counted
     let checkers = [
         checker(),
         checker().with_preferred_clearance(PREFERRED_CLEARANCE).unwrap(),
@@ -235,20 +235,35 @@ fn the_fast_path_chooses_what_the_full_check_chooses_on_many_ticks() {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     let (mut with_feasible, mut without) = (0, 0);
     let mut pruned_by = [0u32; 3]; // off-road, collision, friction or actuator as first failure
+    let mut preference_decided = 0;
     for tick in 0..160 {
         let t = random_tick(&mut rng, tick % 4 == 3);
-        let checker = &checkers[tick % 2];
-        if assert_equivalent(checker, &t, &mut rng, &format!("tick {tick}")) {
+        let mut feasible = false;
+        for (which, checker) in checkers.iter().enumerate() {
+            feasible |= assert_equivalent(checker, &t, &mut rng, &format!("tick {tick}, checker {which}"));
+        }
+        if feasible {
             with_feasible += 1;
         } else {
             without += 1;
         }
-        let mut s = Selection::new();
-        checker.screen(&t.candidates, &t.scene, &t.set, &mut s);
-        pruned_by[0] += s.counts.off_road;
-        pruned_by[1] += s.counts.collision;
-        pruned_by[2] += s.counts.friction + s.counts.actuator;
+        let (mut plain, mut preferring) = (Selection::new(), Selection::new());
+        checkers[0].screen(&t.candidates, &t.scene, &t.set, &mut plain);
+        checkers[1].screen(&t.candidates, &t.scene, &t.set, &mut preferring);
+        if plain.chosen().map(|c| c.index) != preferring.chosen().map(|c| c.index) {
+            preference_decided += 1;
+        }
+        pruned_by[0] += plain.counts.off_road;
+        pruned_by[1] += plain.counts.collision;
+        pruned_by[2] += plain.counts.friction + plain.counts.actuator;
     }
+    // the fast path followed the preference where it changed the choice (each checker's fast path equals
+    // its own full check above)
+    assert!(
+        preference_decided > 0,
+        "the preferred clearance changed no choice of {} ticks",
+        with_feasible + without
+    );
     // the generated ticks cover both outcomes and every common way to fail
     assert!(
         with_feasible >= 60 && without >= 20,
@@ -459,6 +474,14 @@ fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
             u32::from(got.min_clearance < PREFERRED_CLEARANCE)
         );
         assert!(got.cost >= a.chosen().unwrap().cost);
+        // the fast path over a random batch split, serially or on the pool, ranks the same way
+        let batches = random_batches(&mut rng, &t.candidates);
+        let (fast_selection, _) = fast(&preferring, &t, &batches, rng.random_bool(0.5));
+        assert!(
+            same_choice(fast_selection.chosen().unwrap(), got),
+            "tick {checked}: the fast path chose {:?}",
+            fast_selection.chosen()
+        );
         if a.chosen().unwrap().index != got.index {
             changed += 1;
             assert!(a.chosen().unwrap().min_clearance < PREFERRED_CLEARANCE);
