@@ -264,9 +264,9 @@ struct ShmArgs {
 #[derive(clap::Args, Debug)]
 struct CompareArgs {
     /// Obstacle draws.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = DEFAULT_DRAWS)]
     runs: usize,
-    #[arg(long, default_value_t = 2019)]
+    #[arg(long, default_value_t = DEFAULT_STUDY_SEED)]
     seed: u64,
     /// The initial condition and road (a preset or a TOML file); the obstacle is drawn per run.
     #[arg(long, default_value = "curve-15")]
@@ -276,7 +276,7 @@ struct CompareArgs {
     mu_act: Option<f64>,
     #[command(flatten)]
     qp: QpSolverFlag,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_JOBS)]
     jobs: usize,
     /// Write runs.csv and summary.json into this folder.
     #[arg(long)]
@@ -286,16 +286,24 @@ struct CompareArgs {
 }
 
 #[derive(clap::Args, Debug)]
+// the draws choose the study's runs only: given without --study they are a usage error, not ignored (clap
+// counts a flag as given only when it is on the command line, not when it holds its default)
+#[command(group(
+    clap::ArgGroup::new("study_draws")
+        .args(["runs_per_cell", "seed", "jobs"])
+        .multiple(true)
+        .requires("study")
+))]
 struct FeasibilityArgs {
     #[command(flatten)]
     scenario: ScenarioFlags,
     #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
     strategy: Strategy,
     /// Diagnose every run of the default Monte Carlo study instead of one run (the flags of the run are
-    /// then ignored but --qp-solver): the split per road and strategy.
+    /// then ignored but --qp-solver): the split per road and strategy; --runs-per-cell, --seed and --jobs
+    /// choose its draws.
     #[arg(long)]
     study: bool,
-    /// With --study: the study's draws.
     #[command(flatten)]
     draws: StudyDrawFlags,
     /// Print the diagnosis as one JSON object on the last line of stdout.
@@ -325,17 +333,25 @@ struct LocalMinimaArgs {
     json: bool,
 }
 
+/// Obstacle draws of a study when not given: per cell for `montecarlo`, `merge` and `feasibility --study`,
+/// in all for `compare-sss`.
+const DEFAULT_DRAWS: usize = 100;
+/// Seed of a study's draws when not given.
+const DEFAULT_STUDY_SEED: u64 = 2019;
+/// Worker threads of a study when not given (0: all cores).
+const DEFAULT_JOBS: usize = 0;
+
 /// The draws of the Monte Carlo study and the threads that run them (`montecarlo`, `feasibility --study`).
 #[derive(clap::Args, Debug)]
 struct StudyDrawFlags {
     /// Obstacle draws per cell (initial condition x road x strategy).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = DEFAULT_DRAWS)]
     runs_per_cell: usize,
     /// Seed of the draws.
-    #[arg(long, default_value_t = 2019)]
+    #[arg(long, default_value_t = DEFAULT_STUDY_SEED)]
     seed: u64,
     /// Worker threads (0: all cores).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_JOBS)]
     jobs: usize,
 }
 
@@ -379,9 +395,9 @@ struct MergeArgs {
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
     /// Draws per cell of the full study (checked against what the shards hold).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = DEFAULT_DRAWS)]
     runs_per_cell: usize,
-    #[arg(long, default_value_t = 2019)]
+    #[arg(long, default_value_t = DEFAULT_STUDY_SEED)]
     seed: u64,
     #[arg(long)]
     out: Option<PathBuf>,

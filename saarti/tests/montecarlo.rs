@@ -153,6 +153,35 @@ fn bad_study_flags_are_usage_errors() {
     );
 }
 
+#[test]
+fn feasibility_study_rejects_zero_runs_per_cell() {
+    let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
+        .args(["feasibility", "--study", "--runs-per-cell", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--runs-per-cell"), "{stderr}");
+}
+
+#[test]
+fn feasibility_draw_flags_need_study() {
+    // without --study the draws would be ignored: a usage error naming the flag that is missing
+    for args in [
+        vec!["feasibility", "--runs-per-cell", "3"],
+        vec!["feasibility", "--seed", "7"],
+        vec!["feasibility", "--jobs", "1"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("--study"), "{args:?}: {stderr}");
+    }
+}
+
 /// `saarti montecarlo` with the environment of a scheduler's task (and nothing of the runner's own).
 fn scheduled(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     let mut command = Command::new(env!("CARGO_BIN_EXE_saarti"));

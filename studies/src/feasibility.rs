@@ -48,11 +48,13 @@ pub struct TickDiagnosis {
     /// The trajectory found (the accepted roll-out) when one exists, to see what the sampler missed.
     #[serde(skip)]
     pub found: Option<Box<model::Trajectory>>,
-    /// The friction estimate and the previous command the tick was sampled with (to sample it again).
+    /// The friction estimate `mu_t` (dimensionless) the tick was sampled with, to sample it again.
     #[serde(skip)]
     pub mu_t: f64,
+    /// The command applied before the tick, `(Fyf, Fx)` in N (indexed by `model::idx::FYF`, `FX`), that
+    /// the tick was sampled with, to sample it again.
     #[serde(skip)]
-    pub last_input: [f64; 2],
+    pub last_input: Input,
 }
 
 /// The diagnosis of one run: every tick without a feasible candidate.
@@ -180,7 +182,7 @@ impl Diagnoser {
             rollout_reasons,
             found,
             mu_t: mu,
-            last_input: [last_input[model::idx::FYF], last_input[model::idx::FX]],
+            last_input: *last_input,
         })
     }
 }
