@@ -133,6 +133,81 @@ impl Percentiles {
     }
 }
 
+/// Nearest-rank p50 / p99 / max of a stream of latencies or compute times (µs) in bounded memory, for runs
+/// of any length (a soak): a count per whole µs below [`StreamingPercentiles::BINS`] µs, and the rarer
+/// longer values kept as they are. A percentile that falls in a bin is reported as the bin's upper edge
+/// (at most 1 µs above the sample [`Percentiles::of`] gives, and never above the maximum); one above the
+/// bins and the maximum are exact. Non-finite samples (not measured) are left out, as by
+/// [`Percentiles::of`].
+#[derive(Debug, Clone)]
+pub struct StreamingPercentiles {
+    /// `counts[i]`: samples in `[i, i + 1)` µs (negative ones in bin 0).
+    counts: Vec<u32>,
+    /// Samples of `BINS` µs and more, exactly.
+    above: Vec<f64>,
+    samples: u64,
+    max: f64,
+}
+
+impl Default for StreamingPercentiles {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StreamingPercentiles {
+    /// Whole-µs bins: 65.5 ms, six ticks at the shortest Ts a scenario runs (0.01 s), in 256 KiB.
+    pub const BINS: usize = 65_536;
+
+    pub fn new() -> Self {
+        Self {
+            counts: vec![0; Self::BINS],
+            above: Vec::new(),
+            samples: 0,
+            max: f64::NEG_INFINITY,
+        }
+    }
+
+    pub fn add(&mut self, us: f64) {
+        if !us.is_finite() {
+            return;
+        }
+        self.samples += 1;
+        self.max = self.max.max(us);
+        if us < Self::BINS as f64 {
+            // saturating cast: a negative sample falls in bin 0
+            let bin = us as usize;
+            self.counts[bin] = self.counts[bin].saturating_add(1);
+        } else {
+            self.above.push(us);
+        }
+    }
+
+    pub fn percentiles(&self) -> Percentiles {
+        if self.samples == 0 {
+            return Percentiles::default();
+        }
+        let mut above = self.above.clone();
+        above.sort_by(f64::total_cmp);
+        let rank = |p: f64| -> f64 {
+            let rank = ((p * self.samples as f64).ceil() as u64).clamp(1, self.samples);
+            let mut seen = 0u64;
+            for (bin, &count) in self.counts.iter().enumerate() {
+                seen += u64::from(count);
+                if seen >= rank {
+                    return ((bin + 1) as f64).min(self.max);
+                }
+            }
+            above[(rank - seen - 1) as usize]
+        };
+        Percentiles {
+            p50: rank(0.50),
+            p99: rank(0.99),
+            max: self.max,
+        }
+    }
+}
+
 /// Where the recorder puts each tick's record as soon as it is complete (`saarti run --out` appends it to
 /// records.csv and flushes), so a run that fails or is interrupted keeps every tick before it.
 pub trait RecordSink: Send {
@@ -236,6 +311,46 @@ pub fn plan_margins(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The streaming percentiles are the exact ones rounded up to the next whole µs (never past the
+    /// maximum), exact above the bins, and leave out what was not measured.
+    #[test]
+    fn streaming_percentiles_are_the_nearest_rank_ones_to_a_microsecond() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        assert_eq!(StreamingPercentiles::new().percentiles(), Percentiles::default());
+        for trial in 0..200 {
+            let n = rng.random_range(1..3000);
+            let samples: Vec<f64> = (0..n)
+                .map(|_| match rng.random_range(0..20) {
+                    0 => f64::NAN,
+                    1 => rng.random_range(60_000.0..200_000.0),
+                    2 => -rng.random_range(0.0..5.0),
+                    _ => rng.random_range(0.0..12_000.0),
+                })
+                .collect();
+            let mut stream = StreamingPercentiles::new();
+            for &s in &samples {
+                stream.add(s);
+            }
+            let (exact, got) = (Percentiles::of(&samples), stream.percentiles());
+            assert_eq!(got.max.to_bits(), exact.max.to_bits(), "trial {trial}");
+            for (g, e) in [(got.p50, exact.p50), (got.p99, exact.p99)] {
+                if e >= StreamingPercentiles::BINS as f64 {
+                    assert_eq!(g.to_bits(), e.to_bits(), "trial {trial}");
+                } else {
+                    assert!(
+                        g >= e && g <= e.max(0.0).floor() + 1.0 && g <= exact.max,
+                        "trial {trial}: {g} for {e}"
+                    );
+                }
+            }
+        }
+        let mut nothing = StreamingPercentiles::new();
+        nothing.add(f64::NAN);
+        nothing.add(f64::INFINITY);
+        assert_eq!(nothing.percentiles(), Percentiles::default());
+    }
 
     #[test]
     fn percentiles_by_nearest_rank() {

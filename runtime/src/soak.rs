@@ -22,7 +22,7 @@ pub use crate::episodes::{EpisodeTracker, Episodes, SoakRun, SoakStage, episode_
 use crate::error::RunError;
 use crate::fault::Fault;
 use crate::options::{Clock, RunOptions, Strategy};
-use crate::record::{Percentiles, RecordSink, TickRecord};
+use crate::record::{Percentiles, RecordSink, StreamingPercentiles, TickRecord};
 use crate::scenario::Scenario;
 use crate::summary::{End, FaultReport};
 
@@ -469,7 +469,6 @@ pub fn run_soak(
     if tally.ticks > 0 {
         ends.unfinished = 1;
     }
-    let cycle: Vec<f64> = pipeline.recording.timings.iter().map(|t| t.cycle_us).collect();
     let mut by_stage: BTreeMap<String, u64> = BTreeMap::new();
     let mut faults_by_kind: BTreeMap<String, u64> = BTreeMap::new();
     for f in &faults {
@@ -500,7 +499,11 @@ pub fn run_soak(
         recovery_ticks: Percentiles::of(&recovered),
         faults,
         faults_by_kind,
-        cycle_us: Percentiles::of(&cycle),
+        cycle_us: pipeline
+            .recording
+            .streamed_cycle_us
+            .as_ref()
+            .map_or_else(Percentiles::default, StreamingPercentiles::percentiles),
         memory_start,
         memory_end,
         services_left,

@@ -206,6 +206,12 @@ fn a_realtime_soak_with_a_fault_per_stage_and_corrupt_messages_beside_a_busy_nei
         "{s}"
     );
     assert!(s["memory_end"]["processes"].as_array().unwrap().len() >= 6, "{s}");
+    // the cycle's percentiles, kept in bounded memory (runtime::record::StreamingPercentiles)
+    let cycle = |p: &str| s["cycle_us"][p].as_f64().unwrap();
+    assert!(
+        cycle("p50") > 0.0 && cycle("p50") <= cycle("p99") && cycle("p99") <= cycle("max"),
+        "{s}"
+    );
     assert_eq!(s["services_left"], 0);
     assert_clean(&ns);
     // the neighbour flooded throughout

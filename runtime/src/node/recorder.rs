@@ -21,7 +21,7 @@ use msg::{CommandSource, PlanMsg, PlantStateMsg, SceneMsg, StageId, TelemetryMsg
 use super::protocol::{Node, NodeError, Poll, Refusals, accept};
 use crate::link::{Inlet, Link, LinkError};
 use crate::progress::Progress;
-use crate::record::{RecordSink, TickRecord, TickTiming, plan_margins};
+use crate::record::{RecordSink, StreamingPercentiles, TickRecord, TickTiming, plan_margins};
 use crate::scenario::{Scenario, Termination};
 use crate::stages::{RunEnd, S_REF, run_end};
 
@@ -50,6 +50,9 @@ pub struct Recording {
     pub end: Option<RunEnd>,
     /// The messages themselves, as the stages published them.
     pub messages: Messages,
+    /// A streaming recorder's (a soak's) cycle times, µs, in bounded memory: it keeps no timing rows or
+    /// hop latencies, which grew by about 140 B a tick (8 MB over a 10-minute soak). `None` otherwise.
+    pub streamed_cycle_us: Option<StreamingPercentiles>,
 }
 
 /// Every message of the control services the recorder read, in the order it read them (by tick on each
@@ -210,6 +213,7 @@ impl<L: Link> Recorder<L> {
                 final_state: None,
                 end: None,
                 messages: Messages::with_capacity(ticks),
+                streamed_cycle_us: None,
             },
             sink: None,
             progress: None,
@@ -223,9 +227,18 @@ impl<L: Link> Recorder<L> {
         }
     }
 
-    /// Hand the records to the sink only and keep no records, plans or messages (the timings stay).
+    /// Hand the records to the sink only and keep no records, plans, messages, timing rows or hop
+    /// latencies: only the cycle times' percentiles ([`Recording::streamed_cycle_us`]), so that memory stays
+    /// flat however long the run.
     pub fn streaming(mut self) -> Self {
         self.streaming = true;
+        let kept = &mut self.recording;
+        kept.records = Vec::new();
+        kept.timings = Vec::new();
+        kept.plans = Vec::new();
+        kept.hops_us = Default::default();
+        kept.messages = Messages::default();
+        kept.streamed_cycle_us = Some(StreamingPercentiles::new());
         self
     }
 
@@ -273,6 +286,9 @@ impl<L: Link> Recorder<L> {
         if let Some(sink) = &mut self.sink {
             sink.finish().map_err(|e| NodeError::Sink(e.to_string()))?;
         }
+        if self.streaming {
+            return Ok(());
+        }
         let records = self.completed;
         let timings = &mut self.recording.timings;
         timings.truncate(records);
@@ -294,6 +310,12 @@ impl<L: Link> Recorder<L> {
     fn telemetry(&mut self, t: &TelemetryMsg) {
         if let (Some(progress), Some(stage)) = (&self.progress, StageId::from_code(t.stage)) {
             progress.stage(stage, t.header.tick, t.refused, t.header.publish_time_ns);
+        }
+        if let Some(cycles) = &mut self.recording.streamed_cycle_us {
+            if StageId::from_code(t.stage) == Some(StageId::Plant) {
+                cycles.add(t.cycle_ns as f64 * 1e-3);
+            }
+            return;
         }
         let tick = t.header.tick as usize;
         let timings = &mut self.recording.timings;
