@@ -376,8 +376,9 @@ struct MonteCarloArgs {
     /// N of `--shard auto`: the number of tasks of the array job.
     #[arg(long)]
     shards: Option<usize>,
-    /// A TOML scenario whose weights, vehicle and Monte Carlo ranges replace the defaults (the initial
-    /// conditions, roads and obstacles are the study's).
+    /// A TOML scenario whose settings replace the defaults: weights, vehicle, discretization, sampler,
+    /// checker, optimizer, Monte Carlo ranges and the rest (the initial conditions, roads and obstacles
+    /// are the study's; scenarios/montecarlo/ has examples).
     #[arg(long)]
     base: Option<String>,
     #[command(flatten)]

@@ -349,3 +349,58 @@ fn shard_auto_without_a_scheduler_or_outside_the_array_is_a_usage_error() {
         );
     }
 }
+
+/// The study on the distributions of scenarios/montecarlo/ (docs/RESULTS.md, "Other distributions"): each
+/// file is a valid base, its ranges reach the runs (every obstacle drawn within them), and every cell is
+/// filled.
+#[test]
+fn the_example_distributions_are_bases_the_study_runs_on() {
+    let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/montecarlo");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&folder)
+        .expect("scenarios/montecarlo")
+        .map(|e| e.unwrap().path())
+        .filter(|f| f.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 4, "{files:?}");
+    for file in &files {
+        let base: toml::Value = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+        let range = |key: &str, default: [f64; 2]| -> [f64; 2] {
+            base.get("montecarlo")
+                .and_then(|m| m.get(key))
+                .and_then(|v| v.as_array())
+                .map_or(default, |a| [a[0].as_float().unwrap(), a[1].as_float().unwrap()])
+        };
+        let (ds, d) = (
+            range("obstacle_ds", [10.0, 30.0]),
+            range("obstacle_d", [-1.5, 1.5]),
+        );
+        let out = dir(&format!("base-{}", file.file_stem().unwrap().to_str().unwrap()));
+        let table = last_json(&saarti(&[
+            "montecarlo",
+            "--base",
+            p(file),
+            "--runs-per-cell",
+            "1",
+            "--json",
+            "--out",
+            p(&out),
+        ]));
+        assert_eq!(table["runs"], 3 * 2 * 2, "{file:?}");
+        assert_eq!(table["cells"].as_array().unwrap().len(), 16, "{file:?}");
+        let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+        let mut lines = runs.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let (i_ds, i_d) = (column("obstacle_ds"), column("obstacle_d"));
+        for line in lines {
+            let fields: Vec<&str> = line.split(',').collect();
+            let (run_ds, run_d): (f64, f64) = (fields[i_ds].parse().unwrap(), fields[i_d].parse().unwrap());
+            assert!(
+                (ds[0]..=ds[1]).contains(&run_ds) && (d[0]..=d[1]).contains(&run_d),
+                "{file:?}: obstacle at ({run_ds}, {run_d}) outside {ds:?} x {d:?}"
+            );
+        }
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
