@@ -124,25 +124,31 @@ impl Percentiles {
             return Self::default();
         }
         sorted.sort_by(f64::total_cmp);
-        let rank = |p: f64| sorted[((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
+        let value_at = |p: f64| sorted[nearest_rank(p, sorted.len() as u64) as usize - 1];
         Self {
-            p50: rank(0.50),
-            p99: rank(0.99),
+            p50: value_at(0.50),
+            p99: value_at(0.99),
             max: sorted[sorted.len() - 1],
         }
     }
 }
 
+/// The nearest rank (1-based) of percentile `p` (0..=1) among `n >= 1` sorted samples: `ceil(p n)`, at
+/// least 1 and at most `n`.
+fn nearest_rank(p: f64, n: u64) -> u64 {
+    ((p * n as f64).ceil() as u64).clamp(1, n)
+}
+
 /// Nearest-rank p50 / p99 / max of a stream of latencies or compute times (µs) in bounded memory, for runs
 /// of any length (a soak): a count per whole µs below [`StreamingPercentiles::BINS`] µs, and the rarer
 /// longer values kept as they are. A percentile that falls in a bin is reported as the bin's upper edge
-/// (at most 1 µs above the sample [`Percentiles::of`] gives, and never above the maximum); one above the
-/// bins and the maximum are exact. Non-finite samples (not measured) are left out, as by
-/// [`Percentiles::of`].
+/// (for samples of 0 µs and more, at most 1 µs above the sample [`Percentiles::of`] gives; never above
+/// the maximum); one above the bins and the maximum are exact. Times are never negative; a negative
+/// sample counts in bin 0. Non-finite samples (not measured) are left out, as by [`Percentiles::of`].
 #[derive(Debug, Clone)]
 pub struct StreamingPercentiles {
     /// `counts[i]`: samples in `[i, i + 1)` µs (negative ones in bin 0).
-    counts: Vec<u32>,
+    counts: Vec<u64>,
     /// Samples of `BINS` µs and more, exactly.
     above: Vec<f64>,
     samples: u64,
@@ -156,7 +162,7 @@ impl Default for StreamingPercentiles {
 }
 
 impl StreamingPercentiles {
-    /// Whole-µs bins: 65.5 ms, six ticks at the shortest Ts a scenario runs (0.01 s), in 256 KiB.
+    /// Whole-µs bins: 65.5 ms, six ticks at the shortest Ts a scenario runs (0.01 s), in 512 KiB.
     pub const BINS: usize = 65_536;
 
     pub fn new() -> Self {
@@ -177,7 +183,7 @@ impl StreamingPercentiles {
         if us < Self::BINS as f64 {
             // saturating cast: a negative sample falls in bin 0
             let bin = us as usize;
-            self.counts[bin] = self.counts[bin].saturating_add(1);
+            self.counts[bin] += 1;
         } else {
             self.above.push(us);
         }
@@ -189,20 +195,21 @@ impl StreamingPercentiles {
         }
         let mut above = self.above.clone();
         above.sort_by(f64::total_cmp);
-        let rank = |p: f64| -> f64 {
-            let rank = ((p * self.samples as f64).ceil() as u64).clamp(1, self.samples);
+        let value_at = |p: f64| -> f64 {
+            let rank = nearest_rank(p, self.samples);
             let mut seen = 0u64;
             for (bin, &count) in self.counts.iter().enumerate() {
-                seen += u64::from(count);
+                seen += count;
                 if seen >= rank {
                     return ((bin + 1) as f64).min(self.max);
                 }
             }
+            // every sample not in a bin is in `above`, so the rank is within it
             above[(rank - seen - 1) as usize]
         };
         Percentiles {
-            p50: rank(0.50),
-            p99: rank(0.99),
+            p50: value_at(0.50),
+            p99: value_at(0.99),
             max: self.max,
         }
     }

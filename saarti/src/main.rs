@@ -299,10 +299,10 @@ struct FeasibilityArgs {
     scenario: ScenarioFlags,
     #[arg(long, default_value = "saa-rti", value_parser = enum_parser::<Strategy>(Strategy::NAMES))]
     strategy: Strategy,
-    /// Diagnose every run of the default Monte Carlo study instead of one run (the flags of the run are
-    /// then ignored but --qp-solver): the split per road and strategy; --runs-per-cell, --seed and --jobs
-    /// choose its draws.
-    #[arg(long)]
+    /// Diagnose every run of the default Monte Carlo study instead of one run: the split per road and
+    /// strategy; --runs-per-cell, --seed and --jobs choose its draws, --qp-solver applies, and the one
+    /// run's flags (--scenario, --mu-act, --obstacle-ds, --obstacle-d, --strategy) are refused with it.
+    #[arg(long, conflicts_with_all = ["scenario", "mu_act", "obstacle_ds", "obstacle_d", "strategy"])]
     study: bool,
     #[command(flatten)]
     draws: StudyDrawFlags,

@@ -182,6 +182,30 @@ fn feasibility_draw_flags_need_study() {
     }
 }
 
+#[test]
+fn feasibility_study_refuses_the_flags_of_one_run() {
+    // with --study the one run's flags would be ignored: a usage error naming both
+    for flag in [
+        ["--scenario", "tight-10"],
+        ["--mu-act", "0.6"],
+        ["--obstacle-ds", "20"],
+        ["--obstacle-d", "-0.5"],
+        ["--strategy", "non-adaptive"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
+            .args(["feasibility", "--study", "--runs-per-cell", "1"])
+            .args(flag)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flag:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("--study") && stderr.contains(flag[0]),
+            "{flag:?}: {stderr}"
+        );
+    }
+}
+
 /// `saarti montecarlo` with the environment of a scheduler's task (and nothing of the runner's own).
 fn scheduled(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     let mut command = Command::new(env!("CARGO_BIN_EXE_saarti"));
@@ -351,8 +375,8 @@ fn shard_auto_without_a_scheduler_or_outside_the_array_is_a_usage_error() {
 }
 
 /// The study on the distributions of scenarios/montecarlo/ (docs/RESULTS.md, "Other distributions"): each
-/// file is a valid base, its ranges reach the runs (every obstacle drawn within them), and every cell is
-/// filled.
+/// file is a valid base, every run of it completes (no error), and its ranges reach the runs: every obstacle
+/// drawn within them, every road at the file's friction.
 #[test]
 fn the_example_distributions_are_bases_the_study_runs_on() {
     let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/montecarlo");
@@ -375,6 +399,12 @@ fn the_example_distributions_are_bases_the_study_runs_on() {
             range("obstacle_ds", [10.0, 30.0]),
             range("obstacle_d", [-1.5, 1.5]),
         );
+        let friction = |key: &str, default: f64| -> f64 {
+            base.get("montecarlo")
+                .and_then(|m| m.get(key))
+                .map_or(default, |v| v.as_float().unwrap())
+        };
+        let (mu_wet, mu_dry) = (friction("mu_wet", 0.55), friction("mu_dry", 0.95));
         let out = dir(&format!("base-{}", file.file_stem().unwrap().to_str().unwrap()));
         let table = last_json(&saarti(&[
             "montecarlo",
@@ -393,8 +423,14 @@ fn the_example_distributions_are_bases_the_study_runs_on() {
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
         let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
         let (i_ds, i_d) = (column("obstacle_ds"), column("obstacle_d"));
+        let (i_road, i_mu, i_error) = (column("road"), column("mu_act"), column("error"));
         for line in lines {
             let fields: Vec<&str> = line.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "{file:?}: {line}");
+            assert!(fields[i_error].is_empty(), "{file:?}: a run failed: {line}");
+            let mu: f64 = fields[i_mu].parse().unwrap();
+            let want = if fields[i_road] == "wet" { mu_wet } else { mu_dry };
+            assert_eq!(mu, want, "{file:?}: {} road at mu {mu}", fields[i_road]);
             let (run_ds, run_d): (f64, f64) = (fields[i_ds].parse().unwrap(), fields[i_d].parse().unwrap());
             assert!(
                 (ds[0]..=ds[1]).contains(&run_ds) && (d[0]..=d[1]).contains(&run_d),

@@ -6,7 +6,8 @@
 //!
 //! Run: `cargo run --release -p studies --example missed_ticks -- [RUNS] [saa-rti|non-adaptive]`.
 //! A bad argument or a bad `SAARTI_SWERVE_DURATIONS` is reported and exits with code 2; a failure to
-//! sample a tick again exits with code 1.
+//! sample a tick again, or a run that could not be diagnosed (reported on stderr, after the other runs'
+//! lines), exits with code 1.
 
 use std::collections::BTreeMap;
 use std::process::ExitCode;
@@ -40,8 +41,10 @@ struct Options {
 enum RunLine {
     /// A tick the sampler missed: its line and its families' tallies.
     Missed(String),
-    /// A run that could not be diagnosed or has nothing to diagnose against (not a missed tick).
+    /// A run with nothing to diagnose against (not a missed tick).
     Skipped(String),
+    /// A run that could not be diagnosed: the error (not a missed tick; the tool then exits with 1).
+    Failed(String),
 }
 
 fn main() -> ExitCode {
@@ -142,7 +145,7 @@ fn run(options: &Options) -> Result<(), String> {
             let run_name = format!("{} {} draw {}", sc.name, spec.road.name(), spec.draw);
             let d = match diagnose_run(&sc, &RunOptions::inproc(spec.strategy)) {
                 Ok(d) => d,
-                Err(e) => return Ok(vec![RunLine::Skipped(format!("{run_name}: run failed: {e}"))]),
+                Err(e) => return Ok(vec![RunLine::Failed(format!("{run_name}: run failed: {e}"))]),
             };
             if d.accident {
                 return Ok(Vec::new());
@@ -194,7 +197,7 @@ fn run(options: &Options) -> Result<(), String> {
                 .collect()
         })
         .collect::<Result<_, String>>()?;
-    let mut missed = 0;
+    let (mut missed, mut failed) = (0, 0);
     for line in lines.iter().flatten() {
         match line {
             RunLine::Missed(text) => {
@@ -202,12 +205,19 @@ fn run(options: &Options) -> Result<(), String> {
                 missed += 1;
             }
             RunLine::Skipped(text) => println!("{text}"),
+            RunLine::Failed(text) => {
+                eprintln!("{text}");
+                failed += 1;
+            }
         }
     }
     println!(
         "{missed} missed ticks in the accident-free runs of {}",
         strategy.name()
     );
+    if failed > 0 {
+        return Err(format!("{failed} runs could not be diagnosed (listed above)"));
+    }
     Ok(())
 }
 

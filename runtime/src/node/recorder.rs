@@ -174,8 +174,6 @@ pub struct Recorder<L: Link> {
     done: bool,
     /// Records completed (also those not kept).
     completed: usize,
-    /// Keep nothing but the timings (a soak: the records go to the sink only, so memory stays flat).
-    streaming: bool,
     /// A soak: the episodes' draws (their obstacles), the episode under way and the tick it began at.
     episodes: Option<(crate::episodes::Episodes, u64, u64)>,
     _link: core::marker::PhantomData<fn() -> L>,
@@ -221,7 +219,6 @@ impl<L: Link> Recorder<L> {
             newest: [None; 5],
             done: false,
             completed: 0,
-            streaming: false,
             episodes: None,
             _link: core::marker::PhantomData,
         }
@@ -231,7 +228,6 @@ impl<L: Link> Recorder<L> {
     /// latencies: only the cycle times' percentiles ([`Recording::streamed_cycle_us`]), so that memory stays
     /// flat however long the run.
     pub fn streaming(mut self) -> Self {
-        self.streaming = true;
         let kept = &mut self.recording;
         kept.records = Vec::new();
         kept.timings = Vec::new();
@@ -240,6 +236,11 @@ impl<L: Link> Recorder<L> {
         kept.messages = Messages::default();
         kept.streamed_cycle_us = Some(StreamingPercentiles::new());
         self
+    }
+
+    /// Whether it keeps nothing but the cycle percentiles ([`Recorder::streaming`]).
+    fn is_streaming(&self) -> bool {
+        self.recording.streamed_cycle_us.is_some()
     }
 
     /// Follow the episodes of a soak: each tick's plan margins against its own episode's obstacles.
@@ -286,7 +287,7 @@ impl<L: Link> Recorder<L> {
         if let Some(sink) = &mut self.sink {
             sink.finish().map_err(|e| NodeError::Sink(e.to_string()))?;
         }
-        if self.streaming {
+        if self.is_streaming() {
             return Ok(());
         }
         let records = self.completed;
@@ -424,7 +425,7 @@ impl<L: Link> Recorder<L> {
             sink.record(&record).map_err(|e| NodeError::Sink(e.to_string()))?;
         }
         self.completed += 1;
-        if !self.streaming {
+        if !self.is_streaming() {
             self.recording.records.push(record);
             self.recording
                 .plans
@@ -575,7 +576,7 @@ impl<L: Link> Node<L> for Recorder<L> {
             self.follow_episode(&state);
             self.current = Some(state);
         }
-        if self.streaming {
+        if self.is_streaming() {
             let kept = &mut self.recording.messages;
             kept.states.clear();
             kept.scenes.clear();
