@@ -318,8 +318,8 @@ fn parent_gone(parent: u32) -> bool {
 /// a dying multi-threaded runner (getppid() still names the runner, whose node still lives) and then to
 /// the reaper, and a second SIGTERM kills a stage outright (the termination handler's "second request"),
 /// before it could remove the dead runner's node, so the run's services stayed in shared memory. SIGHUP
-/// only makes the stage look at its parent when its current wait ends ([`PARENT_SIGNALLED`]); it ends once the runner is really
-/// gone, and cleans up.
+/// only makes the stage look at its parent when its current wait ends ([`PARENT_SIGNALLED`]); it ends once
+/// the runner is really gone, and cleans up.
 const PARENT_DEATH_SIGNAL: libc::c_int = libc::SIGHUP;
 
 /// Set by [`PARENT_DEATH_SIGNAL`]: check the parent at the next idle moment (when the current wait, at most
@@ -406,9 +406,9 @@ where
         .and_then(|()| if settings.restart { Ok(()) } else { before_start() })
         .and_then(|()| drive(&mut node, &ports, &link, settings.parent, spin, || false));
     // The runner died without cleaning up: its node's resources go with the last of its stages. Found
-    // while idle or connecting (orphaned, looked at at once when the kernel signals the parent's death), or
-    // after an end for another reason (the plant's start signal cut off, a signal) that came with the
-    // runner's death.
+    // while idle or connecting (orphaned; looked at when the current wait ends once the kernel signals the
+    // parent's death), or after an end for another reason (the plant's start signal cut off, a signal)
+    // that came with the runner's death.
     if matches!(result, Err(ProcessError::Orphaned(_))) || settings.parent.is_some_and(parent_gone) {
         drop(ports);
         drop(link);

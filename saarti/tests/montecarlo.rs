@@ -17,6 +17,16 @@ fn saarti(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// `saarti ARGS`, which must be refused as a usage error (exit 2); its stderr.
+fn usage_error(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
+        .args(args)
+        .output()
+        .expect("saarti runs");
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 fn last_json(stdout: &str) -> serde_json::Value {
     serde_json::from_str(stdout.lines().last().unwrap()).unwrap()
 }
@@ -133,20 +143,11 @@ fn bad_study_flags_are_usage_errors() {
         vec!["montecarlo", "--runs-per-cell", "0"],
         vec!["compare-sss", "--runs", "0"],
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
-            .args(&args)
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        usage_error(&args);
     }
     let missing = dir("nothing-here");
-    let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
-        .args(["merge", p(&missing)])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
     // merge reads each shard's manifest first, and names the file it misses
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = usage_error(&["merge", p(&missing)]);
     assert!(
         stderr.contains("nothing-here") && stderr.contains("manifest.json"),
         "{stderr}"
@@ -155,12 +156,7 @@ fn bad_study_flags_are_usage_errors() {
 
 #[test]
 fn feasibility_study_rejects_zero_runs_per_cell() {
-    let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
-        .args(["feasibility", "--study", "--runs-per-cell", "0"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = usage_error(&["feasibility", "--study", "--runs-per-cell", "0"]);
     assert!(stderr.contains("--runs-per-cell"), "{stderr}");
 }
 
@@ -172,12 +168,7 @@ fn feasibility_draw_flags_need_study() {
         vec!["feasibility", "--seed", "7"],
         vec!["feasibility", "--jobs", "1"],
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
-            .args(&args)
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stderr = usage_error(&args);
         assert!(stderr.contains("--study"), "{args:?}: {stderr}");
     }
 }
@@ -192,13 +183,7 @@ fn feasibility_study_refuses_the_flags_of_one_run() {
         ["--obstacle-d", "-0.5"],
         ["--strategy", "non-adaptive"],
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_saarti"))
-            .args(["feasibility", "--study", "--runs-per-cell", "1"])
-            .args(flag)
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{flag:?}");
-        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stderr = usage_error(&["feasibility", "--study", "--runs-per-cell", "1", flag[0], flag[1]]);
         assert!(
             stderr.contains("--study") && stderr.contains(flag[0]),
             "{flag:?}: {stderr}"

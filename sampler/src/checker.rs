@@ -435,9 +435,8 @@ impl Checker {
 
     /// Pass 1 of the fast path on one batch, in parallel on the rayon pool: each candidate is stopped at its
     /// first violation, feasible ones are ranked by (within the preferred clearance, J, index) into
-    /// `selection`, and every candidate is counted by
-    /// its first failure (see the crate documentation). Call it on every batch of the tick as the batch
-    /// arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate and its
+    /// `selection`, and every candidate is counted by its first failure (see the crate documentation). Call
+    /// it on every batch of the tick as the batch arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate and its
     /// [`Choice`] are bit for bit those of [`Checker::check_full`].
     pub fn screen(
         &self,

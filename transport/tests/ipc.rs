@@ -966,8 +966,8 @@ fn every_type_name_carries_the_layout_version() {
 }
 
 /// `BatchOutbox::prefault` makes every page of the candidate publisher's segment resident (`mincore` over
-/// its mapping, `BatchOutbox::segment_mapping`: none resident but the few the allocator wrote before, all after), and
-/// a batch still goes through afterwards.
+/// its mapping, `BatchOutbox::segment_mapping`: none resident but the few the allocator wrote before, all
+/// after), and a batch still goes through afterwards.
 #[test]
 fn prefault_makes_the_candidate_segment_resident() {
     let ns = namespace("prefault");
