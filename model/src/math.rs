@@ -113,6 +113,29 @@ pub fn sin_cos_lanes<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
     (sin, cos)
 }
 
+/// `a.max(b)` for a non-NaN `a`, bit for bit (test
+/// `the_selects_are_max_and_min_for_a_non_nan_first_argument`), without `f64::max`'s test of `a` for NaN:
+/// a compare and a select, where `f64::max` takes three vector instructions. A NaN `a` is returned as it
+/// is, so a NaN state stays NaN (the checker rejects it as malformed) instead of being replaced by `b`. Of
+/// two zeros it gives `a`, on every CPU (`f64::max` leaves that to the instruction set: x86-64 gives `a`).
+#[inline(always)]
+pub fn larger(a: f64, b: f64) -> f64 {
+    if b > a { b } else { a }
+}
+
+/// `a.min(b)` for a non-NaN `a`, as [`larger`] is `max`.
+#[inline(always)]
+pub fn smaller(a: f64, b: f64) -> f64 {
+    if b < a { b } else { a }
+}
+
+/// `f64::signum` for a non-NaN `a` (`-1.0` for `-0.0`, as `signum` gives), without its NaN test: `1.0` with the
+/// sign bit of `a`.
+#[inline(always)]
+pub fn sign_of(a: f64) -> f64 {
+    1.0f64.copysign(a)
+}
+
 /// `[f(0), .., f(L - 1)]` by a plain counted loop: with straight-line `f`, the compiler computes the lanes
 /// in vector instructions (more reliably than through `std::array::from_fn`).
 #[inline(always)]
@@ -270,6 +293,44 @@ mod tests {
             "worst errors {worst:?} ulp; library {libm_worst} ulp; differs from it at {differ} of 200000"
         );
         assert!(worst[0] < 0.9 && worst[1] < 0.9, "worst errors {worst:?} ulp");
+    }
+
+    #[test]
+    fn the_selects_are_max_and_min_for_a_non_nan_first_argument() {
+        use std::hint::black_box;
+        let mut values = vec![
+            0.0,
+            -0.0,
+            1e-310,
+            -1e-310,
+            1.0,
+            -1.0,
+            2.5e7,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        values.extend((0..200).map(|i| spread(i, -20.0, 20.0)));
+        let seconds: Vec<f64> = values.iter().copied().chain([f64::NAN]).collect();
+        for &a in &values {
+            for &b in &seconds {
+                let (a, b) = (black_box(a), black_box(b));
+                // A tie of two zeros is the one case where the instruction set decides the result of
+                // `f64::max` (x86-64's maxsd gives the first argument, as `larger` does everywhere).
+                if a == 0.0 && b == 0.0 && !cfg!(target_arch = "x86_64") {
+                    continue;
+                }
+                assert_eq!(larger(a, b).to_bits(), a.max(b).to_bits(), "larger({a:e}, {b:e})");
+                assert_eq!(
+                    smaller(a, b).to_bits(),
+                    a.min(b).to_bits(),
+                    "smaller({a:e}, {b:e})"
+                );
+            }
+            assert_eq!(sign_of(a).to_bits(), a.signum().to_bits(), "sign_of({a:e})");
+        }
+        // A NaN first argument is passed on, not replaced (the difference from `f64::max`).
+        assert!(larger(f64::NAN, 1.0).is_nan() && smaller(f64::NAN, 1.0).is_nan());
     }
 
     #[test]

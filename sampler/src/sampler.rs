@@ -1,7 +1,7 @@
 //! The state-space sampler of DESIGN section 5: terminal grid, lateral quintics, speed profiles and the
 //! roll-out of each reference through the controller model.
 
-use model::math::each;
+use model::math::{each, larger, smaller};
 use model::{
     ActuatorLimits, Candidate, CandidateOrigin, ConfigError, ControllerModel, Discretization, Input,
     InputPolytope, MAX_HORIZON, Road, RoadConfig, Scene, State, Trajectory, VehicleParams, idx,
@@ -15,8 +15,16 @@ use crate::error::SamplerError;
 use crate::frenet::{FrenetState, LateralQuintic};
 use crate::tracking::{LateralReference, TrackingLaw};
 
-/// Candidates rolled out together on one thread (see `Sampler::fill_sampled`).
+/// Candidates rolled out together on one thread in the portable instructions (see `Sampler::fill_sampled`):
+/// four lanes are two SSE2 registers per quantity.
 const LANES: usize = 4;
+/// Candidates rolled out together in AVX2: eight lanes are two 256-bit registers per quantity, two
+/// independent chains the processor interleaves (measured in docs/PERFORMANCE.md against four).
+#[cfg(target_arch = "x86_64")]
+const AVX2_LANES: usize = 8;
+/// Candidates per task of [`Sampler::generate_parallel`]: a multiple of every lane count, so that a task
+/// splits into full groups wherever the batch allows.
+const TASK_CANDIDATES: usize = 8;
 
 /// A step index past every horizon: "never" for [`Spec::limit_from`].
 const NEVER: usize = usize::MAX;
@@ -136,7 +144,7 @@ impl BrakingBoundary {
         let mut fyf = [f64::INFINITY; L];
         for i in 0..self.side_rows {
             let (offset, slope) = (self.side_offset[i], self.side_slope[i]);
-            fyf = each::<L>(|lane| fyf[lane].min(scale[lane] * offset + slope * fx[lane]));
+            fyf = each::<L>(|lane| smaller(fyf[lane], scale[lane] * offset + slope * fx[lane]));
         }
         fyf
     }
@@ -147,7 +155,7 @@ impl BrakingBoundary {
         let mut fx = [f64::NEG_INFINITY; L];
         for i in 0..self.rows {
             let (offset, slope) = (self.offset[i], self.slope[i]);
-            fx = each::<L>(|lane| fx[lane].max(scale[lane] * offset + slope * fyf[lane]));
+            fx = each::<L>(|lane| larger(fx[lane], scale[lane] * offset + slope * fyf[lane]));
         }
         fx
     }
@@ -529,10 +537,9 @@ impl Sampler {
     pub fn generate_parallel(&self, first_index: usize, out: &mut [Candidate]) -> Result<(), SamplerError> {
         self.check_range(first_index, out.len())?;
         let instructions = Instructions::detect();
-        out.par_chunks_mut(LANES)
-            .with_min_len(2)
+        out.par_chunks_mut(TASK_CANDIDATES)
             .enumerate()
-            .for_each(|(i, chunk)| self.fill_run_in(instructions, first_index + i * LANES, chunk));
+            .for_each(|(i, chunk)| self.fill_run_in(instructions, first_index + i * TASK_CANDIDATES, chunk));
         Ok(())
     }
 
@@ -679,34 +686,44 @@ impl Sampler {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn fill_run_avx2(&self, first: usize, out: &mut [Candidate]) {
-        self.fill_run_portable(first, out)
+        self.fill_run::<AVX2_LANES>(first, out)
     }
 
     /// [`Sampler::fill_run_in`] in the instructions of the build's target (SSE2 on a default x86-64 build).
-    /// Inlined into each caller so that [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
-    #[inline(always)]
     fn fill_run_portable(&self, first: usize, out: &mut [Candidate]) {
-        let grid = self.grid_size();
-        let mut index = first;
-        for chunk in out.chunks_mut(LANES) {
-            match <&mut [Candidate; LANES]>::try_from(&mut *chunk) {
-                Ok(group) if index + LANES <= grid => self.fill_sampled(index, group),
-                _ => {
-                    for (j, candidate) in chunk.iter_mut().enumerate() {
-                        self.fill(index + j, candidate);
-                    }
-                }
-            }
-            index += chunk.len();
-        }
+        self.fill_run::<LANES>(first, out)
     }
 
+    /// Fill `out` from candidate `first` on: sampled candidates `L` (at least [`LANES`]) at a time while a
+    /// whole group is left in the grid, then [`LANES`] at a time, then one by one (the grid's tail), and the
+    /// previous plan and its copies one by one. Inlined into each caller so that [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
     #[inline(always)]
-    fn fill(&self, index: usize, candidate: &mut Candidate) {
-        if index < self.grid_size() {
+    fn fill_run<const L: usize>(&self, first: usize, out: &mut [Candidate]) {
+        let grid = self.grid_size();
+        let sampled = grid.saturating_sub(first).min(out.len());
+        let (sampled_out, rest) = out.split_at_mut(sampled);
+        let mut index = first;
+        let mut groups = sampled_out.chunks_exact_mut(L);
+        for group in &mut groups {
+            let group: &mut [Candidate; L] = group.try_into().expect("chunks_exact_mut gives groups of L");
+            self.fill_sampled(index, group);
+            index += L;
+        }
+        let tail = groups.into_remainder();
+        let mut halves = tail.chunks_exact_mut(LANES);
+        for group in &mut halves {
+            let group: &mut [Candidate; LANES] =
+                group.try_into().expect("chunks_exact_mut gives groups of LANES");
+            self.fill_sampled(index, group);
+            index += LANES;
+        }
+        for candidate in halves.into_remainder() {
             self.fill_sampled(index, std::array::from_mut(candidate));
-        } else {
+            index += 1;
+        }
+        for candidate in rest {
             self.fill_previous(index, candidate);
+            index += 1;
         }
     }
 
@@ -757,7 +774,7 @@ impl Sampler {
             // together, each quantity of every lane in turn (vector instructions).
             let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[idx::S][lane]));
             // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
-            let mut speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
+            let mut speed_target = each::<L>(|lane| larger(vx0 + accelerations[lane] * t_next, 0.0));
             let mut fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
             // Limit braking: the law plans with the braking the boundary gives at the last front force.
             // The boundary is evaluated for every lane in vector operations and kept where a lane limits.
@@ -773,7 +790,7 @@ impl Sampler {
                 });
                 speed_target = each::<L>(|lane| {
                     if limiting[lane] > 0.0 {
-                        (x[idx::VX][lane] + fx[lane] / self.mass_per_step).max(0.0)
+                        larger(x[idx::VX][lane] + fx[lane] / self.mass_per_step, 0.0)
                     } else {
                         speed_target[lane]
                     }
@@ -807,10 +824,10 @@ impl Sampler {
                     }
                 });
                 let capacity = self.braking.lateral_capacity_lanes(&capacity_fx, &capacity_scale);
-                let most = each::<L>(|lane| (capacity[lane] - inset).max(0.0));
+                let most = each::<L>(|lane| larger(capacity[lane] - inset, 0.0));
                 fyf = each::<L>(|lane| {
                     if saturate[lane] && saturating {
-                        fyf[lane].clamp(-most[lane], most[lane])
+                        smaller(larger(fyf[lane], -most[lane]), most[lane])
                     } else {
                         fyf[lane]
                     }
@@ -929,7 +946,7 @@ impl Sampler {
     fn limit_braking_lanes<const L: usize>(&self, fyf: &[f64; L], scale: &[f64; L]) -> [f64; L] {
         let strongest = self.braking.strongest_braking_lanes(fyf, scale);
         let inset = self.config.families.limit_inset;
-        each::<L>(|lane| (strongest[lane] + inset).min(0.0))
+        each::<L>(|lane| smaller(strongest[lane] + inset, 0.0))
     }
 
     /// The braking force, N, that takes the speed `vx` (m/s) down to 1e-9 of itself in one step.

@@ -40,7 +40,7 @@
 //! approximations (small angles in `d'`, the rear tyre evaluated on `tan(alpha) = z / vc` directly, the
 //! next step's `Fx` taken equal to this one's) cost tracking accuracy, never consistency.
 
-use model::math::each;
+use model::math::{each, larger, sign_of, smaller};
 use model::{ControllerModel, Input, State, idx};
 use nalgebra::{Matrix4, Vector4};
 
@@ -157,24 +157,24 @@ impl TrackingLaw {
             &x[idx::VX],
             &x[idx::VY],
         );
-        let speed = each::<L>(|i| vx[i].max(0.0));
+        let speed = each::<L>(|i| larger(vx[i], 0.0));
 
         // Free response of this step (Fyf = 0), with the rear force the model will use. Divisions are
         // few and shared: each step of a roll-out waits for the one before, so latency is what counts.
         let rear = each_axle::<L>(|i| RearAxle::new(rear_capacity[i], self.c_rear));
-        let inv_vc0 = each::<L>(|i| 1.0 / vx[i].max(self.v_min));
+        let inv_vc0 = each::<L>(|i| 1.0 / larger(vx[i], self.v_min));
         let z0 = each::<L>(|i| vy[i] - self.lr * r[i]);
         let (y0, _) = RearAxle::force_lanes(&rear, &each::<L>(|i| z0[i] * inv_vc0[i]));
         let r1 = each::<L>(|i| r[i] - self.ts_lr_per_iz * y0[i]);
         let z1 = each::<L>(|i| z0[i] + ts * (self.c2 * y0[i] - vx[i] * r[i]));
         // The next step's rear force and slope at the predicted slip (same Fx assumed).
-        let vc1 = each::<L>(|i| vx_next[i].max(self.v_min));
+        let vc1 = each::<L>(|i| larger(vx_next[i], self.v_min));
         let inv_vc1 = each::<L>(|i| 1.0 / vc1[i]);
         let (y1, dy_dq) = RearAxle::force_lanes(&rear, &each::<L>(|i| z1[i] * inv_vc1[i]));
         let slope = each::<L>(|i| dy_dq[i] * inv_vc1[i]);
 
         // Outer loop: the yaw rate that makes the lateral offset follow the reference.
-        let w = each::<L>(|i| cfg.path_frequency * (speed[i] * self.inv_fade_speed).min(1.0));
+        let w = each::<L>(|i| cfg.path_frequency * smaller(speed[i] * self.inv_fade_speed, 1.0));
         let s = each::<L>(|i| small_angle_sin_cos(dpsi[i]).0);
         let c = each::<L>(|i| small_angle_sin_cos(dpsi[i]).1);
         let d_dot = each::<L>(|i| speed[i] * s[i] + vy[i] * c[i]);
@@ -202,7 +202,8 @@ impl TrackingLaw {
             kappa[i] * speed[i] * (1.0 + kappa[i] * d[i])
                 + lateral_accel[i] * speed[i] * inv_v_eff[i] * inv_v_eff[i]
         });
-        let slip_des = each::<L>(|i| -vx_next[i].max(0.0) * vc1[i] * yaw_rate_des[i] * self.inv_c2_c_rear);
+        let slip_des =
+            each::<L>(|i| -larger(vx_next[i], 0.0) * vc1[i] * yaw_rate_des[i] * self.inv_c2_c_rear);
         let yaw_rate_target = each::<L>(|i| r[i] + cfg.yaw_rate_share * (yaw_rate_des[i] - r[i]));
 
         // Two-step plan (F, G): yaw rate and rear slip two steps ahead are linear in (F, G),
@@ -213,11 +214,14 @@ impl TrackingLaw {
         let rhs_r = each::<L>(|i| yaw_rate_target[i] - r1[i] + self.ts_lr_per_iz * y1[i]);
         let rhs_z = each::<L>(|i| slip_des[i] - (z1[i] + ts * (self.c2 * y1[i] - vx_next[i] * r1[i])));
         let det = each::<L>(|i| {
-            (self.det_per_speed * vx_next[i] - self.det_per_slope * slope[i]).max(self.min_determinant)
+            larger(
+                self.det_per_speed * vx_next[i] - self.det_per_slope * slope[i],
+                self.min_determinant,
+            )
         });
         each::<L>(|i| {
             let force = (self.gamma * rhs_r[i] - self.beta * rhs_z[i]) / det[i];
-            force.clamp(-cfg.max_front_force, cfg.max_front_force)
+            smaller(larger(force, -cfg.max_front_force), cfg.max_front_force)
         })
     }
 
@@ -259,9 +263,9 @@ impl RearAxle {
         let force = each::<L>(|i| {
             let axle = &axles[i];
             let force = if rest[i] > 0.0 {
-                -q[i].signum() * axle.capacity * (1.0 - rest[i] * rest[i] * rest[i])
+                -sign_of(q[i]) * axle.capacity * (1.0 - rest[i] * rest[i] * rest[i])
             } else {
-                -q[i].signum() * axle.capacity
+                -sign_of(q[i]) * axle.capacity
             };
             if axle.capacity <= 0.0 { 0.0 } else { force }
         });
