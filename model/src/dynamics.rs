@@ -12,6 +12,9 @@ use crate::math;
 use crate::params::VehicleParams;
 use crate::tyre::{fiala_tan, fiala_tan_with_derivatives};
 
+/// Lanes of f64 in one 256-bit vector register: the width [`ControllerModel::step_soa`] splits wider steps into.
+const GROUP: usize = 4;
+
 /// Vehicle state `[s, d, dpsi, psidot, vx, vy]` in m, m, rad, rad/s, m/s, m/s.
 pub type State = Vector6<f64>;
 /// Input `[Fyf, Fx]`: front lateral force and total longitudinal force, N.
@@ -128,7 +131,13 @@ impl ControllerModel {
     /// heading's sine and cosine are [`math::sin_cos`]'s, the same bits in every build and every lane.
     #[inline]
     pub fn derivative(&self, x: &State, u: &Input, mu: f64, kappa: f64) -> State {
-        let f = self.derivative_soa(&x.data.0[0].map(|v| [v]), &u.data.0[0].map(|v| [v]), mu, &[kappa]);
+        let f = self.derivative_soa(
+            &x.data.0[0].map(|v| [v]),
+            &u.data.0[0].map(|v| [v]),
+            mu,
+            &[kappa],
+            math::sin_cos_lanes,
+        );
         State::from(f.map(|v| v[0]))
     }
 
@@ -143,6 +152,7 @@ impl ControllerModel {
         u: &[[f64; L]; 2],
         mu: f64,
         kappa: &[f64; L],
+        sin_cos_lanes: impl Fn([f64; L]) -> ([f64; L], [f64; L]),
     ) -> [[f64; L]; 6] {
         let p = &self.vehicle;
         let (d, dpsi, r, vx, vy) = (
@@ -153,7 +163,7 @@ impl ControllerModel {
             &x[idx::VY],
         );
         let (fyf, fx) = (&u[idx::FYF], &u[idx::FX]);
-        let (sin, cos) = math::sin_cos_lanes::<L>(*dpsi);
+        let (sin, cos) = sin_cos_lanes(*dpsi);
         let sdot = math::each::<L>(|i| (vx[i] * cos[i] - vy[i] * sin[i]) / (1.0 - d[i] * kappa[i]));
         // the rear tyre: `rear_lateral_force`, step by step
         let tan_alpha_r = math::each::<L>(|i| (vy[i] - p.lr * r[i]) / vx[i].max(p.v_min));
@@ -212,7 +222,24 @@ impl ControllerModel {
         mu: f64,
         kappa: &[f64; L],
     ) -> [[f64; L]; 6] {
-        let f = self.derivative_soa(x, u, mu, kappa);
+        let f = if L > GROUP && L.is_multiple_of(GROUP) {
+            // Wider than one 256-bit register: the derivative in groups of four lanes, each with the
+            // sine and cosine inlined. Left to itself, the compiler put half of the 8-lane derivative
+            // in scalar instructions (docs/PERFORMANCE.md: the AVX2 roll-out 1.58 -> 1.15 ms per tick).
+            let mut f = [[0.0; L]; 6];
+            for first in (0..L).step_by(GROUP) {
+                let x: [[f64; GROUP]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| x[j][first + i]));
+                let u: [[f64; GROUP]; 2] = std::array::from_fn(|j| std::array::from_fn(|i| u[j][first + i]));
+                let kappa: [f64; GROUP] = std::array::from_fn(|i| kappa[first + i]);
+                let part = self.derivative_soa(&x, &u, mu, &kappa, math::sin_cos_lanes_inlined);
+                for (whole, part) in f.iter_mut().zip(&part) {
+                    whole[first..first + GROUP].copy_from_slice(part);
+                }
+            }
+            f
+        } else {
+            self.derivative_soa(x, u, mu, kappa, math::sin_cos_lanes)
+        };
         std::array::from_fn(|j| math::each::<L>(|i| x[j][i] + self.ts * f[j][i]))
     }
 
@@ -428,6 +455,20 @@ mod tests {
             }
             let two = m.step_lanes(&[x[0], x[1]], &[u[0], u[1]], mu, &[kappa[0], kappa[1]]);
             assert_eq!([two[0], two[1]], [lanes[0], lanes[1]]);
+            // eight lanes take the grouped path (two groups of four, the sine and cosine inlined)
+            let more: [(State, Input, f64, f64); 4] = std::array::from_fn(|_| random_point(&mut rng, &m));
+            let x8: [State; 8] = std::array::from_fn(|i| if i < 4 { x[i] } else { more[i - 4].0 });
+            let u8: [Input; 8] = std::array::from_fn(|i| if i < 4 { u[i] } else { more[i - 4].1 });
+            let kappa8: [f64; 8] = std::array::from_fn(|i| if i < 4 { kappa[i] } else { more[i - 4].3 });
+            let eight = m.step_lanes(&x8, &u8, mu, &kappa8);
+            for i in 0..8 {
+                let scalar = m.step(&x8[i], &u8[i], mu, kappa8[i]);
+                assert!(
+                    (0..6).all(|j| eight[i][j].to_bits() == scalar[j].to_bits()),
+                    "lane {i} of 8: {:?} vs {scalar:?}",
+                    eight[i]
+                );
+            }
         }
     }
 

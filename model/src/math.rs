@@ -103,8 +103,18 @@ pub fn sin_cos(a: f64) -> (f64, f64) {
 }
 
 /// `(sin a[i], cos a[i])` for each lane `i`, each bit for bit [`sin_cos`]`(a[i])`, in vector instructions.
+/// Left to the compiler to inline or not: it keeps it out of line in the sampler's portable roll-out, where
+/// inlining measured slower (docs/PERFORMANCE.md); see [`sin_cos_lanes_inlined`].
 #[inline]
 pub fn sin_cos_lanes<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
+    sin_cos_lanes_inlined(a)
+}
+
+/// [`sin_cos_lanes`] always inlined, so that it runs in the caller's instructions: in the AVX2 roll-out
+/// one 256-bit operation per step of the method instead of two SSE2 ones (out of line it is compiled for
+/// the build's baseline).
+#[inline(always)]
+pub fn sin_cos_lanes_inlined<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
     let mut sin = [0.0; L];
     let mut cos = [0.0; L];
     for i in 0..L {
