@@ -200,6 +200,25 @@ impl Road {
         self.segment_at(s).curvature
     }
 
+    /// [`Road::curvature_at`] of `L` arc lengths `s[i]` (m), 1/m, bit for bit, without a branch: every
+    /// piece after the first is tested in order and the last one that starts at or before `s[i]` is kept
+    /// (the piece `segment_at` finds from the end), so the lanes stay in vector instructions.
+    #[inline(always)]
+    pub fn curvature_lanes<const L: usize>(&self, s: &[f64; L]) -> [f64; L] {
+        let used = &self.segments[..(self.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)];
+        let mut kappa = [used[0].curvature; L];
+        for seg in &used[1..] {
+            kappa = crate::math::each::<L>(|i| {
+                if seg.s_start <= s[i] {
+                    seg.curvature
+                } else {
+                    kappa[i]
+                }
+            });
+        }
+        kappa
+    }
+
     /// Cartesian position of the road-frame point `(s, d)` and the heading of the reference line there.
     pub fn to_cartesian(&self, s: f64, d: f64) -> (f64, f64, f64) {
         let seg = self.segment_at(s);
@@ -367,6 +386,45 @@ mod tests {
         assert_eq!(road.curvature_at(69.0), 0.02);
         assert_eq!(road.curvature_at(500.0), -0.01);
         assert_eq!(road.curvature_at(-5.0), 0.0);
+    }
+
+    #[test]
+    fn the_curvature_of_lanes_is_the_curvature_at_each_lane() {
+        let pieces = |curvatures: &[f64]| RoadConfig {
+            segments: curvatures
+                .iter()
+                .map(|&curvature| SegmentConfig {
+                    length: 25.0,
+                    curvature,
+                })
+                .collect(),
+            ..RoadConfig::default()
+        };
+        let roads = [
+            Road::new(&RoadConfig::default()),
+            Road::new(&pieces(&[0.0])),
+            Road::new(&pieces(&[0.0, 0.02, -0.01, 0.0, 0.015])),
+        ];
+        // every join and its neighbours, before the start, far past the end, and not a number
+        let mut s: Vec<f64> = (0..=6)
+            .flat_map(|j| {
+                let join = 25.0 * j as f64;
+                [join.next_down(), join, join.next_up(), join + 12.5]
+            })
+            .collect();
+        s.extend([-5.0, -0.0, 1e9, f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+        while !s.len().is_multiple_of(8) {
+            s.push(3.0);
+        }
+        for road in &roads {
+            for lanes in s.chunks_exact(8) {
+                let lanes: [f64; 8] = lanes.try_into().unwrap();
+                let got = road.curvature_lanes(&lanes);
+                for (i, &si) in lanes.iter().enumerate() {
+                    assert_eq!(got[i].to_bits(), road.curvature_at(si).to_bits(), "s = {si}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -770,9 +770,9 @@ impl Sampler {
         let mut last_fyf = [self.last_fyf; L];
         for k in 0..n {
             let t_next = (k + 1) as f64 * ts;
-            // The curvature lookups (a search over the road's pieces) first, then the law of all lanes
-            // together, each quantity of every lane in turn (vector instructions).
-            let kappas: [f64; L] = std::array::from_fn(|lane| self.road.curvature_at(x[idx::S][lane]));
+            // The curvatures under the lanes first, then the law of all lanes together, each quantity of
+            // every lane in turn (vector instructions).
+            let kappas: [f64; L] = self.road.curvature_lanes(&x[idx::S]);
             // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
             let mut speed_target = each::<L>(|lane| larger(vx0 + accelerations[lane] * t_next, 0.0));
             let mut fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
@@ -788,9 +788,11 @@ impl Sampler {
                         fx[lane]
                     }
                 });
+                // every lane's value, then the select: a division under the condition stayed scalar
+                let limited = each::<L>(|lane| larger(x[idx::VX][lane] + fx[lane] / self.mass_per_step, 0.0));
                 speed_target = each::<L>(|lane| {
                     if limiting[lane] > 0.0 {
-                        larger(x[idx::VX][lane] + fx[lane] / self.mass_per_step, 0.0)
+                        limited[lane]
                     } else {
                         speed_target[lane]
                     }
