@@ -659,12 +659,12 @@ impl Sampler {
         (pair / n_dur, pair % n_dur, index % n_acc)
     }
 
-    /// Fill `out` with candidates `first..first + out.len()`: sampled ones `LANES` at a time, the rest
+    /// Fill `out` with candidates `first..first + out.len()`: sampled ones in groups of lanes, the rest
     /// (a short tail, the previous plan) one by one, in `instructions` (the portable path where the
     /// processor lacks them).
     ///
-    /// On x86-64 processors with AVX2 the same code is compiled a second time for them: each operation of
-    /// four lanes is then one instruction instead of two. The bits do not change: the roll-out uses only
+    /// On x86-64 processors with AVX2 the same code is compiled a second time for them, in groups of
+    /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two. The bits do not change: the roll-out uses only
     /// IEEE operations that are correctly rounded (+, -, *, /, sqrt, min, max, comparisons and selects) in
     /// either instruction set, and Rust never fuses a multiply and an add unless asked to (`mul_add`), so
     /// enabling FMA lets nothing be contracted (tests/consistency.rs compares the two paths bit for bit).

@@ -289,8 +289,8 @@ fn braking_to_a_stop_never_reverses_the_car() {
     }
 }
 
-/// The vectorised roll-out (candidates in groups of four lanes: `ControllerModel::step_soa`, the law and
-/// `model::math::sin_cos` four at a time) against the scalar path (each candidate generated alone, one
+/// The vectorised roll-out (candidates in groups of four lanes, eight in AVX2: `ControllerModel::step_soa`,
+/// the law and `model::math::sin_cos` across the lanes) against the scalar path (each candidate generated alone, one
 /// lane): the same bits, on straight and curved roads, wet and dry, from perturbed states, candidates
 /// braking to a stop (the no-reverse rule) included.
 #[test]
