@@ -12,7 +12,8 @@ use crate::math;
 use crate::params::VehicleParams;
 use crate::tyre::{fiala_tan, fiala_tan_with_derivatives};
 
-/// Lanes of f64 in one 256-bit vector register: the width [`ControllerModel::step_soa`] splits wider steps into.
+/// Lanes of f64 in one 256-bit vector register: the width [`ControllerModel::step_soa`] splits wider steps
+/// into.
 const GROUP: usize = 4;
 
 /// Vehicle state `[s, d, dpsi, psidot, vx, vy]` in m, m, rad, rad/s, m/s, m/s.

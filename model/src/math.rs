@@ -1,5 +1,6 @@
 //! The elementary function the controller model's step needs, `sin_cos`, written so that it is the same
-//! function, bit for bit, in every build on every CPU and in every lane of a vector:
+//! function, bit for bit, in every build on every CPU and in every lane of a vector (and the lanes' helpers
+//! [`each`], [`larger`], [`smaller`], [`sign_of`]):
 //!
 //! - only IEEE-754 double additions, subtractions and multiplications (each correctly rounded, never
 //!   contracted into a fused multiply-add: Rust does not contract, and none is written), plus exact bit
@@ -8,9 +9,9 @@
 //!   function per lane), so a lane's result is the scalar result; the lane version is branch-free so the
 //!   compiler turns the `L` copies into vector instructions (two doubles per SSE2 register on x86-64).
 //!
-//! Why: the sampler rolls out about 1000 candidates per tick through `ControllerModel::step`, four at a
-//! time, and must store the model's own next state (DESIGN 5.4); the library's `sin_cos` is one call per
-//! value that no compiler vectorises, and its bits may differ between C libraries. The optimizer, the
+//! Why: the sampler rolls out about 1000 candidates per tick through `ControllerModel::step`, four or
+//! eight at a time, and must store the model's own next state (DESIGN 5.4); the library's `sin_cos` is one
+//! call per value that no compiler vectorises, and its bits may differ between C libraries. The optimizer, the
 //! checker's consistency test and the sampler all call the model, so they all use this function.
 //!
 //! Method (fdlibm's, as in FreeBSD's and musl's `sin`/`cos`): `n = round(a 2/pi)` by adding and removing
@@ -123,24 +124,26 @@ pub fn sin_cos_lanes_inlined<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]
     (sin, cos)
 }
 
-/// `a.max(b)` for a non-NaN `a`, bit for bit (test
+/// `a.max(b)` for a non-NaN `a` and a `b` that is not a constant, bit for bit (test
 /// `the_selects_are_max_and_min_for_a_non_nan_first_argument`), without `f64::max`'s test of `a` for NaN:
-/// a compare and a select, where `f64::max` takes three vector instructions. A NaN `a` is returned as it
-/// is, so a NaN state stays NaN (the checker rejects it as malformed) instead of being replaced by `b`. Of
-/// two zeros it gives `a`, on every CPU (`f64::max` leaves that to the instruction set: x86-64 gives `a`).
+/// a compare and a select, where `f64::max` of a variable takes three vector instructions. A NaN `a` is
+/// returned as it is, so a NaN state stays NaN (the checker rejects it as malformed) instead of being
+/// replaced by `b`. Of two zeros it gives `a`, as the compiler's general lowering of `f64::max` does. Where
+/// `b` is a literal, `f64::max` is one instruction already and gives `b` of two zeros, so those places keep
+/// `max` (`(-0.0).max(0.0)` is `+0.0` there, `larger(-0.0, 0.0)` is `-0.0`).
 #[inline(always)]
 pub fn larger(a: f64, b: f64) -> f64 {
     if b > a { b } else { a }
 }
 
-/// `a.min(b)` for a non-NaN `a`, as [`larger`] is `max`.
+/// `a.min(b)` for a non-NaN `a` and a `b` that is not a constant, as [`larger`] is `max`.
 #[inline(always)]
 pub fn smaller(a: f64, b: f64) -> f64 {
     if b < a { b } else { a }
 }
 
-/// `f64::signum` for a non-NaN `a` (`-1.0` for `-0.0`, as `signum` gives), without its NaN test: `1.0` with the
-/// sign bit of `a`.
+/// `f64::signum` for a non-NaN `a` (`-1.0` for `-0.0`, as `signum` gives), without its NaN test: `1.0`
+/// with the sign bit of `a`.
 #[inline(always)]
 pub fn sign_of(a: f64) -> f64 {
     1.0f64.copysign(a)
@@ -325,8 +328,8 @@ mod tests {
         for &a in &values {
             for &b in &seconds {
                 let (a, b) = (black_box(a), black_box(b));
-                // A tie of two zeros is the one case where the instruction set decides the result of
-                // `f64::max` (x86-64's maxsd gives the first argument, as `larger` does everywhere).
+                // Of two zeros, which one `f64::max` of two variables gives is the compiler's lowering
+                // (on x86-64 the first argument, as `larger` gives everywhere).
                 if a == 0.0 && b == 0.0 && !cfg!(target_arch = "x86_64") {
                     continue;
                 }

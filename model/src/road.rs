@@ -403,7 +403,7 @@ mod tests {
         let roads = [
             Road::new(&RoadConfig::default()),
             Road::new(&pieces(&[0.0])),
-            Road::new(&pieces(&[0.0, 0.02, -0.01, 0.0, 0.015])),
+            Road::new(&pieces(&[0.0, 0.02, -0.01, 0.005, 0.015])),
         ];
         // every join and its neighbours, before the start, far past the end, and not a number
         let mut s: Vec<f64> = (0..=6)

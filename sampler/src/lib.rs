@@ -46,10 +46,10 @@
 //!     keeps failed candidates finite.
 //! - **Dynamic consistency**: `x_0` is the measured state and `x_{k+1} = model.step(x_k, u_k, mu_t,
 //!   road.curvature_at(s_k))` is the stored next state, the very value the model returns, so the check is
-//!   exact (bit-identical), not approximate. The lanes of a group (four in the portable build, eight in AVX2) are stepped
-//!   together by `ControllerModel::step_soa`, which is `step` bit for bit; the heading's sine and cosine come from
-//!   `model::math::sin_cos` (own code, plain IEEE multiplications and additions, the same bits on every CPU
-//!   and in every lane, <= 0.78 ulp), which the model uses everywhere, so the optimizer's linearisation and
+//!   exact (bit-identical), not approximate. The lanes of a group (four on the portable path, eight on
+//!   the AVX2 one) are stepped together by `ControllerModel::step_soa`, which is `step` bit for bit; the
+//!   heading's sine and cosine come from `model::math::sin_cos` (own code, plain IEEE multiplications and
+//!   additions, the same bits on every CPU and in every lane, <= 0.78 ulp), which the model uses everywhere, so the optimizer's linearisation and
 //!   every test that re-steps a candidate see the same function.
 //! - **Previous plan**: the optimizer's last solution shifted by one step (its last input repeated), re-rolled
 //!   from the measured state through the same model (with the same rule that brakes cannot reverse the car);
@@ -152,7 +152,8 @@
 //!
 //! Wall clock of the parts on one thread (`target/release/examples/profile_tick blocked 300`, medians,
 //! 20:40-20:50 UTC): generate 1.58-1.65 ms, fast check 0.42-0.49 ms, full check 1.17-1.38 ms. The same
-//! roll-out with one lane (no interleaving) takes 3.06 ms, with eight lanes the same as with four; a build
+//! roll-out with one lane (no interleaving) takes 3.06 ms, with eight lanes the same as with four
+//! (portable; in AVX2 eight are faster since, docs/PERFORMANCE.md "fourth session"); a build
 //! for `-C target-cpu=x86-64-v3` (AVX2, FMA available) executes 30 % fewer instructions (generate 15.1 M)
 //! in the same time and rolls out the same bits (equal candidate hashes, see the example); five fewer
 //! divisions per step (an experiment, not kept: it would change the model's last bits) saved 4 %. So the

@@ -15,8 +15,9 @@ use crate::error::SamplerError;
 use crate::frenet::{FrenetState, LateralQuintic};
 use crate::tracking::{LateralReference, TrackingLaw};
 
-/// Candidates rolled out together on one thread in the portable instructions (see `Sampler::fill_sampled`):
-/// four lanes are two SSE2 registers per quantity.
+/// Candidates rolled out together on one thread in the portable instructions (see `Sampler::fill_sampled`;
+/// four lanes are two SSE2 registers per quantity), and the group the AVX2 path rolls out the grid's tail
+/// in.
 const LANES: usize = 4;
 /// Candidates rolled out together in AVX2: eight lanes are two 256-bit registers per quantity, two
 /// independent chains the processor interleaves (measured in docs/PERFORMANCE.md against four).
@@ -25,6 +26,9 @@ const AVX2_LANES: usize = 8;
 /// Candidates per task of [`Sampler::generate_parallel`]: a multiple of every lane count, so that a task
 /// splits into full groups wherever the batch allows.
 const TASK_CANDIDATES: usize = 8;
+const _: () = assert!(TASK_CANDIDATES.is_multiple_of(LANES));
+#[cfg(target_arch = "x86_64")]
+const _: () = assert!(TASK_CANDIDATES.is_multiple_of(AVX2_LANES) && AVX2_LANES >= LANES);
 
 /// A step index past every horizon: "never" for [`Spec::limit_from`].
 const NEVER: usize = usize::MAX;
@@ -659,15 +663,15 @@ impl Sampler {
         (pair / n_dur, pair % n_dur, index % n_acc)
     }
 
-    /// Fill `out` with candidates `first..first + out.len()`: sampled ones in groups of lanes, the rest
-    /// (a short tail, the previous plan) one by one, in `instructions` (the portable path where the
-    /// processor lacks them).
+    /// Fill `out` with candidates `first..first + out.len()` ([`Sampler::fill_run`]) in `instructions` (the
+    /// portable path where the processor lacks them).
     ///
     /// On x86-64 processors with AVX2 the same code is compiled a second time for them, in groups of
-    /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two. The bits do not change: the roll-out uses only
-    /// IEEE operations that are correctly rounded (+, -, *, /, sqrt, min, max, comparisons and selects) in
-    /// either instruction set, and Rust never fuses a multiply and an add unless asked to (`mul_add`), so
-    /// enabling FMA lets nothing be contracted (tests/consistency.rs compares the two paths bit for bit).
+    /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two. The bits do not
+    /// change: the roll-out uses only IEEE operations that are correctly rounded (+, -, *, /, sqrt, min,
+    /// max, comparisons and selects) in either instruction set, and Rust never fuses a multiply and an add
+    /// unless asked to (`mul_add`), so enabling FMA lets nothing be contracted (tests/consistency.rs
+    /// compares the two paths bit for bit).
     fn fill_run_in(&self, instructions: Instructions, first: usize, out: &mut [Candidate]) {
         match instructions {
             #[cfg(target_arch = "x86_64")]
@@ -696,28 +700,25 @@ impl Sampler {
 
     /// Fill `out` from candidate `first` on: sampled candidates `L` (at least [`LANES`]) at a time while a
     /// whole group is left in the grid, then [`LANES`] at a time, then one by one (the grid's tail), and the
-    /// previous plan and its copies one by one. Inlined into each caller so that [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
+    /// previous plan and its copies one by one. Inlined into each caller so that
+    /// [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
     #[inline(always)]
     fn fill_run<const L: usize>(&self, first: usize, out: &mut [Candidate]) {
         let grid = self.grid_size();
         let sampled = grid.saturating_sub(first).min(out.len());
         let (sampled_out, rest) = out.split_at_mut(sampled);
         let mut index = first;
-        let mut groups = sampled_out.chunks_exact_mut(L);
-        for group in &mut groups {
-            let group: &mut [Candidate; L] = group.try_into().expect("chunks_exact_mut gives groups of L");
+        let (groups, tail) = sampled_out.as_chunks_mut::<L>();
+        for group in groups {
             self.fill_sampled(index, group);
             index += L;
         }
-        let tail = groups.into_remainder();
-        let mut halves = tail.chunks_exact_mut(LANES);
-        for group in &mut halves {
-            let group: &mut [Candidate; LANES] =
-                group.try_into().expect("chunks_exact_mut gives groups of LANES");
+        let (small_groups, singles) = tail.as_chunks_mut::<LANES>();
+        for group in small_groups {
             self.fill_sampled(index, group);
             index += LANES;
         }
-        for candidate in halves.into_remainder() {
+        for candidate in singles {
             self.fill_sampled(index, std::array::from_mut(candidate));
             index += 1;
         }
@@ -774,7 +775,7 @@ impl Sampler {
             // every lane in turn (vector instructions).
             let kappas: [f64; L] = self.road.curvature_lanes(&x[idx::S]);
             // Piecewise-affine speed profile applied to vx, tracked deadbeat: vx_ref(t) = max(vx0 + a t, 0).
-            let mut speed_target = each::<L>(|lane| larger(vx0 + accelerations[lane] * t_next, 0.0));
+            let mut speed_target = each::<L>(|lane| (vx0 + accelerations[lane] * t_next).max(0.0));
             let mut fx = each::<L>(|lane| self.mass_per_step * (speed_target[lane] - x[idx::VX][lane]));
             // Limit braking: the law plans with the braking the boundary gives at the last front force.
             // The boundary is evaluated for every lane in vector operations and kept where a lane limits.
@@ -789,7 +790,7 @@ impl Sampler {
                     }
                 });
                 // every lane's value, then the select: a division under the condition stayed scalar
-                let limited = each::<L>(|lane| larger(x[idx::VX][lane] + fx[lane] / self.mass_per_step, 0.0));
+                let limited = each::<L>(|lane| (x[idx::VX][lane] + fx[lane] / self.mass_per_step).max(0.0));
                 speed_target = each::<L>(|lane| {
                     if limiting[lane] > 0.0 {
                         limited[lane]
@@ -826,7 +827,7 @@ impl Sampler {
                     }
                 });
                 let capacity = self.braking.lateral_capacity_lanes(&capacity_fx, &capacity_scale);
-                let most = each::<L>(|lane| larger(capacity[lane] - inset, 0.0));
+                let most = each::<L>(|lane| (capacity[lane] - inset).max(0.0));
                 fyf = each::<L>(|lane| {
                     if saturate[lane] && saturating {
                         smaller(larger(fyf[lane], -most[lane]), most[lane])
@@ -948,7 +949,7 @@ impl Sampler {
     fn limit_braking_lanes<const L: usize>(&self, fyf: &[f64; L], scale: &[f64; L]) -> [f64; L] {
         let strongest = self.braking.strongest_braking_lanes(fyf, scale);
         let inset = self.config.families.limit_inset;
-        each::<L>(|lane| smaller(strongest[lane] + inset, 0.0))
+        each::<L>(|lane| (strongest[lane] + inset).min(0.0))
     }
 
     /// The braking force, N, that takes the speed `vx` (m/s) down to 1e-9 of itself in one step.

@@ -157,7 +157,7 @@ impl TrackingLaw {
             &x[idx::VX],
             &x[idx::VY],
         );
-        let speed = each::<L>(|i| larger(vx[i], 0.0));
+        let speed = each::<L>(|i| vx[i].max(0.0));
 
         // Free response of this step (Fyf = 0), with the rear force the model will use. Divisions are
         // few and shared: each step of a roll-out waits for the one before, so latency is what counts.
@@ -174,7 +174,7 @@ impl TrackingLaw {
         let slope = each::<L>(|i| dy_dq[i] * inv_vc1[i]);
 
         // Outer loop: the yaw rate that makes the lateral offset follow the reference.
-        let w = each::<L>(|i| cfg.path_frequency * smaller(speed[i] * self.inv_fade_speed, 1.0));
+        let w = each::<L>(|i| cfg.path_frequency * (speed[i] * self.inv_fade_speed).min(1.0));
         let s = each::<L>(|i| small_angle_sin_cos(dpsi[i]).0);
         let c = each::<L>(|i| small_angle_sin_cos(dpsi[i]).1);
         let d_dot = each::<L>(|i| speed[i] * s[i] + vy[i] * c[i]);
@@ -202,8 +202,7 @@ impl TrackingLaw {
             kappa[i] * speed[i] * (1.0 + kappa[i] * d[i])
                 + lateral_accel[i] * speed[i] * inv_v_eff[i] * inv_v_eff[i]
         });
-        let slip_des =
-            each::<L>(|i| -larger(vx_next[i], 0.0) * vc1[i] * yaw_rate_des[i] * self.inv_c2_c_rear);
+        let slip_des = each::<L>(|i| -vx_next[i].max(0.0) * vc1[i] * yaw_rate_des[i] * self.inv_c2_c_rear);
         let yaw_rate_target = each::<L>(|i| r[i] + cfg.yaw_rate_share * (yaw_rate_des[i] - r[i]));
 
         // Two-step plan (F, G): yaw rate and rear slip two steps ahead are linear in (F, G),
