@@ -186,10 +186,16 @@ impl Road {
         }
     }
 
+    /// The pieces in use (at least one).
+    #[inline(always)]
+    fn used_segments(&self) -> &[RoadSegment] {
+        &self.segments[..(self.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)]
+    }
+
     /// The piece that holds `s` (the first one for `s < 0`, the last one past the end).
     #[inline]
     pub fn segment_at(&self, s: f64) -> &RoadSegment {
-        let used = &self.segments[..(self.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)];
+        let used = self.used_segments();
         let i = used.iter().rposition(|seg| seg.s_start <= s).unwrap_or(0);
         &used[i]
     }
@@ -205,7 +211,7 @@ impl Road {
     /// (the piece `segment_at` finds from the end), so the lanes stay in vector instructions.
     #[inline(always)]
     pub fn curvature_lanes<const L: usize>(&self, s: &[f64; L]) -> [f64; L] {
-        let used = &self.segments[..(self.segment_count as usize).clamp(1, MAX_ROAD_SEGMENTS)];
+        let used = self.used_segments();
         let mut kappa = [used[0].curvature; L];
         for seg in &used[1..] {
             kappa = crate::math::each::<L>(|i| {

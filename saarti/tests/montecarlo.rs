@@ -373,23 +373,12 @@ fn the_example_distributions_are_bases_the_study_runs_on() {
     files.sort();
     assert!(files.len() >= 4, "{files:?}");
     for file in &files {
-        let base: toml::Value = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-        let range = |key: &str, default: [f64; 2]| -> [f64; 2] {
-            base.get("montecarlo")
-                .and_then(|m| m.get(key))
-                .and_then(|v| v.as_array())
-                .map_or(default, |a| [a[0].as_float().unwrap(), a[1].as_float().unwrap()])
-        };
-        let (ds, d) = (
-            range("obstacle_ds", [10.0, 30.0]),
-            range("obstacle_d", [-1.5, 1.5]),
-        );
-        let friction = |key: &str, default: f64| -> f64 {
-            base.get("montecarlo")
-                .and_then(|m| m.get(key))
-                .map_or(default, |v| v.as_float().unwrap())
-        };
-        let (mu_wet, mu_dry) = (friction("mu_wet", 0.55), friction("mu_dry", 0.95));
+        // the file's ranges as the program reads them (the defaults where it leaves one out)
+        let ranges = runtime::scenario::Scenario::load(p(file))
+            .expect("a valid base")
+            .montecarlo;
+        let (ds, d) = (ranges.obstacle_ds, ranges.obstacle_d);
+        let (mu_wet, mu_dry) = (ranges.mu_wet, ranges.mu_dry);
         let out = dir(&format!("base-{}", file.file_stem().unwrap().to_str().unwrap()));
         let table = last_json(&saarti(&[
             "montecarlo",
