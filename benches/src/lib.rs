@@ -659,7 +659,7 @@ pub mod sample_scene {
         ActuatorLimits, Candidate, CostWeights, Discretization, InputPolytope, Obstacle, Road, RoadConfig,
         Scene, Trajectory, VehicleParams,
     };
-    use sampler::{Checker, CheckerConfig, Sampler, SamplerConfig, Selection};
+    use sampler::{Checker, CheckerConfig, FirstFailures, Sampler, SamplerConfig, Selection};
 
     pub const MU: f64 = 0.55;
     pub const CURVATURE: f64 = 0.01;
@@ -676,6 +676,8 @@ pub mod sample_scene {
         pub last_input: model::Input,
         pub previous: Trajectory,
         pub batch: Vec<Candidate>,
+        /// Pass 1's first-failure steps, kept from tick to tick as the checker stage keeps them.
+        pub first_failures: FirstFailures,
     }
 
     pub fn setup(obstacle_ds: f64, config: &SamplerConfig) -> Tick {
@@ -709,6 +711,7 @@ pub mod sample_scene {
             state: trim.state,
             last_input: trim.command,
             previous,
+            first_failures: FirstFailures::with_capacity(batch.len()),
             batch,
         }
     }
@@ -721,25 +724,28 @@ pub mod sample_scene {
         }
 
         /// The fast path: screen the batches one after another, then finish over all of them.
-        pub fn check(&self, parallel: bool) -> Selection {
+        pub fn check(&mut self, parallel: bool) -> Selection {
             let mut selection = Selection::new();
             let size = self.batch.len().div_ceil(BATCHES);
+            let (scene, polytope) = (&self.scene, &self.polytope);
+            let first_failures = &mut self.first_failures;
+            first_failures.clear();
             for batch in self.batch.chunks(size) {
                 if parallel {
                     self.checker
-                        .screen(batch, &self.scene, &self.polytope, &mut selection);
+                        .screen(batch, scene, polytope, &mut selection, first_failures);
                 } else {
                     self.checker
-                        .screen_serial(batch, &self.scene, &self.polytope, &mut selection);
+                        .screen_serial(batch, scene, polytope, &mut selection, first_failures);
                 }
             }
             let batches = self.batch.chunks(size);
             let chosen = if parallel {
                 self.checker
-                    .finish(batches, &self.scene, &self.polytope, &mut selection)
+                    .finish(batches, first_failures, scene, polytope, &mut selection)
             } else {
                 self.checker
-                    .finish_serial(batches, &self.scene, &self.polytope, &mut selection)
+                    .finish_serial(batches, first_failures, scene, polytope, &mut selection)
             };
             std::hint::black_box(chosen);
             selection
@@ -754,22 +760,31 @@ pub mod sample_scene {
             let (sampler, checker) = (&self.sampler, &self.checker);
             let (scene, polytope) = (&self.scene, &self.polytope);
             let mut selection = Selection::new();
+            let first_failures = &mut self.first_failures;
+            first_failures.clear();
             let mut batches: Vec<&mut [Candidate]> = self.batch.chunks_mut(size).collect();
             sampler.generate_parallel(0, batches[0]).unwrap();
             for i in 0..batches.len() {
                 let (done, rest) = batches.split_at_mut(i + 1);
                 let current: &[Candidate] = done[i];
                 let selection = &mut selection;
+                let first_failures = &mut *first_failures;
                 rayon::join(
                     || {
                         if let Some(next) = rest.first_mut() {
                             sampler.generate_parallel((i + 1) * size, next).unwrap();
                         }
                     },
-                    || checker.screen(current, scene, polytope, selection),
+                    || checker.screen(current, scene, polytope, selection, first_failures),
                 );
             }
-            std::hint::black_box(checker.finish(self.batch.chunks(size), scene, polytope, &mut selection));
+            std::hint::black_box(checker.finish(
+                self.batch.chunks(size),
+                first_failures,
+                scene,
+                polytope,
+                &mut selection,
+            ));
             selection
         }
 

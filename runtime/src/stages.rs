@@ -566,6 +566,8 @@ impl Stage for SamplerStage {
 pub struct CheckerStage {
     checker: sampler::Checker,
     selection: sampler::Selection,
+    /// Pass 1's first-failure steps of the tick's candidates, for pass 2.
+    first_failures: sampler::FirstFailures,
     tick: u64,
     seen: usize,
 }
@@ -575,6 +577,8 @@ impl CheckerStage {
         Ok(Self {
             checker: scenario.build_checker()?,
             selection: sampler::Selection::new(),
+            // sized for the scenario's largest tick once, so the tick path does not allocate
+            first_failures: sampler::FirstFailures::with_capacity(scenario.sampler.max_candidates()),
             tick: 0,
             seen: 0,
         })
@@ -583,6 +587,7 @@ impl CheckerStage {
     /// Start a tick.
     pub fn begin(&mut self, tick: u64) {
         self.selection = sampler::Selection::new();
+        self.first_failures.clear();
         self.tick = tick;
         self.seen = 0;
     }
@@ -605,10 +610,13 @@ impl CheckerStage {
         I: IntoIterator<Item = &'b [Candidate]>,
         I::IntoIter: Clone,
     {
-        if let Some(candidate) =
-            self.checker
-                .finish(batches, &scene.scene, &scene.input_set, &mut self.selection)
-        {
+        if let Some(candidate) = self.checker.finish(
+            batches,
+            &self.first_failures,
+            &scene.scene,
+            &scene.input_set,
+            &mut self.selection,
+        ) {
             out.candidate = *candidate;
         }
         let choice = self
@@ -644,6 +652,7 @@ impl Stage for CheckerStage {
             &batch.scene.scene,
             &batch.scene.input_set,
             &mut self.selection,
+            &mut self.first_failures,
         );
         self.seen += batch.candidates.len();
         let after = self.selection.chosen().map(|c| c.index);

@@ -74,11 +74,13 @@ fn compare_run(scenario: &Scenario, strategy: Strategy) -> (usize, usize) {
         let (s, u) = (&scene.scene, &scene.input_set);
         let mut full = Selection::new();
         let mut fast = Selection::new();
+        let mut first_failures = sampler::FirstFailures::default();
         for range in &parts {
             checker.check_full(&candidates[range.clone()], s, u, &mut full);
-            checker.screen(&candidates[range.clone()], s, u, &mut fast);
+            checker.screen(&candidates[range.clone()], s, u, &mut fast, &mut first_failures);
         }
-        let chosen = checker.finish(parts.iter().map(|r| &candidates[r.clone()]), s, u, &mut fast);
+        let batches = parts.iter().map(|r| &candidates[r.clone()]);
+        let chosen = checker.finish(batches, &first_failures, s, u, &mut fast);
         let tick = state.header.tick;
         let what = format!(
             "{} mu {} {strategy} tick {tick}",

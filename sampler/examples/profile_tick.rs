@@ -72,13 +72,20 @@ fn work_generate(t: &mut Setup) {
 #[inline(never)]
 fn work_fast(t: &Setup) -> Selection {
     let mut selection = Selection::new();
+    let mut first_failures = sampler::FirstFailures::default();
     // five batches, as the pipeline sends them
     let batches: Vec<&[Candidate]> = t.batch.chunks(t.batch.len().div_ceil(5)).collect();
     for batch in &batches {
-        t.checker.screen_serial(batch, &t.scene, &t.set, &mut selection);
+        t.checker
+            .screen_serial(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
     }
-    t.checker
-        .finish_serial(batches.iter().copied(), &t.scene, &t.set, &mut selection);
+    t.checker.finish_serial(
+        batches.iter().copied(),
+        &first_failures,
+        &t.scene,
+        &t.set,
+        &mut selection,
+    );
     selection
 }
 

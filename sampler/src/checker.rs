@@ -303,6 +303,62 @@ impl<'b> LeastViolating<'b> {
     }
 }
 
+/// The step at which pass 1 ([`Checker::screen`]) found each candidate of a tick first violated, in the order
+/// the candidates were screened, for pass 2 ([`Checker::finish`]). Before that step nothing but input excess
+/// within the tolerance can add to a candidate's violation measure, so pass 2 skips the road, obstacle and
+/// speed tests there, and ranks most candidates out from the steps after it alone.
+///
+/// Indexed by position in the tick (batch after batch as screened), never by a candidate's `index` field,
+/// which a batch in shared memory could carry twice or out of range; a position with no step recorded is
+/// walked from step 0. It assumes pass 2 sees the batches pass 1 saw, unchanged and in the same order (as
+/// the checker stage holds them); if one changed in between, pass 2 is still safe but its measure may then
+/// differ from the full check's on the changed data. [`FirstFailures::clear`] it at the start of each tick;
+/// its capacity is kept, so a buffer made for the largest tick never allocates again.
+#[derive(Debug, Clone, Default)]
+pub struct FirstFailures {
+    steps: Vec<u8>,
+}
+
+// every step of a trajectory fits the buffer's u8
+const _: () = assert!(MAX_HORIZON <= u8::MAX as usize);
+
+impl FirstFailures {
+    /// A buffer for ticks of up to `candidates` candidates.
+    pub fn with_capacity(candidates: usize) -> Self {
+        Self {
+            steps: Vec::with_capacity(candidates),
+        }
+    }
+
+    /// Forget the tick's steps (start of a tick).
+    pub fn clear(&mut self) {
+        self.steps.clear();
+    }
+
+    /// Candidates recorded this tick.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// The slots of the next `n` candidates screened, zeroed.
+    fn append(&mut self, n: usize) -> &mut [u8] {
+        let start = self.steps.len();
+        self.steps.resize(start + n, 0);
+        &mut self.steps[start..]
+    }
+
+    /// The steps of `n` candidates from position `start` on; shorter (down to empty) where none were
+    /// recorded.
+    fn span(&self, start: usize, n: usize) -> &[u8] {
+        let start = start.min(self.steps.len());
+        &self.steps[start..(start + n).min(self.steps.len())]
+    }
+}
+
 /// Checks candidates against U(mu_t), the road and the obstacles, and ranks them by J.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Checker {
@@ -435,22 +491,27 @@ impl Checker {
 
     /// Pass 1 of the fast path on one batch, in parallel on the rayon pool: each candidate is stopped at its
     /// first violation, feasible ones are ranked by (within the preferred clearance, J, index) into
-    /// `selection`, and every candidate is counted by its first failure (see the crate documentation). Call
-    /// it on every batch of the tick as the batch arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate and its
-    /// [`Choice`] are bit for bit those of [`Checker::check_full`].
+    /// `selection`, and every candidate is counted by its first failure (see the crate documentation), and
+    /// the step of its first violation is appended to `first_failures`. Call it on every batch of the tick
+    /// as the batch arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate
+    /// and its [`Choice`] are bit for bit those of [`Checker::check_full`].
     pub fn screen(
         &self,
         batch: &[Candidate],
         scene: &Scene,
         input_set: &InputPolytope,
         selection: &mut Selection,
+        first_failures: &mut FirstFailures,
     ) {
         let tick = self.tick(scene, input_set);
         let part = batch
             .par_iter()
+            .zip(first_failures.append(batch.len()).par_iter_mut())
             .with_min_len(16)
-            .fold(Selection::new, |mut acc, candidate| {
-                acc.add_screened(&self.screen_in(&tick, candidate));
+            .fold(Selection::new, |mut acc, (candidate, step)| {
+                let choice;
+                (choice, *step) = self.screen_in(&tick, candidate);
+                acc.add_screened(&choice);
                 acc
             })
             .reduce(Selection::new, |mut a, b| {
@@ -467,10 +528,13 @@ impl Checker {
         scene: &Scene,
         input_set: &InputPolytope,
         selection: &mut Selection,
+        first_failures: &mut FirstFailures,
     ) {
         let tick = self.tick(scene, input_set);
-        for candidate in batch {
-            selection.add_screened(&self.screen_in(&tick, candidate));
+        for (candidate, step) in batch.iter().zip(first_failures.append(batch.len())) {
+            let choice;
+            (choice, *step) = self.screen_in(&tick, candidate);
+            selection.add_screened(&choice);
         }
     }
 
@@ -482,10 +546,12 @@ impl Checker {
     /// copied it out already may pass no batches at all.
     ///
     /// Returns the chosen candidate when it is in `batches`; `None` when it is not, or when no candidate was
-    /// screened. The counts are left as pass 1 made them.
+    /// screened. The counts are left as pass 1 made them. `first_failures` is what [`Checker::screen`] recorded
+    /// over the same batches in the same order (see [`FirstFailures`]).
     pub fn finish<'b, I>(
         &self,
         batches: I,
+        first_failures: &FirstFailures,
         scene: &Scene,
         input_set: &InputPolytope,
         selection: &mut Selection,
@@ -494,19 +560,31 @@ impl Checker {
         I: IntoIterator<Item = &'b [Candidate]>,
         I::IntoIter: Clone,
     {
-        self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
-            batch
-                .par_iter()
-                .with_min_len(16)
-                .fold(|| start, |best, c| self.least_violating(tick, best, c))
-                .reduce(LeastViolating::none, LeastViolating::less)
-        })
+        self.finish_with(
+            batches,
+            first_failures,
+            scene,
+            input_set,
+            selection,
+            |tick, batch, steps, start| {
+                batch
+                    .par_iter()
+                    .enumerate()
+                    .with_min_len(16)
+                    .fold(
+                        || start,
+                        |best, (i, c)| self.least_violating(tick, best, c, steps.get(i).copied()),
+                    )
+                    .reduce(LeastViolating::none, LeastViolating::less)
+            },
+        )
     }
 
     /// As [`Checker::finish`], on the calling thread.
     pub fn finish_serial<'b, I>(
         &self,
         batches: I,
+        first_failures: &FirstFailures,
         scene: &Scene,
         input_set: &InputPolytope,
         selection: &mut Selection,
@@ -515,24 +593,33 @@ impl Checker {
         I: IntoIterator<Item = &'b [Candidate]>,
         I::IntoIter: Clone,
     {
-        self.finish_with(batches, scene, input_set, selection, |tick, batch, start| {
-            batch
-                .iter()
-                .fold(start, |best, c| self.least_violating(tick, best, c))
-        })
+        self.finish_with(
+            batches,
+            first_failures,
+            scene,
+            input_set,
+            selection,
+            |tick, batch, steps, start| {
+                batch.iter().enumerate().fold(start, |best, (i, c)| {
+                    self.least_violating(tick, best, c, steps.get(i).copied())
+                })
+            },
+        )
     }
 
     /// The less violating of `best` and `candidate`, computing the candidate's measure only as far as it
-    /// can still win.
+    /// can still win; `first_failure` is the step pass 1 recorded for it, if any.
     #[inline]
     fn least_violating<'b>(
         &self,
         tick: &Tick<'_>,
         best: LeastViolating<'b>,
         candidate: &'b Candidate,
+        first_failure: Option<u8>,
     ) -> LeastViolating<'b> {
         let bound = best.candidate.map(|_| (best.violation, best.index));
-        match self.violation_in(tick, candidate, bound) {
+        let first_failure = first_failure.map_or(0, usize::from);
+        match self.violation_in(tick, candidate, bound, first_failure) {
             Some(v) => LeastViolating::less(best, LeastViolating::of(candidate, v)),
             None => best,
         }
@@ -541,6 +628,7 @@ impl Checker {
     fn finish_with<'b, I, F>(
         &self,
         batches: I,
+        first_failures: &FirstFailures,
         scene: &Scene,
         input_set: &InputPolytope,
         selection: &mut Selection,
@@ -549,7 +637,7 @@ impl Checker {
     where
         I: IntoIterator<Item = &'b [Candidate]>,
         I::IntoIter: Clone,
-        F: Fn(&Tick<'_>, &'b [Candidate], LeastViolating<'b>) -> LeastViolating<'b>,
+        F: Fn(&Tick<'_>, &'b [Candidate], &[u8], LeastViolating<'b>) -> LeastViolating<'b>,
     {
         if selection.has_feasible != 0 {
             let index = selection.best_feasible.index;
@@ -572,10 +660,15 @@ impl Checker {
                     .find(|c| c.origin == CandidateOrigin::PreviousPlan as u32)
             })
             .map_or(LeastViolating::none(), |c| {
-                LeastViolating::of(c, self.violation_in(&tick, c, None).unwrap_or(f64::INFINITY))
+                LeastViolating::of(c, self.violation_in(&tick, c, None, 0).unwrap_or(f64::INFINITY))
             });
         // Each batch starts from the best of the ones before, so that the bound prunes from the start.
-        let least = batches.fold(seed, |best, batch| least_in(&tick, batch, best));
+        let mut position = 0;
+        let least = batches.fold(seed, |best, batch| {
+            let steps = first_failures.span(position, batch.len());
+            position += batch.len();
+            least_in(&tick, batch, steps, best)
+        });
         let candidate = least.candidate?;
         // The full verdict of the one candidate kept: its cost, reasons and clearance as the reference
         // gives them (pass 2 computes only the measure, which is bit for bit the reference's).
@@ -588,13 +681,13 @@ impl Checker {
     /// single reason bit of its first failure, with `cost`, `violation` and `min_clearance` NaN (not
     /// computed).
     pub fn screen_one(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> Choice {
-        self.screen_in(&self.tick(scene, input_set), candidate)
+        self.screen_in(&self.tick(scene, input_set), candidate).0
     }
 
     /// Pass 2's violation measure of one candidate: [`Choice::violation`] of [`Checker::assess_full`], bit
     /// for bit, without its cost or reasons.
     pub fn violation_of(&self, candidate: &Candidate, scene: &Scene, input_set: &InputPolytope) -> f64 {
-        self.violation_in(&self.tick(scene, input_set), candidate, None)
+        self.violation_in(&self.tick(scene, input_set), candidate, None, 0)
             .unwrap_or(f64::INFINITY)
     }
 
@@ -812,14 +905,16 @@ impl Checker {
         }
     }
 
-    /// Pass 1 on one candidate: its first failure, or its cost and clearance when it has none.
-    fn screen_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> Choice {
+    /// Pass 1 on one candidate: its first failure and the step of it (0 for a feasible or malformed one),
+    /// or its cost and clearance when it has none.
+    fn screen_in(&self, tick: &Tick<'_>, candidate: &Candidate) -> (Choice, u8) {
         let traj = &candidate.trajectory;
         let n = traj.len as usize;
         if n == 0 || n > MAX_HORIZON {
-            return Choice::malformed(candidate.index);
+            return (Choice::malformed(candidate.index), 0);
         }
-        match self.first_failure(tick, traj, n) {
+        let (failure, step) = self.first_failure(tick, traj, n);
+        let choice = match failure {
             0 => {
                 let (cost, min_clearance) = self.cost_and_clearance(tick, traj, n);
                 Choice {
@@ -842,34 +937,42 @@ impl Checker {
                 within_margin: 0,
                 reserved: 0,
             },
-        }
+        };
+        let step = if choice.reasons & reasons::MALFORMED == 0 {
+            step
+        } else {
+            0
+        };
+        // `step <= n <= MAX_HORIZON`, which fits (the assertion beside `FirstFailures`)
+        (choice, step as u8)
     }
 
-    /// The first violation of a trajectory of `n` steps (1..=MAX_HORIZON), as one bit of [`reasons`], or 0.
+    /// The first violation of a trajectory of `n` steps (1..=MAX_HORIZON), as one bit of [`reasons`], and the
+    /// step at which it occurs; `(0, 0)` when there is none.
     /// Step by step from k = 0, and within step k: a non-finite state, `vx_k < 0`, a non-finite input,
     /// `u_k` outside the actuator box, outside the friction polygon, the footprint off the road, touching
     /// an obstacle. Each test is the one `assess_in` makes (with a cheaper bound in front where one
     /// decides), so a candidate passes all of them exactly when the reference finds it feasible.
     #[inline]
-    fn first_failure(&self, tick: &Tick<'_>, traj: &Trajectory, n: usize) -> u32 {
+    fn first_failure(&self, tick: &Tick<'_>, traj: &Trajectory, n: usize) -> (u32, usize) {
         let road = &tick.scene.road;
         let obstacles = &tick.obstacles[..tick.scene.obstacles().len()];
         for k in 0..=n {
             let xs = &traj.states[k];
             if !all_finite(xs) {
-                return reasons::MALFORMED;
+                return (reasons::MALFORMED, k);
             }
             if xs[idx::VX] < 0.0 {
-                return reasons::NEGATIVE_SPEED;
+                return (reasons::NEGATIVE_SPEED, k);
             }
             if k < n {
                 let us = &traj.inputs[k];
                 if !all_finite(us) {
-                    return reasons::MALFORMED;
+                    return (reasons::MALFORMED, k);
                 }
                 let verdict = self.input_verdict(tick, us[idx::FYF], us[idx::FX]);
                 if verdict != 0 {
-                    return verdict;
+                    return (verdict, k);
                 }
             }
             let pose = Pose {
@@ -879,18 +982,18 @@ impl Checker {
             };
             let reach = self.lateral_reach(tick, &pose);
             if !inside_band(reach, road, &pose) && self.exact_road_margin(road, &pose) < 0.0 {
-                return reasons::OFF_ROAD;
+                return (reasons::OFF_ROAD, k);
             }
             for zone in obstacles {
                 if (pose.s - zone.obstacle.s).abs() > zone.window || surely_clear(reach, zone, &pose) {
                     continue;
                 }
                 if self.exact_clearance(road, zone, &pose) <= 0.0 {
-                    return reasons::COLLISION;
+                    return (reasons::COLLISION, k);
                 }
             }
         }
-        0
+        (0, 0)
     }
 
     /// J and the smallest clearance of a trajectory found feasible, by the very operations of `assess_in`
@@ -931,12 +1034,46 @@ impl Checker {
     /// measure stops as soon as it is certain to rank after it, and is then `None`: every term is >= 0, the
     /// four sums only grow, and rounding is monotonic, so the measure computed from the sums so far never
     /// exceeds the final one.
-    fn violation_in(&self, tick: &Tick<'_>, candidate: &Candidate, bound: Option<(f64, u32)>) -> Option<f64> {
-        let traj = &candidate.trajectory;
-        let n = traj.len as usize;
+    ///
+    /// `first_failure` is the step at which pass 1 found the candidate's first violation (0 when unknown).
+    /// Before it the footprint is on the road and clear of every obstacle and the speed is not negative,
+    /// so only the input terms are evaluated there. With a bound, the steps from `first_failure` on are
+    /// measured first, alone: a sum over some of a sum's terms, in the same order, never exceeds the whole
+    /// (rounding is monotonic and each term is >= 0), so when that partial measure already ranks after the
+    /// bound the candidate is out without its first steps. That decides for most candidates of a tick; the
+    /// others, which may become the least violating one, are then measured whole.
+    fn violation_in(
+        &self,
+        tick: &Tick<'_>,
+        candidate: &Candidate,
+        bound: Option<(f64, u32)>,
+        first_failure: usize,
+    ) -> Option<f64> {
+        let n = candidate.trajectory.len as usize;
         if n == 0 || n > MAX_HORIZON {
             return Some(f64::INFINITY);
         }
+        let from = first_failure.min(n);
+        if from > 0 && bound.is_some() && self.measure_walk(tick, candidate, n, from, from, bound).is_none() {
+            return None;
+        }
+        self.measure_walk(tick, candidate, n, 0, from, bound)
+    }
+
+    /// The violation measure over steps `start..=n` of a candidate of `n` steps (1..=MAX_HORIZON), with only
+    /// the input terms evaluated at steps before `inputs_only_until` (see [`Checker::violation_in`]); `None`
+    /// once it is certain to rank after `bound`.
+    #[inline]
+    fn measure_walk(
+        &self,
+        tick: &Tick<'_>,
+        candidate: &Candidate,
+        n: usize,
+        start: usize,
+        inputs_only_until: usize,
+        bound: Option<(f64, u32)>,
+    ) -> Option<f64> {
+        let traj = &candidate.trajectory;
         let w = &self.config.violation_weights;
         let measure = |input_excess: f64, road_excess: f64, penetration: f64, reverse: f64| {
             w.input * input_excess / tick.force_unit
@@ -949,36 +1086,38 @@ impl Checker {
         let tolerance = self.config.input_tolerance;
         let (mut input_excess, mut road_excess, mut penetration, mut reverse) = (0.0, 0.0, 0.0, 0.0);
         let mut failed = false;
-        for k in 0..=n {
-            let xs = &traj.states[k];
-            if !xs.iter().all(|v| v.is_finite()) {
-                return Some(f64::INFINITY);
-            }
-            if xs[idx::VX] < 0.0 {
-                failed = true;
-                reverse -= xs[idx::VX];
-            }
-            let pose = Pose {
-                s: xs[idx::S],
-                d: xs[idx::D],
-                dpsi: xs[idx::DPSI],
-            };
-            let reach = self.lateral_reach(tick, &pose);
-            if !inside_band(reach, road, &pose) {
-                let margin = self.exact_road_margin(road, &pose);
-                if margin < 0.0 {
-                    failed = true;
-                    road_excess -= margin;
+        for k in start..=n {
+            if k >= inputs_only_until {
+                let xs = &traj.states[k];
+                if !xs.iter().all(|v| v.is_finite()) {
+                    return Some(f64::INFINITY);
                 }
-            }
-            for zone in obstacles {
-                if (pose.s - zone.obstacle.s).abs() > zone.window || surely_clear(reach, zone, &pose) {
-                    continue;
-                }
-                let clearance = self.exact_clearance(road, zone, &pose);
-                if clearance <= 0.0 {
+                if xs[idx::VX] < 0.0 {
                     failed = true;
-                    penetration -= clearance;
+                    reverse -= xs[idx::VX];
+                }
+                let pose = Pose {
+                    s: xs[idx::S],
+                    d: xs[idx::D],
+                    dpsi: xs[idx::DPSI],
+                };
+                let reach = self.lateral_reach(tick, &pose);
+                if !inside_band(reach, road, &pose) {
+                    let margin = self.exact_road_margin(road, &pose);
+                    if margin < 0.0 {
+                        failed = true;
+                        road_excess -= margin;
+                    }
+                }
+                for zone in obstacles {
+                    if (pose.s - zone.obstacle.s).abs() > zone.window || surely_clear(reach, zone, &pose) {
+                        continue;
+                    }
+                    let clearance = self.exact_clearance(road, zone, &pose);
+                    if clearance <= 0.0 {
+                        failed = true;
+                        penetration -= clearance;
+                    }
                 }
             }
             if k < n {

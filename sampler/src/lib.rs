@@ -72,10 +72,12 @@
 //!    state (malformed), `vx_k < 0`, a non-finite input (malformed), `u_k` past the actuator box, past the
 //!    friction polygon, the footprint off the road, touching an obstacle (obstacles in scene order). A
 //!    candidate that passes everything gets its `J` and smallest clearance by the reference's operations in
-//!    the reference's order, so its [`Choice`] is the reference's bit for bit, and it is ranked.
+//!    the reference's order, so its [`Choice`] is the reference's bit for bit, and it is ranked. The step
+//!    of each candidate's first violation goes into the tick's [`FirstFailures`], by position.
 //! 2. [`Checker::finish`] ([`Checker::finish_serial`]) once at the end of the tick, with all the tick's
-//!    batches (`impl IntoIterator<Item = &[Candidate]>`, the batches still held in place). Only if nothing was
-//!    feasible, it computes the violation measure of every candidate (in parallel) and sets the
+//!    batches (`impl IntoIterator<Item = &[Candidate]>`, the batches still held in place, in the order
+//!    screened) and the [`FirstFailures`] pass 1 filled. Only if nothing was feasible, it computes the
+//!    violation measure of every candidate (in parallel) and sets the
 //!    least-violating one with its full reference [`Choice`] (`assess_full`); it returns the chosen
 //!    candidate when it is in the batches. When something was feasible it computes nothing (it only looks
 //!    the chosen candidate up), so a caller that copied the best candidate out as batches went by
@@ -96,7 +98,11 @@
 //!   taking the maximum prefers a brief small violation over a long one. Pass 2 computes it bit for bit as
 //!   the reference does ([`Checker::violation_of`]), and stops a candidate as soon as its partial measure
 //!   ranks it after the best one found so far (exact: the terms are >= 0, the sums only grow, rounding is
-//!   monotonic).
+//!   monotonic). It measures the steps from pass 1's first failure on first: before that step only input
+//!   excess within the tolerance adds anything, and a sum over some of its terms in order never exceeds
+//!   the whole, so most candidates are ranked out from those steps alone; the few that may win are then
+//!   measured whole, with the road, obstacle and speed tests skipped before the first failure (they add
+//!   exactly zero there).
 //! - **Cheap tests first**; an exact test runs only where the cheap one cannot decide, so the verdict is
 //!   always the model's: the actuator box (four rows) before the friction polygon; the friction facets only
 //!   outside the ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it), and there the `n/4`
@@ -209,7 +215,7 @@ pub mod frenet;
 pub mod sampler;
 pub mod tracking;
 
-pub use checker::{CheckCounts, Checker, Choice, Selection, SelectionStatus, reasons};
+pub use checker::{CheckCounts, Checker, Choice, FirstFailures, Selection, SelectionStatus, reasons};
 pub use config::{
     CheckerConfig, FamilyConfig, MAX_CANDIDATES, PLAN_PERTURBATIONS, SamplerConfig, TrackingConfig,
     ViolationWeights,

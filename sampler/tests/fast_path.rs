@@ -11,7 +11,7 @@ use common::*;
 use model::{Candidate, InputPolytope, Obstacle, Road, RoadConfig, Scene, SegmentConfig, Trajectory, idx};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sampler::{Checker, Choice, Selection, SelectionStatus, reasons};
+use sampler::{Checker, Choice, FirstFailures, Selection, SelectionStatus, reasons};
 
 /// One generated tick: its candidates, scene and U(mu_t).
 struct Tick {
@@ -116,25 +116,48 @@ fn random_batches<'a>(rng: &mut ChaCha8Rng, candidates: &'a [Candidate]) -> Vec<
     cuts.windows(2).map(|w| &candidates[w[0]..w[1]]).collect()
 }
 
-/// The fast path on `batches`, serially or on the pool, and the candidate `finish` returns.
+/// The fast path on `batches`, serially or on the pool, and the candidate `finish` returns. With
+/// `recorded`, pass 2 starts from pass 1's first-failure steps, as the checker stage runs it; without,
+/// from step 0 (what it does for a position with no step recorded).
 fn fast<'a>(
     checker: &Checker,
     t: &Tick,
     batches: &[&'a [Candidate]],
     parallel: bool,
+    recorded: bool,
 ) -> (Selection, Option<&'a Candidate>) {
     let mut selection = Selection::new();
+    let mut first_failures = FirstFailures::default();
     for batch in batches {
         if parallel {
-            checker.screen(batch, &t.scene, &t.set, &mut selection);
+            checker.screen(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
         } else {
-            checker.screen_serial(batch, &t.scene, &t.set, &mut selection);
+            checker.screen_serial(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
         }
     }
+    assert_eq!(
+        first_failures.len(),
+        batches.iter().map(|b| b.len()).sum::<usize>()
+    );
+    if !recorded {
+        first_failures.clear();
+    }
     let chosen = if parallel {
-        checker.finish(batches.iter().copied(), &t.scene, &t.set, &mut selection)
+        checker.finish(
+            batches.iter().copied(),
+            &first_failures,
+            &t.scene,
+            &t.set,
+            &mut selection,
+        )
     } else {
-        checker.finish_serial(batches.iter().copied(), &t.scene, &t.set, &mut selection)
+        checker.finish_serial(
+            batches.iter().copied(),
+            &first_failures,
+            &t.scene,
+            &t.set,
+            &mut selection,
+        )
     };
     (selection, chosen)
 }
@@ -145,7 +168,17 @@ fn assert_equivalent(checker: &Checker, t: &Tick, rng: &mut ChaCha8Rng, what: &s
     let mut full = Selection::new();
     checker.check_full(&t.candidates, &t.scene, &t.set, &mut full);
     let batches = random_batches(rng, &t.candidates);
-    let (selection, chosen) = fast(checker, t, &batches, rng.random_bool(0.5));
+    let parallel = rng.random_bool(0.5);
+    let (selection, chosen) = fast(checker, t, &batches, parallel, true);
+    // pass 2 from step 0 (no steps recorded) chooses the same
+    let (from_step_0, _) = fast(checker, t, &batches, parallel, false);
+    assert!(
+        same_choice(
+            from_step_0.chosen().expect("a choice"),
+            selection.chosen().expect("a choice")
+        ),
+        "{what}: pass 2 from step 0"
+    );
 
     // the same chosen candidate, with the same verdict, cost and clearance, bit for bit
     assert_eq!(selection.status(), full.status(), "{what}");
@@ -248,8 +281,15 @@ fn the_fast_path_chooses_what_the_full_check_chooses_on_many_ticks() {
             without += 1;
         }
         let (mut plain, mut preferring) = (Selection::new(), Selection::new());
-        checkers[0].screen(&t.candidates, &t.scene, &t.set, &mut plain);
-        checkers[1].screen(&t.candidates, &t.scene, &t.set, &mut preferring);
+        let mut first_failures = FirstFailures::default();
+        checkers[0].screen(&t.candidates, &t.scene, &t.set, &mut plain, &mut first_failures);
+        checkers[1].screen(
+            &t.candidates,
+            &t.scene,
+            &t.set,
+            &mut preferring,
+            &mut first_failures,
+        );
         if plain.chosen().map(|c| c.index) != preferring.chosen().map(|c| c.index) {
             preference_decided += 1;
         }
@@ -298,7 +338,7 @@ fn any_batch_split_serial_or_parallel_gives_the_same_fast_selection() {
     for tick in 0..6 {
         let t = random_tick(&mut rng, tick % 2 == 1);
         let whole = [&t.candidates[..]];
-        let (reference, chosen) = fast(&checker, &t, &whole, false);
+        let (reference, chosen) = fast(&checker, &t, &whole, false, true);
         for _ in 0..8 {
             let mut batches = random_batches(&mut rng, &t.candidates);
             // batches checked in any order, each serially or on the pool
@@ -306,17 +346,30 @@ fn any_batch_split_serial_or_parallel_gives_the_same_fast_selection() {
                 batches.swap(i, rng.random_range(0..=i));
             }
             let mut selection = Selection::new();
+            let mut first_failures = FirstFailures::default();
             for batch in &batches {
                 if rng.random_bool(0.5) {
-                    checker.screen(batch, &t.scene, &t.set, &mut selection);
+                    checker.screen(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
                 } else {
-                    checker.screen_serial(batch, &t.scene, &t.set, &mut selection);
+                    checker.screen_serial(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
                 }
             }
             let got = if rng.random_bool(0.5) {
-                checker.finish(batches.iter().copied(), &t.scene, &t.set, &mut selection)
+                checker.finish(
+                    batches.iter().copied(),
+                    &first_failures,
+                    &t.scene,
+                    &t.set,
+                    &mut selection,
+                )
             } else {
-                checker.finish_serial(batches.iter().copied(), &t.scene, &t.set, &mut selection)
+                checker.finish_serial(
+                    batches.iter().copied(),
+                    &first_failures,
+                    &t.scene,
+                    &t.set,
+                    &mut selection,
+                )
             };
             assert_eq!(selection.counts, reference.counts);
             assert!(same_choice(
@@ -328,41 +381,59 @@ fn any_batch_split_serial_or_parallel_gives_the_same_fast_selection() {
     }
 }
 
+/// A random tick with some feasible candidate (`feasible`) or with none.
+fn tick_where(checker: &Checker, rng: &mut ChaCha8Rng, feasible: bool) -> Tick {
+    loop {
+        let t = random_tick(rng, !feasible);
+        let mut s = Selection::new();
+        let mut steps = FirstFailures::default();
+        checker.screen(&t.candidates, &t.scene, &t.set, &mut s, &mut steps);
+        if (s.has_feasible != 0) == feasible {
+            return t;
+        }
+    }
+}
+
 #[test]
 fn finish_needs_the_batches_only_when_nothing_is_feasible() {
     let checker = checker();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     // a tick with feasible candidates: finish without batches keeps the feasible choice
-    let t = loop {
-        let t = random_tick(&mut rng, false);
-        let mut s = Selection::new();
-        checker.screen(&t.candidates, &t.scene, &t.set, &mut s);
-        if s.has_feasible != 0 {
-            break t;
-        }
-    };
+    let t = tick_where(&checker, &mut rng, true);
     let mut selection = Selection::new();
-    checker.screen(&t.candidates, &t.scene, &t.set, &mut selection);
+    let mut first_failures = FirstFailures::default();
+    checker.screen(
+        &t.candidates,
+        &t.scene,
+        &t.set,
+        &mut selection,
+        &mut first_failures,
+    );
     let before = selection;
-    assert!(checker.finish([], &t.scene, &t.set, &mut selection).is_none());
+    assert!(
+        checker
+            .finish([], &first_failures, &t.scene, &t.set, &mut selection)
+            .is_none()
+    );
     assert_eq!(selection, before);
     assert_eq!(selection.status(), SelectionStatus::Feasible);
 
     // a tick without: until finish there is no choice; after it, the least-violating one
-    let blocked = loop {
-        let t = random_tick(&mut rng, true);
-        let mut s = Selection::new();
-        checker.screen(&t.candidates, &t.scene, &t.set, &mut s);
-        if s.has_feasible == 0 {
-            break t;
-        }
-    };
+    let blocked = tick_where(&checker, &mut rng, false);
     let mut selection = Selection::new();
-    checker.screen(&blocked.candidates, &blocked.scene, &blocked.set, &mut selection);
+    let mut first_failures = FirstFailures::default();
+    checker.screen(
+        &blocked.candidates,
+        &blocked.scene,
+        &blocked.set,
+        &mut selection,
+        &mut first_failures,
+    );
     assert_eq!(selection.status(), SelectionStatus::Empty);
     let chosen = checker
         .finish(
             [&blocked.candidates[..]],
+            &first_failures,
             &blocked.scene,
             &blocked.set,
             &mut selection,
@@ -374,6 +445,7 @@ fn finish_needs_the_batches_only_when_nothing_is_feasible() {
     let once = selection;
     checker.finish(
         [&blocked.candidates[..]],
+        &first_failures,
         &blocked.scene,
         &blocked.set,
         &mut selection,
@@ -381,8 +453,46 @@ fn finish_needs_the_batches_only_when_nothing_is_feasible() {
     assert_eq!(selection, once);
     // and nothing screened, nothing chosen
     let mut empty = Selection::new();
-    assert!(checker.finish([], &t.scene, &t.set, &mut empty).is_none());
+    assert!(
+        checker
+            .finish([], &FirstFailures::default(), &t.scene, &t.set, &mut empty)
+            .is_none()
+    );
     assert_eq!(empty.status(), SelectionStatus::Empty);
+}
+
+/// Pass 2 trusts pass 1's steps only for speed: given steps that belong to other candidates (another tick's,
+/// too few or too many), it stays in bounds and still returns one of the tick's own candidates.
+#[test]
+fn pass_2_with_first_failures_of_other_candidates_stays_safe() {
+    let checker = checker();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let (a, b) = (
+        tick_where(&checker, &mut rng, false),
+        tick_where(&checker, &mut rng, false),
+    );
+    let half = a.candidates.len() / 2;
+    for other in [
+        &a.candidates[..half],
+        &a.candidates[..],
+        &[a.candidates.clone(), a.candidates.clone()].concat(),
+    ] {
+        let mut foreign = FirstFailures::default();
+        checker.screen(other, &a.scene, &a.set, &mut Selection::new(), &mut foreign);
+        let mut selection = Selection::new();
+        checker.screen(
+            &b.candidates,
+            &b.scene,
+            &b.set,
+            &mut selection,
+            &mut FirstFailures::default(),
+        );
+        let chosen = checker
+            .finish([&b.candidates[..]], &foreign, &b.scene, &b.set, &mut selection)
+            .expect("one of the tick's candidates");
+        assert_eq!(selection.status(), SelectionStatus::LeastViolating);
+        assert!(b.candidates.iter().any(|c| same_bits(c, chosen)));
+    }
 }
 
 #[test]
@@ -418,9 +528,10 @@ fn a_malformed_candidate_stops_at_its_first_failure_and_is_never_preferred() {
     }
     let batch = [nan_early, nan_late, short, candidates[3]];
     let mut selection = Selection::new();
-    checker.screen(&batch, &scene, &set, &mut selection);
+    let mut first_failures = FirstFailures::default();
+    checker.screen(&batch, &scene, &set, &mut selection, &mut first_failures);
     let chosen = checker
-        .finish([&batch[..]], &scene, &set, &mut selection)
+        .finish([&batch[..]], &first_failures, &scene, &set, &mut selection)
         .unwrap();
     assert_eq!(chosen.index, candidates[3].index);
 }
@@ -476,7 +587,7 @@ fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
         assert!(got.cost >= a.chosen().unwrap().cost);
         // the fast path over a random batch split, serially or on the pool, ranks the same way
         let batches = random_batches(&mut rng, &t.candidates);
-        let (fast_selection, _) = fast(&preferring, &t, &batches, rng.random_bool(0.5));
+        let (fast_selection, _) = fast(&preferring, &t, &batches, rng.random_bool(0.5), true);
         assert!(
             same_choice(fast_selection.chosen().unwrap(), got),
             "tick {checked}: the fast path chose {:?}",
