@@ -180,6 +180,14 @@ impl Checks {
         }
     }
 
+    /// Every value finite and above zero (a friction level, a semi-axis the checker divides by).
+    pub fn positive(&self, field: impl Display, values: &[f64]) -> Result<(), Invalid> {
+        match values.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+            None => Ok(()),
+            Some(i) => self.refuse(format!("{field}[{i}] is {}, not a positive number", values[i])),
+        }
+    }
+
     /// No value NaN (infinities allowed: an infinite clearance means no obstacle).
     pub fn not_nan(&self, field: impl Display, values: &[f64]) -> Result<(), Invalid> {
         match values.iter().position(|v| v.is_nan()) {

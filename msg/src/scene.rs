@@ -30,7 +30,8 @@ impl SceneMsg {
             return Ok(());
         }
         let s = &self.scene;
-        c.finite("scene.mu, s_ref", &[s.mu, s.s_ref])?;
+        c.positive("scene.mu", &[s.mu])?;
+        c.finite("scene.s_ref", &[s.s_ref])?;
         c.count(
             "scene.obstacle_count",
             u64::from(s.obstacle_count),
@@ -61,11 +62,56 @@ impl SceneMsg {
             4,
             model::polytope::MAX_FRICTION_FACETS as u64,
         )?;
-        c.finite("input_set.mu", &[u.mu, u.semi_axis_fyf, u.semi_axis_fx])?;
+        // the checker measures input excess in units of the semi-axes (a zero or negative one would turn
+        // its ranking of violations around)
+        c.positive(
+            "input_set.mu, semi_axis_fyf, semi_axis_fx",
+            &[u.mu, u.semi_axis_fyf, u.semi_axis_fx],
+        )?;
         for i in 0..u.rows() {
             let (n, h) = u.row(i);
             c.finite(format_args!("input_set.row[{i}]"), &[n[0], n[1], h])?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Payload;
+    use model::{ActuatorLimits, Obstacle, Road, RoadConfig, VehicleParams};
+
+    fn scene(mu: f64) -> SceneMsg {
+        let obstacles = [Obstacle {
+            s: 40.0,
+            d: 0.0,
+            radius: 1.5,
+        }];
+        SceneMsg {
+            header: crate::MsgHeader::new(3),
+            scene: Scene::new(Road::new(&RoadConfig::default()), &obstacles, mu, 0.0),
+            input_set: InputPolytope::new(&VehicleParams::default(), &ActuatorLimits::default(), mu, 16),
+        }
+    }
+
+    #[test]
+    fn a_scene_without_positive_friction_or_semi_axes_is_refused_by_name() {
+        assert_eq!(scene(0.55).validate(), Ok(()));
+        for (field, forge) in [
+            (
+                "scene.mu",
+                (|m: &mut SceneMsg| m.scene.mu = 0.0) as fn(&mut SceneMsg),
+            ),
+            ("semi_axis_fyf", |m| m.input_set.semi_axis_fyf = -1.0),
+            ("semi_axis_fx", |m| m.input_set.semi_axis_fx = 0.0),
+            ("semi_axis_fx", |m| m.input_set.semi_axis_fx = f64::NAN),
+            ("input_set.mu", |m| m.input_set.mu = -0.5),
+        ] {
+            let mut forged = scene(0.55);
+            forge(&mut forged);
+            let refused = forged.validate().expect_err(field);
+            assert!(refused.reason.contains(field), "{field}: {refused}");
+        }
     }
 }

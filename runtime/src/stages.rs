@@ -598,8 +598,9 @@ impl CheckerStage {
     }
 
     /// Complete the tick's warm start. When no candidate of the tick was feasible, the least-violating one is
-    /// found here, in a second pass over the tick's `batches` (which must then be all of them; when some
-    /// candidate was feasible they are not read). Fails when no candidate was checked.
+    /// found here, in a second pass over the tick's `batches` (which must then be all of them, in the order
+    /// they were stepped, with the same scene; when some candidate was feasible they are not read). Fails
+    /// when no candidate was checked.
     pub fn finish<'b, I>(
         &mut self,
         batches: I,

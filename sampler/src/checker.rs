@@ -305,14 +305,15 @@ impl<'b> LeastViolating<'b> {
 
 /// The step at which pass 1 ([`Checker::screen`]) found each candidate of a tick first violated, in the order
 /// the candidates were screened, for pass 2 ([`Checker::finish`]). Before that step nothing but input excess
-/// within the tolerance can add to a candidate's violation measure, so pass 2 skips the road, obstacle and
-/// speed tests there, and ranks most candidates out from the steps after it alone.
+/// within the tolerance can add to a candidate's violation measure, so pass 2 ranks most candidates out
+/// from that step on alone, and skips the state, road, obstacle and speed tests before it (pass 1 passed the
+/// very same tests there) for those it measures whole.
 ///
 /// Indexed by position in the tick (batch after batch as screened), never by a candidate's `index` field,
 /// which a batch in shared memory could carry twice or out of range; a position with no step recorded is
 /// walked from step 0. It assumes pass 2 sees the batches pass 1 saw, unchanged and in the same order (as
-/// the checker stage holds them); if one changed in between, pass 2 is still safe but its measure may then
-/// differ from the full check's on the changed data. [`FirstFailures::clear`] it at the start of each tick;
+/// the checker stage holds them), with the same scene, input set and checker; if something changed in
+/// between, pass 2 is still safe but its measure may then differ from the full check's on the changed data. [`FirstFailures::clear`] it at the start of each tick;
 /// its capacity is kept, so a buffer made for the largest tick never allocates again.
 #[derive(Debug, Clone, Default)]
 pub struct FirstFailures {
@@ -538,9 +539,9 @@ impl Checker {
         }
     }
 
-    /// The end of a tick screened with [`Checker::screen`]: when no candidate was feasible, pass 2 computes
-    /// the violation measure of every candidate in `batches` (all the tick's batches, still in place), in
-    /// parallel, and sets the least-violating one in `selection` with its full [`Choice`]
+    /// The end of a tick screened with [`Checker::screen`]: when no candidate was feasible, pass 2 ranks
+    /// every candidate in `batches` (all the tick's batches, still in place, in the order screened) by its
+    /// violation measure, in parallel, and sets the least-violating one in `selection` with its full [`Choice`]
     /// ([`Checker::assess_full`]), exactly as [`Checker::check_full`] would have chosen it. When a candidate
     /// was feasible nothing is computed and `batches` is only searched for the chosen one, so a caller that
     /// copied it out already may pass no batches at all.
@@ -1537,5 +1538,72 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Pass 2 from pass 1's recorded step ranks every candidate as the walk from step 0 does, against bounds
+    /// at, just below and just above its own measure and index (the ties the index breaks) and against
+    /// other candidates'; given steps past a candidate's length it stays in bounds.
+    #[test]
+    fn pass_2_from_the_first_failure_ranks_as_the_walk_from_step_0() {
+        use crate::{Sampler, SamplerConfig};
+        use model::{Discretization, Obstacle};
+        let checker = checker();
+        let vehicle = VehicleParams::default();
+        let mut sampler =
+            Sampler::new(&SamplerConfig::default(), vehicle, Discretization::default()).unwrap();
+        let mut checked = 0;
+        for (road, (d0, ds)) in roads()
+            .into_iter()
+            .zip([(0.0, 15.0), (0.4, 12.0), (-0.3, 20.0), (0.0, 9.0)])
+        {
+            let obstacles = [Obstacle {
+                s: ds,
+                d: d0,
+                radius: 1.0,
+            }];
+            let scene = Scene::new(road, &obstacles, 0.55, 0.0);
+            let set = InputPolytope::new(&vehicle, &ActuatorLimits::default(), 0.55, 16);
+            let x0 = State::new(0.0, d0, 0.02, 0.0, 15.0, 0.0);
+            sampler.prepare(&x0, &Input::zeros(), &scene, None).unwrap();
+            let mut candidates = vec![Candidate::zeroed(); sampler.candidate_count()];
+            sampler.generate(0, &mut candidates).unwrap();
+            let tick = checker.tick(&scene, &set);
+            let measured: Vec<(f64, u32)> = candidates
+                .iter()
+                .map(|c| (checker.violation_in(&tick, c, None, 0).unwrap(), c.index))
+                .collect();
+            for (i, c) in candidates.iter().enumerate().step_by(7) {
+                let (choice, step) = checker.screen_in(&tick, c);
+                if choice.feasible() {
+                    continue;
+                }
+                let step = usize::from(step);
+                assert!(step <= c.trajectory.len as usize);
+                let (v, index) = measured[i];
+                let other = measured[(i * 31 + 5) % measured.len()];
+                for bound in [
+                    (v, index.wrapping_sub(1)),
+                    (v, index),
+                    (v, index + 1),
+                    (v.next_down(), index),
+                    (v.next_up(), index),
+                    other,
+                ] {
+                    let from_step = checker.violation_in(&tick, c, Some(bound), step);
+                    let from_zero = checker.violation_in(&tick, c, Some(bound), 0);
+                    assert_eq!(
+                        from_step.map(f64::to_bits),
+                        from_zero.map(f64::to_bits),
+                        "candidate {index} from step {step}, bound {bound:?}"
+                    );
+                    checked += 1;
+                }
+                // a step past the trajectory (as forged data could give) stays in bounds
+                for forged in [c.trajectory.len as usize + 3, usize::from(u8::MAX)] {
+                    let _ = checker.violation_in(&tick, c, Some(other), forged);
+                }
+            }
+        }
+        assert!(checked > 300, "{checked} rankings compared");
     }
 }

@@ -101,8 +101,8 @@
 //!   monotonic). It measures the steps from pass 1's first failure on first: before that step only input
 //!   excess within the tolerance adds anything, and a sum over some of its terms in order never exceeds
 //!   the whole, so most candidates are ranked out from those steps alone; the few that may win are then
-//!   measured whole, with the road, obstacle and speed tests skipped before the first failure (they add
-//!   exactly zero there).
+//!   measured whole, with the state, road, obstacle and speed tests not evaluated before the first failure
+//!   (pass 1 passed the very same tests there, so they would add nothing).
 //! - **Cheap tests first**; an exact test runs only where the cheap one cannot decide, so the verdict is
 //!   always the model's: the actuator box (four rows) before the friction polygon; the friction facets only
 //!   outside the ellipse shrunk by `cos(pi/n)` (the inscribed polygon contains it), and there the `n/4`

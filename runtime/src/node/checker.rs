@@ -32,6 +32,9 @@ pub struct CheckerNode<L: Link> {
     checked: Vec<HeldBatchOf<L>>,
     /// The tick being checked, with what was measured so far.
     current: Option<(u64, Measured)>,
+    /// The scene the current tick's batches are checked against, fixed at its first batch: both passes
+    /// must see the same one (pass 2 relies on pass 1's tests), even if the tick's scene is sent again.
+    tick_scene: SceneMsg,
     /// The best candidate so far of the current tick.
     best: WarmStartMsg,
     refusals: Refusals,
@@ -48,6 +51,7 @@ impl<L: Link> CheckerNode<L> {
             pending: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             checked: Vec::with_capacity(MAX_BATCHES_PER_TICK),
             current: None,
+            tick_scene: <SceneMsg as msg::Payload>::zeroed(),
             best: <WarmStartMsg as msg::Payload>::zeroed(),
             refusals: Refusals::default(),
             corrupt: CorruptTicks::default(),
@@ -130,12 +134,14 @@ impl<L: Link> Node<L> for CheckerNode<L> {
             // a new tick, or the same tick sent again from its first batch (a restarted sampler)
             if self.current.as_ref().is_none_or(|(t, _)| *t != tick) || header.batch == 0 {
                 self.stage.begin(tick);
+                self.tick_scene = *scene;
                 self.checked.clear();
                 let mut measured = Measured::new();
                 measured.hop(Topic::Scene, self.scene.hop_ns());
                 self.current = Some((tick, measured));
             }
             let batch = self.pending.remove(i);
+            let scene = &self.tick_scene;
             let started = Instant::now();
             self.stage.step(
                 CheckerBatch {
