@@ -111,7 +111,8 @@ fn a_tick_is_checked_against_the_scene_of_its_first_batch() {
     let mut cleared = scene;
     cleared.scene.obstacle_count = 0;
 
-    // the warm start of a checker given `first` before the first batch and `between` (if any) before the second
+    // the warm start of a checker given `first` before the first batch and `between` (if any) before the
+    // second
     let warm_start = |first: &SceneMsg, between: Option<&SceneMsg>| -> WarmStartMsg {
         let link = MemLink::new();
         let mut checker = CheckerNode::<MemLink>::new(CheckerStage::new(&scenario).unwrap());

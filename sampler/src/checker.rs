@@ -313,8 +313,9 @@ impl<'b> LeastViolating<'b> {
 /// which a batch in shared memory could carry twice or out of range; a position with no step recorded is
 /// walked from step 0. It assumes pass 2 sees the batches pass 1 saw, unchanged and in the same order (as
 /// the checker stage holds them), with the same scene, input set and checker; if something changed in
-/// between, pass 2 is still safe but its measure may then differ from the full check's on the changed data. [`FirstFailures::clear`] it at the start of each tick;
-/// its capacity is kept, so a buffer made for the largest tick never allocates again.
+/// between, pass 2 is still safe but its measure may then differ from the full check's on the changed data.
+/// [`FirstFailures::clear`] it at the start of each tick; its capacity is kept, so a buffer made for the
+/// largest tick never allocates again.
 #[derive(Debug, Clone, Default)]
 pub struct FirstFailures {
     steps: Vec<u8>,
@@ -541,14 +542,14 @@ impl Checker {
 
     /// The end of a tick screened with [`Checker::screen`]: when no candidate was feasible, pass 2 ranks
     /// every candidate in `batches` (all the tick's batches, still in place, in the order screened) by its
-    /// violation measure, in parallel, and sets the least-violating one in `selection` with its full [`Choice`]
-    /// ([`Checker::assess_full`]), exactly as [`Checker::check_full`] would have chosen it. When a candidate
+    /// violation measure, in parallel, and sets the least-violating one in `selection` with its full
+    /// [`Choice`] ([`Checker::assess_full`]), exactly as [`Checker::check_full`] would have chosen it. When a candidate
     /// was feasible nothing is computed and `batches` is only searched for the chosen one, so a caller that
     /// copied it out already may pass no batches at all.
     ///
     /// Returns the chosen candidate when it is in `batches`; `None` when it is not, or when no candidate was
-    /// screened. The counts are left as pass 1 made them. `first_failures` is what [`Checker::screen`] recorded
-    /// over the same batches in the same order (see [`FirstFailures`]).
+    /// screened. The counts are left as pass 1 made them. `first_failures` is what [`Checker::screen`]
+    /// recorded over the same batches in the same order (see [`FirstFailures`]).
     pub fn finish<'b, I>(
         &self,
         batches: I,
@@ -1551,7 +1552,7 @@ mod tests {
         let vehicle = VehicleParams::default();
         let mut sampler =
             Sampler::new(&SamplerConfig::default(), vehicle, Discretization::default()).unwrap();
-        let mut checked = 0;
+        let (mut checked, mut from_later_steps) = (0, 0);
         for (road, (d0, ds)) in roads()
             .into_iter()
             .zip([(0.0, 15.0), (0.4, 12.0), (-0.3, 20.0), (0.0, 9.0)])
@@ -1579,6 +1580,7 @@ mod tests {
                 }
                 let step = usize::from(step);
                 assert!(step <= c.trajectory.len as usize);
+                from_later_steps += usize::from(step > 0);
                 let (v, index) = measured[i];
                 let other = measured[(i * 31 + 5) % measured.len()];
                 for bound in [
@@ -1605,5 +1607,10 @@ mod tests {
             }
         }
         assert!(checked > 300, "{checked} rankings compared");
+        // pass 1 records steps past 0, so the shortcut is taken, not only equal to the walk when unused
+        assert!(
+            from_later_steps > 50,
+            "{from_later_steps} candidates with a first failure after step 0"
+        );
     }
 }

@@ -126,10 +126,21 @@ fn fast<'a>(
     parallel: bool,
     recorded: bool,
 ) -> (Selection, Option<&'a Candidate>) {
+    screen_then_finish(checker, t, batches, || parallel, recorded)
+}
+
+/// [`fast`] with each call (every batch's screen, then the finish) on the pool where `on_pool()` says so.
+fn screen_then_finish<'a>(
+    checker: &Checker,
+    t: &Tick,
+    batches: &[&'a [Candidate]],
+    mut on_pool: impl FnMut() -> bool,
+    recorded: bool,
+) -> (Selection, Option<&'a Candidate>) {
     let mut selection = Selection::new();
     let mut first_failures = FirstFailures::default();
     for batch in batches {
-        if parallel {
+        if on_pool() {
             checker.screen(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
         } else {
             checker.screen_serial(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
@@ -142,22 +153,11 @@ fn fast<'a>(
     if !recorded {
         first_failures.clear();
     }
-    let chosen = if parallel {
-        checker.finish(
-            batches.iter().copied(),
-            &first_failures,
-            &t.scene,
-            &t.set,
-            &mut selection,
-        )
+    let batches = batches.iter().copied();
+    let chosen = if on_pool() {
+        checker.finish(batches, &first_failures, &t.scene, &t.set, &mut selection)
     } else {
-        checker.finish_serial(
-            batches.iter().copied(),
-            &first_failures,
-            &t.scene,
-            &t.set,
-            &mut selection,
-        )
+        checker.finish_serial(batches, &first_failures, &t.scene, &t.set, &mut selection)
     };
     (selection, chosen)
 }
@@ -345,32 +345,7 @@ fn any_batch_split_serial_or_parallel_gives_the_same_fast_selection() {
             for i in (1..batches.len()).rev() {
                 batches.swap(i, rng.random_range(0..=i));
             }
-            let mut selection = Selection::new();
-            let mut first_failures = FirstFailures::default();
-            for batch in &batches {
-                if rng.random_bool(0.5) {
-                    checker.screen(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
-                } else {
-                    checker.screen_serial(batch, &t.scene, &t.set, &mut selection, &mut first_failures);
-                }
-            }
-            let got = if rng.random_bool(0.5) {
-                checker.finish(
-                    batches.iter().copied(),
-                    &first_failures,
-                    &t.scene,
-                    &t.set,
-                    &mut selection,
-                )
-            } else {
-                checker.finish_serial(
-                    batches.iter().copied(),
-                    &first_failures,
-                    &t.scene,
-                    &t.set,
-                    &mut selection,
-                )
-            };
+            let (selection, got) = screen_then_finish(&checker, &t, &batches, || rng.random_bool(0.5), true);
             assert_eq!(selection.counts, reference.counts);
             assert!(same_choice(
                 selection.chosen().unwrap(),
