@@ -23,12 +23,20 @@ const LANES: usize = 4;
 /// independent chains the processor interleaves (measured in docs/PERFORMANCE.md against four).
 #[cfg(target_arch = "x86_64")]
 const AVX2_LANES: usize = 8;
+/// Candidates rolled out together in AVX-512: eight lanes, one 512-bit register per quantity outside the
+/// model's derivative (which `ControllerModel::step_soa` takes in groups of four, then in 256-bit registers
+/// with AVX-512's 32 of them). Measured against 16 lanes and against the derivative in one 8-lane group
+/// (docs/PERFORMANCE.md, sixth session): both slower.
+#[cfg(target_arch = "x86_64")]
+const AVX512_LANES: usize = 8;
 /// Candidates per task of [`Sampler::generate_parallel`]: a multiple of every lane count, so that a task
 /// splits into full groups wherever the batch allows.
 const TASK_CANDIDATES: usize = 8;
 const _: () = assert!(TASK_CANDIDATES.is_multiple_of(LANES));
 #[cfg(target_arch = "x86_64")]
 const _: () = assert!(TASK_CANDIDATES.is_multiple_of(AVX2_LANES) && AVX2_LANES >= LANES);
+#[cfg(target_arch = "x86_64")]
+const _: () = assert!(TASK_CANDIDATES.is_multiple_of(AVX512_LANES) && AVX512_LANES >= LANES);
 
 /// A step index past every horizon: "never" for [`Spec::limit_from`].
 const NEVER: usize = usize::MAX;
@@ -548,7 +556,8 @@ impl Sampler {
     }
 
     /// As [`Sampler::generate`] in the given instructions rather than the fastest the processor has (for
-    /// comparing them; [`Instructions::Avx2`] falls back to the portable path where the processor lacks it).
+    /// comparing them). Where the processor lacks them, [`Instructions::Avx512`] falls back to AVX2 and
+    /// [`Instructions::Avx2`] to the portable path.
     pub fn generate_in(
         &self,
         instructions: Instructions,
@@ -667,20 +676,37 @@ impl Sampler {
     /// portable path where the processor lacks them).
     ///
     /// On x86-64 processors with AVX2 the same code is compiled a second time for them, in groups of
-    /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two. The bits do not
+    /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two; and a third
+    /// time for AVX-512 in groups of [`AVX512_LANES`], eight lanes per instruction. The bits do not
     /// change: the roll-out uses only IEEE operations that are correctly rounded (+, -, *, /, sqrt, min,
-    /// max, comparisons and selects) in either instruction set, and Rust never fuses a multiply and an add
-    /// unless asked to (`mul_add`), so enabling FMA lets nothing be contracted (tests/consistency.rs
-    /// compares the two paths bit for bit).
+    /// max, comparisons, selects, and AVX-512's masked forms of these) in every instruction set, and Rust
+    /// never fuses a multiply and an add unless asked to (`mul_add`), so enabling FMA lets nothing be
+    /// contracted (tests/consistency.rs compares the three paths bit for bit).
     fn fill_run_in(&self, instructions: Instructions, first: usize, out: &mut [Candidate]) {
-        match instructions {
-            #[cfg(target_arch = "x86_64")]
-            Instructions::Avx2 if Instructions::detect() == Instructions::Avx2 => {
-                // SAFETY: the processor has the features `fill_run_avx2` is compiled for.
-                unsafe { self.fill_run_avx2(first, out) }
+        #[cfg(target_arch = "x86_64")]
+        {
+            let available = Instructions::detect();
+            if instructions == Instructions::Avx512 && available == Instructions::Avx512 {
+                // SAFETY: the processor has the features `fill_run_avx512` is compiled for.
+                return unsafe { self.fill_run_avx512(first, out) };
             }
-            _ => self.fill_run_portable(first, out),
+            if instructions != Instructions::Portable && available != Instructions::Portable {
+                // SAFETY: AVX-512 detected implies AVX2 and FMA (`Instructions::detect`), so the processor
+                // has the features `fill_run_avx2` is compiled for.
+                return unsafe { self.fill_run_avx2(first, out) };
+            }
         }
+        self.fill_run_portable(first, out)
+    }
+
+    /// [`Sampler::fill_run_in`] compiled for AVX-512 (see there).
+    ///
+    /// # Safety
+    /// The processor must support AVX-512 F, DQ and VL, AVX2 and FMA ([`Instructions::detect`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    unsafe fn fill_run_avx512(&self, first: usize, out: &mut [Candidate]) {
+        self.fill_run::<AVX512_LANES>(first, out)
     }
 
     /// [`Sampler::fill_run_in`] compiled for AVX2 (see there).
@@ -967,6 +993,9 @@ pub enum Instructions {
     Portable,
     /// AVX2 (x86-64 only, where the processor has it): four lanes of f64 per instruction.
     Avx2,
+    /// AVX-512 F, DQ and VL (x86-64 only, where the processor has them): eight lanes of f64 per
+    /// instruction and 32 vector registers.
+    Avx512,
 }
 
 impl Instructions {
@@ -975,6 +1004,12 @@ impl Instructions {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512dq")
+                && std::is_x86_feature_detected!("avx512vl")
+            {
+                return Self::Avx512;
+            }
             return Self::Avx2;
         }
         Self::Portable

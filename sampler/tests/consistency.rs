@@ -289,7 +289,7 @@ fn braking_to_a_stop_never_reverses_the_car() {
     }
 }
 
-/// The vectorised roll-out (candidates in groups of four lanes, eight in AVX2: `ControllerModel::step_soa`,
+/// The vectorised roll-out (candidates in groups of four lanes, eight in AVX2 and AVX-512: `ControllerModel::step_soa`,
 /// the law and `model::math::sin_cos` across the lanes) against the scalar path (each candidate generated
 /// alone, one lane): the same bits, on straight and curved roads, wet and dry, from perturbed states, candidates
 /// braking to a stop (the no-reverse rule) included.
@@ -313,16 +313,17 @@ fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
     assert!(stopped > 100, "only {stopped} candidates came to a stop");
 }
 
-/// The roll-out compiled for AVX2 (chosen at run time where the processor has it) against the portable
-/// build (SSE2 on x86-64): the same bits for every candidate, the families and the perturbed previous plans
-/// included, from perturbed states on straight and curved roads, wet and dry. On a processor without AVX2
-/// both calls run the portable path and the test says so.
+/// The roll-out compiled for AVX2 and for AVX-512 (chosen at run time where the processor has them)
+/// against the portable build (SSE2 on x86-64): the same bits for every candidate, the families and the
+/// perturbed previous plans included, from perturbed states on straight and curved roads, wet and dry. On a
+/// processor without them the calls fall back (AVX-512 to AVX2, AVX2 to portable) and the test says so.
 #[test]
-fn the_avx2_roll_out_gives_the_portable_bits() {
+fn the_avx2_and_avx512_roll_outs_give_the_portable_bits() {
     let mut rng = ChaCha8Rng::seed_from_u64(29);
     let mut sampler = sampler();
     let n = sampler.config().max_candidates();
-    let (mut portable, mut wide) = (vec![Candidate::zeroed(); n], vec![Candidate::zeroed(); n]);
+    let mut portable = vec![Candidate::zeroed(); n];
+    let mut wide = vec![Candidate::zeroed(); n];
     let mut compared = 0;
     for _ in 0..8 {
         let (x, u, mu, kappa) = random_tick(&mut rng);
@@ -333,16 +334,22 @@ fn the_avx2_roll_out_gives_the_portable_bits() {
         sampler
             .generate_in(Instructions::Portable, 0, &mut portable[..count])
             .unwrap();
-        sampler
-            .generate_in(Instructions::Avx2, 0, &mut wide[..count])
-            .unwrap();
-        for (i, (a, b)) in portable[..count].iter().zip(&wide[..count]).enumerate() {
-            assert!(same_bits(a, b), "candidate {i}");
+        for instructions in [Instructions::Avx2, Instructions::Avx512] {
+            // cleared first, so that a path which wrote nothing cannot pass on the previous one's output
+            wide[..count].fill(Candidate::zeroed());
+            sampler.generate_in(instructions, 0, &mut wide[..count]).unwrap();
+            for (i, (a, b)) in portable[..count].iter().zip(&wide[..count]).enumerate() {
+                assert!(same_bits(a, b), "candidate {i} in {instructions:?}");
+            }
         }
         compared += count;
     }
     assert!(compared > 7000, "compared {compared} candidates");
-    if Instructions::detect() != Instructions::Avx2 {
-        eprintln!("this processor has no AVX2: both roll-outs ran the portable path");
+    match Instructions::detect() {
+        Instructions::Avx512 => {}
+        Instructions::Avx2 => eprintln!("this processor has no AVX-512: that roll-out ran the AVX2 path"),
+        Instructions::Portable => {
+            eprintln!("this processor has no AVX2: every roll-out ran the portable path")
+        }
     }
 }

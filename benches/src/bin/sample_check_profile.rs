@@ -39,9 +39,10 @@ fn main() {
     };
     let mut t = setup(obstacle_ds, &config);
     let n = t.batch.len();
-    let mut parts: [(&str, Vec<u64>); 4] = [
+    let mut parts: [(&str, Vec<u64>); 5] = [
         ("prepare", Vec::with_capacity(reps)),
         ("generate (portable)", Vec::with_capacity(reps)),
+        ("generate (avx2)", Vec::with_capacity(reps)),
         ("generate (fastest)", Vec::with_capacity(reps)),
         ("screen + finish", Vec::with_capacity(reps)),
     ];
@@ -54,11 +55,18 @@ fn main() {
             .generate_in(Instructions::Portable, 0, &mut t.batch)
             .expect("the tick's range");
         let t2 = thread_cpu_ns();
-        t.generate(false);
+        t.sampler
+            .generate_in(Instructions::Avx2, 0, &mut t.batch)
+            .expect("the tick's range");
         let t3 = thread_cpu_ns();
-        feasible = std::hint::black_box(t.check(false)).counts.feasible;
+        t.generate(false);
         let t4 = thread_cpu_ns();
-        for (part, ns) in parts.iter_mut().zip([t1 - t0, t2 - t1, t3 - t2, t4 - t3]) {
+        feasible = std::hint::black_box(t.check(false)).counts.feasible;
+        let t5 = thread_cpu_ns();
+        for (part, ns) in parts
+            .iter_mut()
+            .zip([t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4])
+        {
             part.1.push(ns);
         }
     }
