@@ -111,9 +111,9 @@ pub fn sin_cos_lanes<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
     sin_cos_lanes_inlined(a)
 }
 
-/// [`sin_cos_lanes`] always inlined, so that it runs in the caller's instructions: in the AVX2 roll-out
-/// one 256-bit operation per step of the method instead of two SSE2 ones (out of line it is compiled for
-/// the build's baseline).
+/// [`sin_cos_lanes`] always inlined, so that it runs in the caller's instructions: in the AVX2 and AVX-512
+/// roll-outs one 256-bit operation per step of the method instead of two SSE2 ones (out of line it is
+/// compiled for the build's baseline).
 #[inline(always)]
 pub fn sin_cos_lanes_inlined<const L: usize>(a: [f64; L]) -> ([f64; L], [f64; L]) {
     let mut sin = [0.0; L];

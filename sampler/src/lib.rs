@@ -46,13 +46,11 @@
 //!     keeps failed candidates finite.
 //! - **Dynamic consistency**: `x_0` is the measured state and `x_{k+1} = model.step(x_k, u_k, mu_t,
 //!   road.curvature_at(s_k))` is the stored next state, the very value the model returns, so the check is
-//!   exact (bit-identical), not approximate. The lanes of a group (four on the portable path, eight on
-//!   the AVX2 and AVX-512 ones) are stepped together by `ControllerModel::step_soa`, which is `step` bit
-//!   for bit; the
-//!   heading's sine and cosine come from `model::math::sin_cos` (own code, plain IEEE multiplications and
-//!   additions, the same bits on every CPU and in every lane, <= 0.78 ulp), which the model uses
-//!   everywhere, so the optimizer's linearisation and every test that re-steps a candidate see the same
-//!   function.
+//!   exact (bit-identical), not approximate. The lanes of a group (four on the portable path, eight on the
+//!   AVX2 and AVX-512 ones) are stepped together by `ControllerModel::step_soa`, which is `step` bit for bit;
+//!   the heading's sine and cosine come from `model::math::sin_cos` (own code, plain IEEE multiplications and
+//!   additions, the same bits on every CPU and in every lane, <= 0.78 ulp), which the model uses everywhere,
+//!   so the optimizer's linearisation and every test that re-steps a candidate see the same function.
 //! - **Previous plan**: the optimizer's last solution shifted by one step (its last input repeated), re-rolled
 //!   from the measured state through the same model (with the same rule that brakes cannot reverse the car);
 //!   origin `PreviousPlan`, grid fields NaN.

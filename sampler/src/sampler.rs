@@ -16,8 +16,8 @@ use crate::frenet::{FrenetState, LateralQuintic};
 use crate::tracking::{LateralReference, TrackingLaw};
 
 /// Candidates rolled out together on one thread in the portable instructions (see `Sampler::fill_sampled`;
-/// four lanes are two SSE2 registers per quantity), and the group the AVX2 path rolls out the grid's tail
-/// in.
+/// four lanes are two SSE2 registers per quantity), and the group the AVX2 and AVX-512 paths roll out the
+/// grid's tail in.
 const LANES: usize = 4;
 /// Candidates rolled out together in AVX2: eight lanes are two 256-bit registers per quantity, two
 /// independent chains the processor interleaves (measured in docs/PERFORMANCE.md against four).
@@ -672,8 +672,8 @@ impl Sampler {
         (pair / n_dur, pair % n_dur, index % n_acc)
     }
 
-    /// Fill `out` with candidates `first..first + out.len()` ([`Sampler::fill_run`]) in `instructions` (the
-    /// portable path where the processor lacks them).
+    /// Fill `out` with candidates `first..first + out.len()` ([`Sampler::fill_run`]) in `instructions`, or in
+    /// the fastest the processor has below them ([`Instructions::path`]).
     ///
     /// On x86-64 processors with AVX2 the same code is compiled a second time for them, in groups of
     /// [`AVX2_LANES`]: each operation of four lanes is then one instruction instead of two; and a third
@@ -683,20 +683,21 @@ impl Sampler {
     /// never fuses a multiply and an add unless asked to (`mul_add`), so enabling FMA lets nothing be
     /// contracted (tests/consistency.rs compares the three paths bit for bit).
     fn fill_run_in(&self, instructions: Instructions, first: usize, out: &mut [Candidate]) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let available = Instructions::detect();
-            if instructions == Instructions::Avx512 && available == Instructions::Avx512 {
-                // SAFETY: the processor has the features `fill_run_avx512` is compiled for.
-                return unsafe { self.fill_run_avx512(first, out) };
+        match Instructions::path(instructions, Instructions::detect()) {
+            #[cfg(target_arch = "x86_64")]
+            Instructions::Avx512 => {
+                // SAFETY: `path` gives AVX-512 only where `detect` found it, with every feature
+                // `fill_run_avx512` is compiled for.
+                unsafe { self.fill_run_avx512(first, out) }
             }
-            if instructions != Instructions::Portable && available != Instructions::Portable {
-                // SAFETY: AVX-512 detected implies AVX2 and FMA (`Instructions::detect`), so the processor
-                // has the features `fill_run_avx2` is compiled for.
-                return unsafe { self.fill_run_avx2(first, out) };
+            #[cfg(target_arch = "x86_64")]
+            Instructions::Avx2 => {
+                // SAFETY: `path` gives AVX2 only where `detect` found AVX2 or AVX-512, and both include
+                // AVX2 and FMA, the features `fill_run_avx2` is compiled for.
+                unsafe { self.fill_run_avx2(first, out) }
             }
+            _ => self.fill_run_portable(first, out),
         }
-        self.fill_run_portable(first, out)
     }
 
     /// [`Sampler::fill_run_in`] compiled for AVX-512 (see there).
@@ -726,8 +727,8 @@ impl Sampler {
 
     /// Fill `out` from candidate `first` on: sampled candidates `L` (at least [`LANES`]) at a time while a
     /// whole group is left in the grid, then [`LANES`] at a time, then one by one (the grid's tail), and the
-    /// previous plan and its copies one by one. Inlined into each caller so that
-    /// [`Sampler::fill_run_avx2`] compiles all of it for AVX2.
+    /// previous plan and its copies one by one. Inlined into each caller so that [`Sampler::fill_run_avx2`]
+    /// and [`Sampler::fill_run_avx512`] compile all of it in their instructions.
     #[inline(always)]
     fn fill_run<const L: usize>(&self, first: usize, out: &mut [Candidate]) {
         let grid = self.grid_size();
@@ -986,7 +987,7 @@ impl Sampler {
 }
 
 /// The instructions the roll-out runs in (see `Sampler::fill_run_in`): the same operations and the same bits
-/// either way, only the speed differs.
+/// on every path, only the speed differs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Instructions {
     /// The build's target (SSE2 on a default x86-64 build): two lanes of f64 per instruction.
@@ -999,6 +1000,17 @@ pub enum Instructions {
 }
 
 impl Instructions {
+    /// What runs when `requested` is asked for on a processor whose fastest is `available`: the requested
+    /// instructions where the processor has them, else the fastest it has below them (AVX-512 -> AVX2 ->
+    /// portable).
+    pub fn path(requested: Self, available: Self) -> Self {
+        match (requested, available) {
+            (Self::Portable, _) | (_, Self::Portable) => Self::Portable,
+            (Self::Avx512, Self::Avx512) => Self::Avx512,
+            _ => Self::Avx2,
+        }
+    }
+
     /// The fastest the processor runs (detected once, then cached by std).
     #[inline]
     pub fn detect() -> Self {
@@ -1090,6 +1102,28 @@ fn fill_evenly(out: &mut [f64], lo: f64, hi: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_is_the_requested_one_or_the_fastest_below_it_the_processor_has() {
+        use Instructions::{Avx2, Avx512, Portable};
+        for (requested, available, runs) in [
+            (Portable, Portable, Portable),
+            (Portable, Avx2, Portable),
+            (Portable, Avx512, Portable),
+            (Avx2, Portable, Portable),
+            (Avx2, Avx2, Avx2),
+            (Avx2, Avx512, Avx2),
+            (Avx512, Portable, Portable),
+            (Avx512, Avx2, Avx2),
+            (Avx512, Avx512, Avx512),
+        ] {
+            assert_eq!(
+                Instructions::path(requested, available),
+                runs,
+                "{requested:?} on {available:?}"
+            );
+        }
+    }
 
     #[test]
     fn even_fill_is_exact_at_the_ends_and_centred() {

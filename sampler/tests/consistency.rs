@@ -289,10 +289,10 @@ fn braking_to_a_stop_never_reverses_the_car() {
     }
 }
 
-/// The vectorised roll-out (candidates in groups of four lanes, eight in AVX2 and AVX-512: `ControllerModel::step_soa`,
-/// the law and `model::math::sin_cos` across the lanes) against the scalar path (each candidate generated
-/// alone, one lane): the same bits, on straight and curved roads, wet and dry, from perturbed states, candidates
-/// braking to a stop (the no-reverse rule) included.
+/// The vectorised roll-out (candidates in groups of four lanes, eight in AVX2 and AVX-512:
+/// `ControllerModel::step_soa`, the law and `model::math::sin_cos` across the lanes) against the scalar path
+/// (each candidate generated alone, one lane): the same bits, on straight and curved roads, wet and dry, from
+/// perturbed states, candidates braking to a stop (the no-reverse rule) included.
 #[test]
 fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
     let mut rng = ChaCha8Rng::seed_from_u64(23);
