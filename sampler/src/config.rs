@@ -172,9 +172,10 @@ impl SamplerConfig {
 ///    `swerve_delays[i]` (the offset held until then), x durations x adapted targets
 ///    (`a_x = limit_braking_share mu_t g`);
 /// 5. limit swerves: every lateral target of the grid reached by a quintic over each of
-///    `swerve_durations` (short: the law asks for more than the tyre has and the saturation puts the front
-///    force at the limit, the way a driver swerves), with the speed held or with limit braking (steering
-///    first, braking with what the front tyre has left), `lateral_targets x swerve_durations x 2`.
+///    `swerve_durations` (the short ones ask for more than the tyre has and the saturation puts the front
+///    force at the limit, the way a driver swerves; the longer ones reach the far edge where friction is
+///    low, `mu_t g T^2 / 4` at the limit), with the speed held or with limit braking (steering first,
+///    braking with what the front tyre has left), `lateral_targets x swerve_durations x 2`.
 ///
 /// Over its first `saturation_steps` steps every family's front force is held inside `U(mu_t)` at the
 /// step's `Fx` ("saturated"; the grid's is
@@ -196,7 +197,7 @@ pub struct FamilyConfig {
     pub switch_times: Vec<f64>,
     /// Times at which brake-then-swerve starts its lateral manoeuvre, s. Default [0.5, 1.0, 1.5].
     pub swerve_delays: Vec<f64>,
-    /// Durations of the limit swerves, s. Default [0.6, 1.0].
+    /// Durations of the limit swerves, s. Default [0.6, 1.0, 1.5, 2.0].
     pub swerve_durations: Vec<f64>,
     /// Share of `mu_t g` the braking families expect to keep braking while they steer (sets their lateral
     /// reach). Default 0.7.
@@ -233,7 +234,7 @@ impl Default for FamilyConfig {
             stop_times: 3,
             switch_times: vec![0.5, 1.0, 1.5, 2.0],
             swerve_delays: vec![0.5, 1.0, 1.5],
-            swerve_durations: vec![0.6, 1.0],
+            swerve_durations: vec![0.6, 1.0, 1.5, 2.0],
             limit_braking_share: 0.7,
             emergency_scales: vec![1.0, 0.9],
             limit_scale: 0.9,

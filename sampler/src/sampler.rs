@@ -342,7 +342,8 @@ impl Sampler {
                 }
             }
         }
-        // Limit swerves: short quintics from the measured lateral state, after the delayed profiles.
+        // Limit swerves: quintics of `swerve_durations` from the measured lateral state, after the delayed
+        // profiles.
         let first_swerve = n_dur * (1 + self.config.families.swerve_delays.len());
         for (i, &duration) in self.config.families.swerve_durations.iter().enumerate() {
             let free = LateralQuintic::new(fr.d, fr.d_dot, fr.d_ddot, 0.0, duration);
@@ -483,8 +484,8 @@ impl Sampler {
             };
             push(self, base, limit_share);
         }
-        // 5. limit swerves: every lateral target of the grid over a short duration, the front force at the
-        // limit of U(mu_t) (saturated), the speed held or limit braking with what the steering leaves
+        // 5. limit swerves: every lateral target of the grid over each swerve duration, the front force held
+        // within U(mu_t) (saturated), the speed held or limit braking with what the steering leaves
         let first_swerve = n_dur * (1 + families.swerve_delays.len());
         for (i, &duration) in families.swerve_durations.iter().enumerate() {
             for braking in [false, true] {

@@ -74,7 +74,7 @@ fn every_candidate_satisfies_the_model_exactly_from_the_measured_state() {
         let previous = (tick % 2 == 0).then_some(&plan);
         sampler.prepare(&x, &u, &scene, previous).expect("valid tick");
         let candidates = generate_all(&sampler);
-        assert_eq!(candidates.len(), 996 + 7 * usize::from(previous.is_some()));
+        assert_eq!(candidates.len(), 1056 + 7 * usize::from(previous.is_some()));
         assert_consistent(sampler.model(), &scene.road, mu, &x, &candidates);
     }
 }
@@ -207,7 +207,7 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_famil
         ("EmergencyBraking", 7 * 4 * 2),
         ("SwerveThenBrake", 7 * 4 * 4),
         ("BrakeThenSwerve", 7 * 4 * 3),
-        ("LimitSwerve", 15 * 2 * 2),
+        ("LimitSwerve", 15 * 4 * 2),
     ];
     for (family, n) in expected {
         assert_eq!(families.get(family), Some(&n), "{family}");
