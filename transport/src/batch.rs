@@ -80,7 +80,8 @@ impl BatchConfig {
 }
 
 impl Default for BatchConfig {
-    /// 4 batches of 256 cover the pipeline's ~1009 candidates per tick.
+    /// Batches of at most 256 candidates (the pipeline sizes its own from the scenario with
+    /// [`BatchConfig::split`]: 4 batches of at most 266 for the default 1063).
     fn default() -> Self {
         Self::new(256)
     }
