@@ -60,9 +60,9 @@ fn on_the_dry_road_the_adaptive_run_stops_without_an_accident_and_with_a_lower_j
     );
 }
 
+/// Ignored from results version 7 (its wet adaptive Fig. 3 run's largest command-delivery gap, 6.3 kN,
+/// exceeded the non-adaptive run's 4.6 kN); it passes again with results version 10 (checked 2026-12-25).
 #[test]
-#[ignore = "results version 7: the wet adaptive Fig. 3 run leaves the road and its largest command-delivery \
-            gap (6.3 kN) exceeds the non-adaptive run's (4.6 kN); docs/RESULTS.md, Fig. 3"]
 fn on_the_wet_road_the_non_adaptive_run_commands_more_than_the_tyre_delivers() {
     let adaptive = run(0.55, Strategy::SaaRti);
     let fixed = run(0.55, Strategy::NonAdaptive);
