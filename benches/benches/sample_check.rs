@@ -1,5 +1,5 @@
-//! Sample + check, one tick: prepare the sampler, generate every candidate (the default set: 1056 sampled,
-//! the previous plan and its 6 perturbations, 1063 in all, N = 50; docs/CHOICES.md) and check them, serially
+//! Sample + check, one tick: prepare the sampler, generate every candidate (the default set: 1057 sampled,
+//! the previous plan and its 6 perturbations, 1064 in all, N = 50; docs/CHOICES.md) and check them, serially
 //! and on the rayon pool, on the R = 100 m curve at 15 m/s on the wet road (mu 0.55), the paper's first
 //! scenario, in two scenes:
 //!

@@ -72,6 +72,9 @@ pub enum CandidateOrigin {
     Sampled = 0,
     /// The optimizer's previous solution, shifted one step and re-rolled from the measured state.
     PreviousPlan = 1,
+    /// Sampled by a fallback family (braking with the front tyre free): the checker ranks it after every
+    /// other feasible candidate, so it is the warm start only where nothing that steers is feasible.
+    SampledFallback = 2,
 }
 
 /// One candidate trajectory with the grid point it was sampled from.
@@ -80,7 +83,7 @@ pub enum CandidateOrigin {
 #[cfg_attr(
     feature = "zero-copy",
     derive(ZeroCopySend),
-    type_name("saarti::Candidate::v1")
+    type_name("saarti::Candidate::v2")
 )]
 pub struct Candidate {
     /// Position of the candidate in this tick's set (grid index; the previous plan comes last).
@@ -88,9 +91,9 @@ pub struct Candidate {
     /// [`CandidateOrigin`] as a number (kept a plain integer so any bit pattern read from shared memory is
     /// a valid value; see [`Candidate::origin`]).
     pub origin: u32,
-    /// Lateral target d_T, m (NaN for the previous plan).
+    /// Lateral target d_T, m (NaN for the previous plan; 0 for a fallback, which has no lateral manoeuvre).
     pub lateral_target: f64,
-    /// Lateral manoeuvre duration T, s (NaN for the previous plan).
+    /// Lateral manoeuvre duration T, s (NaN for the previous plan; 0 for a fallback).
     pub duration: f64,
     /// Longitudinal acceleration a of the speed profile, m/s^2 (NaN for the previous plan).
     pub acceleration: f64,
@@ -114,6 +117,7 @@ impl Candidate {
         match self.origin {
             0 => Some(CandidateOrigin::Sampled),
             1 => Some(CandidateOrigin::PreviousPlan),
+            2 => Some(CandidateOrigin::SampledFallback),
             _ => None,
         }
     }

@@ -48,6 +48,7 @@ impl CandidateBatchHeader {
     }
 }
 
-/// The element type of the `sampler/candidates` slices (its type name `saarti::Candidate::v1` is the
-/// candidate's own layout version).
+/// The element type of the `sampler/candidates` slices (its type name `saarti::Candidate::v2` is the
+/// candidate's own version: v1, the same layout, had no fallback origin, and a v1 checker would rank a
+/// fallback like any other candidate).
 pub type CandidatePayload = model::Candidate;

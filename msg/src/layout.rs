@@ -464,21 +464,21 @@ pub fn struct_layouts() -> Vec<StructLayout> {
                     Candidate,
                     origin,
                     "uint32_t",
-                    "0 sampled, 1 previous plan"
+                    "0 sampled, 1 previous plan, 2 sampled fallback (ranks after every other feasible)"
                 ),
                 field!(
                     candidate,
                     Candidate,
                     lateral_target,
                     "double",
-                    "lateral target d_T, m (NaN: previous plan)"
+                    "lateral target d_T, m (NaN: previous plan; 0: fallback)"
                 ),
                 field!(
                     candidate,
                     Candidate,
                     duration,
                     "double",
-                    "lateral manoeuvre duration T, s (NaN: previous plan)"
+                    "lateral manoeuvre duration T, s (NaN: previous plan; 0: fallback)"
                 ),
                 field!(
                     candidate,

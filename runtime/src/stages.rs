@@ -644,8 +644,8 @@ impl Stage for CheckerStage {
     type Output = WarmStartMsg;
 
     /// The first pass over a batch: each candidate stops at its first violation; a feasible one is ranked
-    /// by (within the preferred clearance, J, index) and, when it is the best so far, copied into the warm
-    /// start.
+    /// by (fallback, within the preferred clearance, J, index) and, when it is the best so far, copied into
+    /// the warm start.
     fn step(&mut self, batch: CheckerBatch<'_>, best: &mut WarmStartMsg) -> Result<(), StageError> {
         let before = self.selection.chosen().map(|c| c.index);
         self.checker.screen(

@@ -113,7 +113,7 @@ fn every_tick_is_recorded_with_its_solver_outcome() {
     for (t, r) in outcome.records.iter().enumerate() {
         assert_eq!(r.tick as usize, t);
         assert!((r.time - 0.1 * t as f64).abs() < 1e-9);
-        assert!(r.candidates as usize >= 1056);
+        assert!(r.candidates as usize >= 1057);
         assert!(r.feasible <= r.candidates);
         assert!(r.solver_iterations > 0 || r.fallback);
         // the applied input respects U(mu_t) whenever the solver succeeded

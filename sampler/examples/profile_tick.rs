@@ -10,7 +10,7 @@
 //! The scene is the benchmark's (benches/benches/sample_check.rs): the wet R = 100 m curve at 15 m/s with
 //! the obstacle on the line 15 m ahead (`blocked`: no candidate is feasible) or 25 m ahead (`feasible`),
 //! trimmed by the controller model rather than the plant. Each of the `ticks` repetitions prepares, generates
-//! the candidates (1063 by default, 1009 with `grid-only`: version 6's set) and checks them three ways; the
+//! the candidates (1064 by default, 1009 with `grid-only`: version 6's set) and checks them three ways; the
 //! work of each is in its own function, so callgrind's inclusive counts give each part per tick.
 
 #[path = "../tests/common/mod.rs"]

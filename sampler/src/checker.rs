@@ -74,11 +74,13 @@ pub struct Choice {
     /// them (such a verdict is counted, never ranked).
     pub min_clearance: f64,
     /// 1 when the candidate is feasible but comes nearer an obstacle than the checker's preferred
-    /// clearance ([`Checker::with_preferred_clearance`]): it ranks after every feasible candidate that
-    /// keeps it. 0 otherwise (also for every infeasible candidate).
+    /// clearance ([`Checker::with_preferred_clearance`]): among the feasible candidates that are no fallback
+    /// (and among the fallbacks) it ranks after every one that keeps it. 0 otherwise (also for every
+    /// infeasible candidate).
     pub within_margin: u32,
-    /// Always 0 (keeps the struct free of padding).
-    pub reserved: u32,
+    /// 1 when the candidate is feasible and a fallback ([`CandidateOrigin::SampledFallback`]): it ranks
+    /// after every other feasible candidate. 0 otherwise (also for every infeasible candidate).
+    pub fallback: u32,
 }
 
 impl Choice {
@@ -89,7 +91,7 @@ impl Choice {
         violation: f64::INFINITY,
         min_clearance: f64::INFINITY,
         within_margin: 0,
-        reserved: 0,
+        fallback: 0,
     };
 
     /// The verdict on a candidate that cannot be assessed.
@@ -101,7 +103,7 @@ impl Choice {
             violation: f64::INFINITY,
             min_clearance: f64::NEG_INFINITY,
             within_margin: 0,
-            reserved: 0,
+            fallback: 0,
         }
     }
 
@@ -109,12 +111,13 @@ impl Choice {
         self.reasons == 0
     }
 
-    /// Feasible candidates rank by (within the margin, cost, index): the cheapest of those that keep the
-    /// preferred clearance, else the cheapest of the others; the index breaks ties so the result does not
-    /// depend on the order of checking.
+    /// Feasible candidates rank by (fallback, within the margin, cost, index): the cheapest of those that
+    /// are no fallback and keep the preferred clearance, else the cheapest of the others that are no
+    /// fallback, and so on; the index breaks ties so the result does not depend on the order of checking.
     fn cheaper_than(&self, other: &Choice) -> bool {
-        self.within_margin
-            .cmp(&other.within_margin)
+        self.fallback
+            .cmp(&other.fallback)
+            .then(self.within_margin.cmp(&other.within_margin))
             .then(self.cost.total_cmp(&other.cost))
             .then(self.index.cmp(&other.index))
             .is_lt()
@@ -129,13 +132,19 @@ impl Choice {
     }
 }
 
+/// [`Choice::fallback`] of a feasible `candidate`.
+fn fallback(candidate: &Candidate) -> u32 {
+    u32::from(candidate.origin == CandidateOrigin::SampledFallback as u32)
+}
+
 /// Whether the tick has a warm start, and of which kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SelectionStatus {
     /// No candidate was checked.
     Empty,
-    /// A feasible candidate was chosen: the cheapest of those that keep the preferred clearance, else the
-    /// cheapest of all ([`Checker::with_preferred_clearance`]).
+    /// A feasible candidate was chosen: of those that are no fallback (else of the fallbacks), the cheapest
+    /// of those that keep the preferred clearance, else the cheapest of all
+    /// ([`Checker::with_preferred_clearance`], [`Choice::fallback`]).
     Feasible,
     /// No candidate was feasible; the least-violating one was chosen.
     LeastViolating,
@@ -158,7 +167,7 @@ pub struct Selection {
     pub has_feasible: u32,
     /// 1 when `least_violating` holds a candidate, else 0.
     pub has_infeasible: u32,
-    /// Best feasible candidate so far, by (within the preferred clearance, J, index).
+    /// Best feasible candidate so far, by (fallback, within the preferred clearance, J, index).
     pub best_feasible: Choice,
     /// Least-violating infeasible candidate so far.
     pub least_violating: Choice,
@@ -243,8 +252,8 @@ impl Selection {
         }
     }
 
-    /// The warm start: the best feasible candidate by (within the preferred clearance, J, index), else the
-    /// least-violating one.
+    /// The warm start: the best feasible candidate by (fallback, within the preferred clearance, J, index),
+    /// else the least-violating one.
     pub fn chosen(&self) -> Option<&Choice> {
         match self.status() {
             SelectionStatus::Feasible => Some(&self.best_feasible),
@@ -492,7 +501,7 @@ impl Checker {
     }
 
     /// Pass 1 of the fast path on one batch, in parallel on the rayon pool: each candidate is stopped at its
-    /// first violation, feasible ones are ranked by (within the preferred clearance, J, index) into
+    /// first violation, feasible ones are ranked by (fallback, within the preferred clearance, J, index) into
     /// `selection`, and every candidate is counted by its first failure (see the crate documentation), and
     /// the step of its first violation is appended to `first_failures`. Call it on every batch of the tick
     /// as the batch arrives, then [`Checker::finish`] once. The feasible set, the best feasible candidate
@@ -903,7 +912,7 @@ impl Checker {
             } else {
                 0
             },
-            reserved: 0,
+            fallback: if failed == 0 { fallback(candidate) } else { 0 },
         }
     }
 
@@ -926,7 +935,7 @@ impl Checker {
                     violation: 0.0,
                     min_clearance,
                     within_margin: self.within_margin(min_clearance),
-                    reserved: 0,
+                    fallback: fallback(candidate),
                 }
             }
             reasons::MALFORMED => Choice::malformed(candidate.index),
@@ -937,7 +946,7 @@ impl Checker {
                 violation: f64::NAN,
                 min_clearance: f64::NAN,
                 within_margin: 0,
-                reserved: 0,
+                fallback: 0,
             },
         };
         let step = if choice.reasons & reasons::MALFORMED == 0 {

@@ -175,7 +175,15 @@ impl SamplerConfig {
 ///    `swerve_durations` (the short ones ask for more than the tyre has and the saturation puts the front
 ///    force at the limit, the way a driver swerves; the longer ones reach the far edge where friction is
 ///    low, `mu_t g T^2 / 4` at the limit), with the speed held or with limit braking (steering first,
-///    braking with what the front tyre has left), `lateral_targets x swerve_durations x 2`.
+///    braking with what the front tyre has left), `lateral_targets x swerve_durations x 2`;
+/// 6. braking with the front tyre free: limit braking from the first step at each of
+///    `free_front_scales` with no front lateral force at all (`Fyf = 0`, no tracking law), one candidate
+///    per scale. Below about 11 m/s the Euler model's rear slip is unstable (crate::tracking), and a law
+///    that steers against it asks the front tyre for more than it has; it then chatters between the limits
+///    of `U(mu_t)` and gives up the braking (docs/CHOICES.md, "Braking with the front tyre free"). A
+///    car braking to rest with its front tyre free stays on its course instead. Its candidates are
+///    fallbacks (`model::CandidateOrigin::SampledFallback`): the checker ranks them after every other
+///    feasible candidate, because a plan that does not steer is cheap and leaves the heading to drift.
 ///
 /// Over its first `saturation_steps` steps every family's front force is held inside `U(mu_t)` at the
 /// step's `Fx` ("saturated"; the grid's is
@@ -205,6 +213,11 @@ pub struct FamilyConfig {
     /// Scales of `U1(mu_t)` at whose boundary the emergency-braking family brakes (1: the polygon itself,
     /// its braking vertex `-mu_t m g` without lateral force). Default [1.0, 0.9].
     pub emergency_scales: Vec<f64>,
+    /// Scales of `U1(mu_t)` at whose boundary the front-tyre-free family brakes (family 6). Default [1.0]:
+    /// at the polygon's braking vertex the rear axle has no lateral capacity left, so the Euler model's
+    /// unstable rear slip has no force to chatter with while the car slows; at 0.9 it chatters at the rear
+    /// tyre's limit every step from 8 m/s on the wet curve (tests/physics.rs).
+    pub free_front_scales: Vec<f64>,
     /// Scale of `U1(mu_t)` at whose boundary swerve-then-brake and brake-then-swerve brake, and the
     /// near-limit perturbation of the previous plan. Default 0.9: at the polygon's boundary the rear axle,
     /// loaded with its share of `Fx`, has exactly the lateral capacity steady cornering needs and none to
@@ -237,6 +250,7 @@ impl Default for FamilyConfig {
             swerve_durations: vec![0.6, 1.0, 1.5, 2.0],
             limit_braking_share: 0.7,
             emergency_scales: vec![1.0, 0.9],
+            free_front_scales: vec![1.0],
             limit_scale: 0.9,
             min_lateral_share: 0.1,
             limit_inset: 1e-3,
@@ -264,6 +278,7 @@ impl FamilyConfig {
             .saturating_mul(durations)
             .saturating_mul(per_duration)
             .saturating_add(swerves)
+            .saturating_add(self.free_front_scales.len())
     }
 
     /// Number of perturbed copies of the previous plan.
@@ -288,6 +303,9 @@ impl FamilyConfig {
         check::in_range("limit_braking_share", self.limit_braking_share, 0.0, 1.0)?;
         for (i, v) in self.emergency_scales.iter().enumerate() {
             check::in_range(&format!("emergency_scales[{i}]"), *v, 0.1, 1.0)?;
+        }
+        for (i, v) in self.free_front_scales.iter().enumerate() {
+            check::in_range(&format!("free_front_scales[{i}]"), *v, 0.1, 1.0)?;
         }
         check::in_range("limit_scale", self.limit_scale, 0.1, 1.0)?;
         check::in_range("min_lateral_share", self.min_lateral_share, 0.0, 1.0)?;

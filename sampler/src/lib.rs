@@ -61,8 +61,10 @@
 //! pose `k = 0..N` has `road_margin >= 0` and `obstacle_clearance > 0` for every obstacle, and every
 //! `vx_k >= 0`. Feasible candidates rank by `J` (ties by index); the cheapest is the warm start. A checker
 //! with a preferred clearance ([`Checker::with_preferred_clearance`]; a scenario's prefers the QP's obstacle
-//! margin) ranks those that come nearer an obstacle after all others. When none is feasible, the
-//! least-violating one (smallest violation measure, ties by index) is.
+//! margin) ranks those that come nearer an obstacle after all others, and fallbacks
+//! (`model::CandidateOrigin::SampledFallback`, braking with the front tyre free) rank after every other
+//! feasible candidate, before that. When none is feasible, the least-violating one (smallest violation
+//! measure, ties by index) is.
 //!
 //! ### The fast path: two passes (what the runtime calls)
 //!

@@ -56,6 +56,8 @@ pub enum Family {
     BrakeThenSwerve,
     /// A short lateral manoeuvre to a grid target, the front force saturated at `U(mu_t)`.
     LimitSwerve,
+    /// Braking at the boundary of `U(mu_t)` from the first step with no front lateral force.
+    FreeFrontBraking,
 }
 
 /// How one sampled candidate is made: its lateral reference (a profile of the tick's table and a target)
@@ -81,6 +83,9 @@ pub struct Spec {
     pub limit_scale: f64,
     /// Whether the front force is held within `U(mu_t)` at the step's `Fx` (every family but the grid).
     pub saturate: bool,
+    /// Whether the front force is zero at every step instead of the tracking law's (the front-tyre-free
+    /// family); the lateral reference is then unused.
+    pub free_front: bool,
 }
 
 impl Spec {
@@ -94,6 +99,7 @@ impl Spec {
         limit_from: NEVER,
         limit_scale: 1.0,
         saturate: true,
+        free_front: false,
     };
 }
 
@@ -390,6 +396,7 @@ impl Sampler {
                 limit_from: NEVER,
                 limit_scale: 1.0,
                 saturate: false,
+                free_front: false,
             };
         }
         let families = std::sync::Arc::clone(&self.families);
@@ -507,6 +514,18 @@ impl Sampler {
                     next += 1;
                 }
             }
+        }
+        // 6. braking with the front tyre free, at each scale
+        for &scale in &families.free_front_scales {
+            self.specs[next] = Spec {
+                family: Family::FreeFrontBraking,
+                acceleration: self.braking.strongest_braking(0.0, scale) / mass,
+                limit_from: 0,
+                limit_scale: scale,
+                free_front: true,
+                ..Spec::EMPTY
+            };
+            next += 1;
         }
         debug_assert_eq!(next, self.config.grid_size());
     }
@@ -648,10 +667,10 @@ impl Sampler {
     }
 
     /// The lateral quintic of sampled candidate `index` this tick (None for a delayed manoeuvre, whose
-    /// reference is two pieces).
+    /// reference is two pieces, and for the front-tyre-free family, which has none).
     pub fn quintic(&self, index: usize) -> Option<LateralQuintic> {
         let spec = self.spec(index)?;
-        if spec.delay > 0.0 {
+        if spec.delay > 0.0 || spec.free_front {
             return None;
         }
         let fr = &self.frenet;
@@ -772,6 +791,7 @@ impl Sampler {
         let mut limit_from = [NEVER; L];
         let mut limit_scale = [1.0; L];
         let mut saturate = [false; L];
+        let mut free_front = [false; L];
         for (lane, candidate) in group.iter_mut().enumerate() {
             let index = first + lane;
             let spec = &self.specs[index];
@@ -781,8 +801,13 @@ impl Sampler {
             limit_from[lane] = spec.limit_from;
             limit_scale[lane] = spec.limit_scale;
             saturate[lane] = spec.saturate;
+            free_front[lane] = spec.free_front;
             candidate.index = index as u32;
-            candidate.origin = CandidateOrigin::Sampled as u32;
+            candidate.origin = if spec.free_front {
+                CandidateOrigin::SampledFallback
+            } else {
+                CandidateOrigin::Sampled
+            } as u32;
             candidate.lateral_target = targets[lane];
             candidate.duration = spec.duration;
             candidate.acceleration = accelerations[lane];
@@ -795,6 +820,7 @@ impl Sampler {
         let vx0 = self.x0[idx::VX];
         let any_limit = limit_from.iter().any(|&k| k < n);
         let any_saturated = saturate.iter().any(|&s| s);
+        let any_free_front = free_front.iter().any(|&f| f);
         // The front force of the step before, from which limit braking predicts its force.
         let mut last_fyf = [self.last_fyf; L];
         for k in 0..n {
@@ -840,6 +866,10 @@ impl Sampler {
             let mut fyf = self
                 .law
                 .front_force_lanes(&x, &speed_target, &reference, &kappas, &capacity);
+            if any_free_front {
+                // no front force at all, also at rest (docs/CHOICES.md, "Braking with the front tyre free")
+                fyf = each::<L>(|lane| if free_front[lane] { 0.0 } else { fyf[lane] });
+            }
             if any_limit || any_saturated {
                 // A limiting lane holds its front force within what the set leaves with no braking, and then
                 // brakes with what the set leaves beside that force; a saturated one within what the set

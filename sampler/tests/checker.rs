@@ -4,10 +4,10 @@
 mod common;
 
 use common::*;
-use model::{Candidate, CostWeights, MAX_HORIZON, State, idx};
+use model::{Candidate, CandidateOrigin, CostWeights, MAX_HORIZON, State, idx};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sampler::{Selection, SelectionStatus, reasons};
+use sampler::{FirstFailures, Selection, SelectionStatus, reasons};
 
 /// A tick with feasible and infeasible candidates of every kind: the wet curve at 15 m/s with an
 /// obstacle 25 m ahead, and the previous-plan slot filled.
@@ -91,7 +91,8 @@ fn the_selection_is_the_cheapest_feasible_candidate_with_the_models_cost() {
         let verdict = checker.assess(c, &scene, &set);
         // J is CostWeights::trajectory exactly, for every candidate
         assert_eq!(verdict.cost, cost_of(c), "candidate {}", c.index);
-        if verdict.feasible() {
+        // (a fallback ranks after the others, test below; here others are feasible)
+        if verdict.feasible() && c.origin() != Some(CandidateOrigin::SampledFallback) {
             cheapest = cheapest.min(verdict.cost);
         }
     }
@@ -251,4 +252,59 @@ fn selection_and_counts_are_plain_data_without_padding() {
     assert_eq!(std::mem::size_of::<sampler::Choice>(), 2 * 4 + 3 * 8 + 2 * 4);
     assert_eq!(std::mem::size_of::<Selection>(), 32 + 2 * 4 + 2 * 40);
     assert_eq!(std::mem::align_of::<Selection>(), 8);
+}
+
+#[test]
+fn a_fallback_is_the_warm_start_only_where_nothing_else_is_feasible() {
+    let (mut candidates, scene) = busy_tick();
+    let checker = checker();
+    let set = input_set(WET);
+    // the fast path (pass 1 on the pool, then the finish) and the reference agree on every choice
+    let check = |batch: &[Candidate]| {
+        let mut fast = Selection::new();
+        let mut first_failures = FirstFailures::default();
+        checker.screen(batch, &scene, &set, &mut fast, &mut first_failures);
+        checker.finish([batch], &first_failures, &scene, &set, &mut fast);
+        let mut reference = Selection::new();
+        checker.check_full(batch, &scene, &set, &mut reference);
+        let (a, b) = (*fast.chosen().unwrap(), *reference.chosen().unwrap());
+        assert_eq!((a.index, a.cost.to_bits()), (b.index, b.cost.to_bits()));
+        assert_eq!((a.fallback, fast.status()), (b.fallback, reference.status()));
+        (fast.status(), a)
+    };
+    let (status, cheapest) = check(&candidates);
+    assert_eq!(status, SelectionStatus::Feasible);
+    assert_eq!(cheapest.fallback, 0);
+    // the cheapest feasible candidate made a fallback: another feasible one is chosen, dearer
+    let at = candidates.iter().position(|c| c.index == cheapest.index).unwrap();
+    candidates[at].origin = CandidateOrigin::SampledFallback as u32;
+    let (status, chosen) = check(&candidates);
+    assert_eq!(status, SelectionStatus::Feasible);
+    assert_ne!(chosen.index, cheapest.index);
+    assert!(chosen.cost > cheapest.cost && chosen.fallback == 0);
+    // with only infeasible candidates beside it, the fallback is chosen, and said to be one
+    let mut alone: Vec<Candidate> = candidates
+        .iter()
+        .filter(|c| c.index == cheapest.index || !checker.assess(c, &scene, &set).feasible())
+        .copied()
+        .collect();
+    assert!(alone.len() > 100);
+    let (status, chosen) = check(&alone);
+    assert_eq!(status, SelectionStatus::Feasible);
+    assert_eq!((chosen.index, chosen.fallback), (cheapest.index, 1));
+    assert_eq!(chosen.cost.to_bits(), cheapest.cost.to_bits());
+    // without it, every other made a fallback too: being one changes nothing among infeasible candidates
+    alone.retain(|c| c.index != cheapest.index);
+    let (status, least_violating) = check(&alone);
+    assert_eq!(status, SelectionStatus::LeastViolating);
+    for c in &mut alone {
+        c.origin = CandidateOrigin::SampledFallback as u32;
+    }
+    let (status, chosen) = check(&alone);
+    assert_eq!(status, SelectionStatus::LeastViolating);
+    assert_eq!(chosen.fallback, 0);
+    assert_eq!(
+        (chosen.index, chosen.violation.to_bits()),
+        (least_violating.index, least_violating.violation.to_bits())
+    );
 }

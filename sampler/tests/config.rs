@@ -17,15 +17,15 @@ fn field_of(config: &SamplerConfig) -> String {
 }
 
 #[test]
-fn the_defaults_are_valid_and_give_1063_candidates() {
+fn the_defaults_are_valid_and_give_1064_candidates() {
     let config = SamplerConfig::default();
     config.validate().unwrap();
     // the grid 15 x 4 x 10, the families: 7 adapted targets x 4 durations x (3 stop times, emergency
-    // braking at 2 scales, 4 switch times, 3 delays), the limit swerves 15 targets x 4 durations x 2, the
-    // previous plan and its 6 perturbations
+    // braking at 2 scales, 4 switch times, 3 delays), the limit swerves 15 targets x 4 durations x 2,
+    // braking with the front tyre free at 1 scale; the previous plan and its 6 perturbations
     assert_eq!(config.base_grid_size(), 15 * 4 * 10);
-    assert_eq!(config.grid_size(), 15 * 4 * 10 + 7 * 4 * 12 + 15 * 4 * 2);
-    assert_eq!(config.max_candidates(), 1056 + 1 + PLAN_PERTURBATIONS);
+    assert_eq!(config.grid_size(), 15 * 4 * 10 + 7 * 4 * 12 + 15 * 4 * 2 + 1);
+    assert_eq!(config.max_candidates(), 1057 + 1 + PLAN_PERTURBATIONS);
     CheckerConfig::default().validate().unwrap();
 }
 
@@ -179,14 +179,14 @@ fn bad_input_at_a_tick_is_refused_not_trusted() {
     assert_eq!(s.generate(0, &mut out), Err(SamplerError::NotPrepared));
     s.prepare(&x, &u, &scene, None).unwrap();
     assert_eq!(
-        s.generate(1054, &mut out),
+        s.generate(1055, &mut out),
         Err(SamplerError::OutOfRange {
-            first: 1054,
-            end: 1058,
-            count: 1056
+            first: 1055,
+            end: 1059,
+            count: 1057
         })
     );
-    s.generate(1052, &mut out).unwrap();
+    s.generate(1053, &mut out).unwrap();
     // a standing car is a valid tick
     s.prepare(
         &State::new(3.0, 0.0, 0.0, 0.0, 0.0, 0.0),

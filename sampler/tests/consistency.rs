@@ -74,7 +74,7 @@ fn every_candidate_satisfies_the_model_exactly_from_the_measured_state() {
         let previous = (tick % 2 == 0).then_some(&plan);
         sampler.prepare(&x, &u, &scene, previous).expect("valid tick");
         let candidates = generate_all(&sampler);
-        assert_eq!(candidates.len(), 1056 + 7 * usize::from(previous.is_some()));
+        assert_eq!(candidates.len(), 1057 + 7 * usize::from(previous.is_some()));
         assert_consistent(sampler.model(), &scene.road, mu, &x, &candidates);
     }
 }
@@ -171,12 +171,25 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_famil
     for (i, c) in candidates.iter().enumerate() {
         assert_eq!(c.index as usize, i);
         if i < grid {
-            assert_eq!(c.origin(), Some(CandidateOrigin::Sampled));
             let spec = sampler.spec(i).unwrap();
+            let origin = if spec.free_front {
+                CandidateOrigin::SampledFallback
+            } else {
+                CandidateOrigin::Sampled
+            };
+            assert_eq!(c.origin(), Some(origin), "candidate {i}");
             *families.entry(format!("{:?}", spec.family)).or_insert(0) += 1;
             let (d_t, t, a) = sampler.grid_point(i).unwrap();
             assert_eq!((c.lateral_target, c.duration, c.acceleration), (d_t, t, a));
             let fx0 = c.trajectory.inputs[0][idx::FX];
+            if spec.free_front {
+                // no front lateral force at any step, and no lateral reference to follow
+                assert!(
+                    c.trajectory.inputs[..50].iter().all(|u| u[idx::FYF] == 0.0),
+                    "candidate {i}"
+                );
+                assert!(sampler.quintic(i).is_none());
+            }
             if spec.limit_from == 0 {
                 // limit braking: on the boundary of scale U1(mu) = U1(scale mu) (the box does not bind on
                 // the wet road), limit_inset (1e-3 N) inside it
@@ -208,6 +221,7 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_famil
         ("SwerveThenBrake", 7 * 4 * 4),
         ("BrakeThenSwerve", 7 * 4 * 3),
         ("LimitSwerve", 15 * 4 * 2),
+        ("FreeFrontBraking", 1),
     ];
     for (family, n) in expected {
         assert_eq!(families.get(family), Some(&n), "{family}");
@@ -308,6 +322,21 @@ fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
             sampler.generate(i, &mut alone).unwrap();
             assert!(same_bits(&alone[0], group_made), "candidate {i}");
             stopped += usize::from(group_made.trajectory.states[50][idx::VX] < 1e-6);
+        }
+        // The sampled set's last eight together, so that the front-tyre-free candidate (the last) shares a
+        // group with seven that follow the law (in a whole set it lands in the tail, alone).
+        let grid = sampler.grid_size();
+        assert!(sampler.spec(grid - 1).unwrap().free_front);
+        for instructions in [Instructions::Portable, Instructions::Avx2, Instructions::Avx512] {
+            let mut window = [Candidate::zeroed(); 8];
+            sampler.generate_in(instructions, grid - 8, &mut window).unwrap();
+            for (lane, made) in window.iter().enumerate() {
+                assert!(
+                    same_bits(made, &grouped[grid - 8 + lane]),
+                    "candidate {} in a group, {instructions:?}",
+                    grid - 8 + lane
+                );
+            }
         }
     }
     assert!(stopped > 100, "only {stopped} candidates came to a stop");

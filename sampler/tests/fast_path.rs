@@ -103,6 +103,7 @@ fn same_choice(a: &Choice, b: &Choice) -> bool {
         && a.violation.to_bits() == b.violation.to_bits()
         && a.min_clearance.to_bits() == b.min_clearance.to_bits()
         && a.within_margin == b.within_margin
+        && a.fallback == b.fallback
 }
 
 /// The tick's candidates cut at random places into batches.
@@ -521,6 +522,7 @@ fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
     let mut rng = ChaCha8Rng::seed_from_u64(2019);
     let mut changed = 0;
     let mut checked = 0;
+    let (mut fallback_passed_over, mut fallback_chosen) = (0, 0);
     while checked < 400 {
         let t = random_tick(&mut rng, checked % 4 == 3);
         checked += 1;
@@ -533,13 +535,27 @@ fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
             assert!(same_choice(a.chosen().unwrap(), b.chosen().unwrap()));
             continue;
         }
-        // the reference by hand: every feasible verdict, those keeping the clearance first
-        let verdicts: Vec<Choice> = t
+        // the reference by hand: every feasible verdict, fallbacks only if nothing else is feasible, and
+        // of those the ones keeping the clearance first
+        let feasible: Vec<Choice> = t
             .candidates
             .iter()
             .map(|c| preferring.assess_full(c, &t.scene, &t.set))
             .filter(Choice::feasible)
             .collect();
+        let steering: Vec<Choice> = feasible.iter().filter(|v| v.fallback == 0).copied().collect();
+        let cheapest_of_all = feasible
+            .iter()
+            .min_by(|x, y| x.cost.total_cmp(&y.cost).then(x.index.cmp(&y.index)))
+            .unwrap();
+        if cheapest_of_all.fallback == 1 {
+            if steering.is_empty() {
+                fallback_chosen += 1;
+            } else {
+                fallback_passed_over += 1;
+            }
+        }
+        let verdicts = if steering.is_empty() { feasible } else { steering };
         let keeping: Vec<&Choice> = verdicts
             .iter()
             .filter(|v| v.min_clearance >= PREFERRED_CLEARANCE)
@@ -578,6 +594,12 @@ fn a_preferred_clearance_picks_the_cheapest_candidate_that_keeps_it() {
     assert!(
         changed >= 3,
         "the preference changed {changed} of {checked} choices"
+    );
+    // and ticks where braking with the front tyre free is the cheapest feasible candidate: passed over
+    // where one that steers is feasible, chosen where none is
+    assert!(
+        fallback_passed_over >= 3 && fallback_chosen >= 3,
+        "the fallback was cheapest and passed over in {fallback_passed_over}, chosen in {fallback_chosen}"
     );
 }
 

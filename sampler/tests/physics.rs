@@ -201,8 +201,13 @@ fn forces_outside_the_friction_ellipse_are_pruned_for_friction() {
 
 /// Three steps in a row with the rear tyre at its limit, alternating in sign.
 fn chatters(c: &Candidate, mu: f64) -> bool {
+    chatters_over(c, mu, 50)
+}
+
+/// [`chatters`] over the first `steps` steps.
+fn chatters_over(c: &Candidate, mu: f64, steps: usize) -> bool {
     let model = model::ControllerModel::new(vehicle(), 0.1);
-    let saturated: Vec<f64> = (0..50)
+    let saturated: Vec<f64> = (0..steps)
         .map(|k| {
             let (x, u) = (c.trajectory.state(k), c.trajectory.input(k));
             let force = model.rear_lateral_force(&x, &u, mu);
@@ -241,9 +246,27 @@ fn braking_to_a_stop_ends_at_rest_without_chatter() {
         let mut feasible_families = 0;
         let mut chattering_families = Vec::new();
         let mut stopped = 0;
+        let mut free_front_feasible = 0;
         let grid = sampler.config().base_grid_size();
         for c in &candidates {
             if !checker.assess(c, &scene, &set).feasible() {
+                continue;
+            }
+            if let Some(spec) = sampler.spec(c.index as usize).filter(|s| s.free_front) {
+                // Braking with the front tyre free does not steer, so nothing holds the Euler model's rear
+                // slip at rest, where it chatters whatever the front does (sampler::tracking). What it
+                // promises is the stop without chatter while moving: at rest within the time its braking
+                // gives, plus a step for the last, smaller force.
+                feasible_families += 1;
+                free_front_feasible += 1;
+                let stop = vx / (spec.limit_scale * mu * 9.81);
+                let rest = (0..=50).find(|&k| c.trajectory.states[k][idx::VX] < 1e-6);
+                assert!(
+                    rest.is_some_and(|k| k as f64 * 0.1 <= stop + 0.1 + 1e-9),
+                    "candidate {}: at rest at step {rest:?}, braking stops in {stop} s",
+                    c.index
+                );
+                assert!(!chatters_over(c, mu, rest.unwrap_or(50)), "candidate {}", c.index);
                 continue;
             }
             if (c.index as usize) < grid {
@@ -286,10 +309,59 @@ fn braking_to_a_stop_ends_at_rest_without_chatter() {
                 .collect::<Vec<_>>()
         );
         assert!(chattering_families.is_empty(), "family candidates chatter");
+        // braking with the front tyre free holds its promise where it is feasible: from 8 m/s on the wet
+        // curve and 6 m/s on the dry straight it is (from 10 m/s on the tight wet curve it is not)
+        if vx < 9.0 {
+            assert_eq!(free_front_feasible, 1, "{vx} m/s");
+        }
         assert!(
             feasible_families > families / 4,
             "{vx} m/s: only {feasible_families} of the families feasible"
         );
         assert!(stopped > 100, "{vx} m/s: only {stopped} stop");
     }
+}
+
+#[test]
+fn at_walking_pace_near_the_edge_braking_with_the_front_tyre_free_is_feasible_where_the_law_is_not() {
+    // Tick 35 of `saarti run --scenario straight-20 --mu-act 0.55 --obstacle-ds 28.640243303579766
+    // --obstacle-d 0.0607080714696866` (results version 10, an accident-free adaptive run): the car at
+    // 2.8 m/s, braking, 0.6 m from the right edge and heading back left at 0.19 rad, the obstacle behind it.
+    // Every candidate whose front force comes from the tracking law fails: the law steers against the
+    // Euler model's unstable rear slip, saturates at U(mu_t), chatters between its limits and gives up the
+    // braking. The feasibility diagnostic found a trajectory there; braking with the front tyre free is one.
+    let x = model::State::new(
+        40.40007029317867,
+        -1.549510986585069,
+        0.19397307977591963,
+        0.08693774900663324,
+        2.7871099406486377,
+        0.04634979169480926,
+    );
+    let u = Input::new(0.016860946047408162, -8093.24416835273);
+    let obstacle = model::Obstacle {
+        s: 28.640243303579766,
+        d: 0.0607080714696866,
+        radius: 1.0,
+    };
+    let scene = scene(0.0, WET, &[obstacle], 0.0);
+    let mut sampler = sampler();
+    sampler.prepare(&x, &u, &scene, None).unwrap();
+    let candidates = generate_all(&sampler);
+    let checker = checker();
+    let set = input_set(WET);
+    let mut free_front_feasible = 0;
+    for c in &candidates {
+        let spec = sampler.spec(c.index as usize).unwrap();
+        let feasible = checker.assess(c, &scene, &set).feasible();
+        if spec.free_front {
+            free_front_feasible += usize::from(feasible);
+            // it stops: 2.8 m/s at the braking vertex's 5.4 m/s^2 takes 0.52 s
+            let rest = (0..=50).find(|&k| c.trajectory.states[k][idx::VX] < 1e-6);
+            assert_eq!(rest, Some(6), "candidate {}", c.index);
+        } else {
+            assert!(!feasible, "candidate {} ({:?})", c.index, spec.family);
+        }
+    }
+    assert_eq!(free_front_feasible, 1);
 }

@@ -282,15 +282,17 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
     let polytope = InputPolytope::new(&sc.vehicle, &sc.limits, mu, sc.polytope.n_facets);
     let horizon = sc.discretization.horizon;
 
-    // The guesses: the cheapest feasible sampled candidate on each side of the obstacle, or, where no
-    // candidate on that side is feasible, the least-violating one (the SQP's slacks absorb the violation).
+    // The guesses: the cheapest feasible sampled candidate on each side of the obstacle (a fallback only
+    // where it is the side's only feasible one, as the checker ranks), or, where no candidate on that side
+    // is feasible, the least-violating one (the SQP's slacks absorb the violation).
     let mut sampler = sc.build_sampler()?;
     sampler.prepare(&trim.state, &trim.command, &scene, None)?;
     let mut candidates = vec![Candidate::zeroed(); sampler.candidate_count()];
     sampler.generate(0, &mut candidates)?;
     let checker = sc.build_checker()?;
-    // per side: (feasible, key, index) where the key is the cost for feasible and the violation otherwise
-    let mut best: [Option<(bool, f64, usize)>; 2] = [None, None];
+    // per side: (feasible, fallback, key, index) where the key is the cost for feasible and the violation
+    // otherwise (an infeasible verdict is no fallback)
+    let mut best: [Option<(bool, u32, f64, usize)>; 2] = [None, None];
     for (i, c) in candidates.iter().enumerate() {
         let choice = checker.assess(c, &scene, &polytope);
         let slot = match side_of(&c.trajectory, horizon, &scene, sc) {
@@ -300,6 +302,7 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
         };
         let entry = (
             choice.feasible(),
+            choice.fallback,
             if choice.feasible() {
                 choice.cost
             } else {
@@ -309,7 +312,10 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
         );
         let better = match best[slot] {
             None => true,
-            Some((feasible, key, _)) => (entry.0 && !feasible) || (entry.0 == feasible && entry.1 < key),
+            Some((feasible, fallback, key, _)) => {
+                (entry.0 && !feasible)
+                    || (entry.0 == feasible && (entry.1 < fallback || (entry.1 == fallback && entry.2 < key)))
+            }
         };
         if better {
             best[slot] = Some(entry);
@@ -325,8 +331,8 @@ pub fn local_minima(sc: &Scenario) -> Result<LocalMinimaOutcome, StudyError> {
         sc.cost.trajectory(&states, &inputs, 0.0)
     };
     let (left, right) = (
-        (left.0, guess_cost(left.2), left.2),
-        (right.0, guess_cost(right.2), right.2),
+        (left.0, guess_cost(left.3), left.3),
+        (right.0, guess_cost(right.3), right.3),
     );
 
     let mut config = sc.optimizer;

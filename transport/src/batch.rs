@@ -81,7 +81,7 @@ impl BatchConfig {
 
 impl Default for BatchConfig {
     /// Batches of at most 256 candidates (the pipeline sizes its own from the scenario with
-    /// [`BatchConfig::split`]: 4 batches of at most 266 for the default 1063).
+    /// [`BatchConfig::split`]: 4 batches of at most 266 for the default 1064).
     fn default() -> Self {
         Self::new(256)
     }
