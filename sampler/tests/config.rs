@@ -83,6 +83,14 @@ fn bad_family_settings_are_refused_with_the_field_named() {
     let mut c = SamplerConfig::default();
     c.families.adapted_targets = 1000;
     assert!(c.validate().is_err());
+    let mut c = SamplerConfig::default();
+    c.families.free_front_scales = vec![1.0, 0.05];
+    assert_eq!(field_of(&c), "families.free_front_scales[1]");
+    // no scale turns the front-tyre-free family off: version 10's set
+    let mut c = SamplerConfig::default();
+    c.families.free_front_scales.clear();
+    c.validate().unwrap();
+    assert_eq!(c.max_candidates(), 1063);
 }
 
 #[test]
