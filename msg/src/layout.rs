@@ -449,8 +449,8 @@ pub fn struct_layouts() -> Vec<StructLayout> {
             ],
         ),
         layout::<Candidate>(
-            "model::Candidate",
-            "",
+            "model::Candidate (the element of the candidate slices)",
+            payload_type_name::<Candidate>(),
             vec![
                 field!(
                     candidate,
