@@ -773,14 +773,16 @@ fn feasibility(args: FeasibilityArgs) -> Result<(), Failure> {
         let cells = studies::feasibility::diagnose_study(&base, draws.runs_per_cell, draws.seed, draws.jobs)?;
         for c in &cells {
             outln!(
-                "{} {}: {} ticks, {} without a feasible candidate: {} the sampler missed, {} none found; \
-                 accident-free runs: {} ticks, {} without, {} missed",
+                "{} {}: {} ticks, {} without a feasible candidate: {} the sampler missed, {} none found ({} of \
+                 them with a zero-slack SQP plan whose roll-out the checker refused); accident-free runs: {} \
+                 ticks, {} without, {} missed",
                 c.road,
                 c.strategy,
                 c.ticks,
                 c.infeasible_ticks,
                 c.sampler_missed,
                 c.none_found,
+                c.refused_rollouts,
                 c.accident_free_ticks,
                 c.accident_free_infeasible_ticks,
                 c.accident_free_sampler_missed
@@ -802,22 +804,29 @@ fn feasibility(args: FeasibilityArgs) -> Result<(), Failure> {
             t.feasible_candidates,
             t.candidates,
             if t.exists {
-                "a feasible trajectory exists: the sampler missed it"
+                "a feasible trajectory exists: the sampler missed it".to_string()
+            } else if t.rollout_reasons != 0 {
+                format!(
+                    "none found (a zero-slack SQP plan's roll-out refused: {})",
+                    studies::feasibility::reason_names(t.rollout_reasons)
+                )
             } else {
-                "none found"
+                "none found".to_string()
             },
             t.guesses,
             t.smallest_slack
         );
     }
     outln!(
-        "{} ({}): {} ticks, {} without a feasible candidate: {} the sampler missed, {} with none found",
+        "{} ({}): {} ticks, {} without a feasible candidate: {} the sampler missed, {} with none found ({} \
+         with a zero-slack SQP plan whose roll-out the checker refused)",
         diagnosis.scenario,
         diagnosis.strategy,
         diagnosis.ticks,
         diagnosis.infeasible_ticks,
         diagnosis.sampler_missed,
-        diagnosis.none_found
+        diagnosis.none_found,
+        diagnosis.refused_rollouts
     );
     if args.json {
         outln!("{}", serde_json::to_string(&diagnosis)?);

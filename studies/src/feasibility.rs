@@ -9,7 +9,9 @@
 //! The guesses are the [`GUESSES_PER_SIDE`] least-violating candidates of the tick's own sampled set on each
 //! side of the first obstacle (or overall when there is none): the SQP's slacks start from their
 //! violations. "None found" is evidence, not proof, that no trajectory exists: the SQP is a local method,
-//! and the obstacle's side is fixed by each guess.
+//! and the obstacle's side is fixed by each guess. Where a guess's SQP ended with zero slack and only its
+//! roll-out was refused ([`RunDiagnosis::refused_rollouts`]), it is a near miss: the QP's linearised bounds
+//! were met and the exact test was not.
 
 use serde::Serialize;
 
@@ -57,6 +59,24 @@ pub struct TickDiagnosis {
     pub last_input: Input,
 }
 
+/// The names of the checker's reason bits in `bits` (`sampler::reasons`), comma-separated, in bit order.
+pub fn reason_names(bits: u32) -> String {
+    use sampler::reasons;
+    [
+        (reasons::FRICTION, "friction"),
+        (reasons::ACTUATOR, "actuator"),
+        (reasons::OFF_ROAD, "off road"),
+        (reasons::COLLISION, "collision"),
+        (reasons::NEGATIVE_SPEED, "negative speed"),
+        (reasons::MALFORMED, "malformed"),
+    ]
+    .iter()
+    .filter(|(bit, _)| bits & bit != 0)
+    .map(|(_, name)| *name)
+    .collect::<Vec<_>>()
+    .join(", ")
+}
+
 /// The diagnosis of one run: every tick without a feasible candidate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunDiagnosis {
@@ -69,6 +89,10 @@ pub struct RunDiagnosis {
     /// Infeasible ticks where a trajectory was found (the sampler missed it) and where none was.
     pub sampler_missed: usize,
     pub none_found: usize,
+    /// Of the `none_found` ticks, those where a guess's converged SQP ended with zero slack and only the
+    /// checker's exact test refused its roll-out ([`TickDiagnosis::rollout_reasons`] not 0): the QP's
+    /// linearised bounds were met, the exact geometry or `U(mu_t)` of the roll-out was not.
+    pub refused_rollouts: usize,
     pub per_tick: Vec<TickDiagnosis>,
 }
 
@@ -242,6 +266,10 @@ pub fn diagnose_run(sc: &Scenario, options: &RunOptions) -> Result<RunDiagnosis,
         per_tick.push(diagnoser.diagnose(r.tick, r.time, &x, &last, r.mu_t)?);
     }
     let sampler_missed = per_tick.iter().filter(|d| d.exists).count();
+    let refused_rollouts = per_tick
+        .iter()
+        .filter(|d| !d.exists && d.rollout_reasons != 0)
+        .count();
     Ok(RunDiagnosis {
         scenario: sc.name.clone(),
         strategy: options.strategy.name().to_string(),
@@ -250,6 +278,7 @@ pub fn diagnose_run(sc: &Scenario, options: &RunOptions) -> Result<RunDiagnosis,
         infeasible_ticks: per_tick.len(),
         sampler_missed,
         none_found: per_tick.len() - sampler_missed,
+        refused_rollouts,
         per_tick,
     })
 }
@@ -263,6 +292,9 @@ pub struct CellSplit {
     pub infeasible_ticks: usize,
     pub sampler_missed: usize,
     pub none_found: usize,
+    /// Of `none_found`, the ticks with a zero-slack SQP plan whose roll-out was refused
+    /// ([`RunDiagnosis::refused_rollouts`]).
+    pub refused_rollouts: usize,
     /// The same over the cell's accident-free runs.
     pub accident_free_ticks: usize,
     pub accident_free_infeasible_ticks: usize,
@@ -305,6 +337,7 @@ pub fn diagnose_study(
                     infeasible_ticks: 0,
                     sampler_missed: 0,
                     none_found: 0,
+                    refused_rollouts: 0,
                     accident_free_ticks: 0,
                     accident_free_infeasible_ticks: 0,
                     accident_free_sampler_missed: 0,
@@ -316,6 +349,7 @@ pub fn diagnose_study(
         cell.infeasible_ticks += d.infeasible_ticks;
         cell.sampler_missed += d.sampler_missed;
         cell.none_found += d.none_found;
+        cell.refused_rollouts += d.refused_rollouts;
         if !accident {
             cell.accident_free_ticks += d.ticks;
             cell.accident_free_infeasible_ticks += d.infeasible_ticks;

@@ -92,3 +92,44 @@ fn the_diagnostic_finds_the_trajectory_a_sampler_made_to_miss_misses() {
     assert_eq!(verdict.feasible_candidates, 0, "{verdict:?}");
     assert!(verdict.exists, "{verdict:?}");
 }
+
+/// The split's third count: of the ticks with none found, those where a guess's converged SQP ended with
+/// zero slack and only the checker's exact test refused its roll-out. `saarti feasibility --scenario curve-15
+/// --mu-act 0.55 --obstacle-ds 14.405939723112962 --obstacle-d 0.05518662690322995` (results version 11,
+/// wet adaptive draw 18) has such ticks: the QP's linearised road band was met, the exact footprint left the
+/// road.
+#[test]
+fn the_diagnostic_counts_the_zero_slack_plans_whose_roll_out_the_checker_refused() {
+    let sc = scenario(Preset::Curve15, 0.55, 14.405939723112962, 0.05518662690322995);
+    let d = diagnose_run(&sc, &RunOptions::inproc(Strategy::SaaRti)).unwrap();
+    let refused: Vec<_> = d
+        .per_tick
+        .iter()
+        .filter(|t| !t.exists && t.rollout_reasons != 0)
+        .collect();
+    assert_eq!(d.refused_rollouts, refused.len());
+    assert!(
+        d.refused_rollouts >= 1 && d.refused_rollouts <= d.none_found,
+        "{d:?}"
+    );
+    for t in &refused {
+        assert!(t.smallest_slack <= studies::feasibility::ZERO_SLACK, "{t:?}");
+        assert!(t.found.is_none());
+    }
+    assert!(
+        refused
+            .iter()
+            .any(|t| t.rollout_reasons & sampler::reasons::OFF_ROAD != 0)
+    );
+    // every tick with a trajectory found has no refusal left standing
+    assert!(
+        d.per_tick
+            .iter()
+            .filter(|t| t.exists)
+            .all(|t| t.rollout_reasons == 0)
+    );
+    assert_eq!(
+        studies::feasibility::reason_names(sampler::reasons::OFF_ROAD | sampler::reasons::COLLISION),
+        "off road, collision"
+    );
+}
