@@ -28,6 +28,26 @@ pub mod reasons {
     /// The candidate cannot be assessed: its length is 0 or above `MAX_HORIZON`, or it holds a value that
     /// is not finite. Such a candidate is never chosen over one that can be assessed.
     pub const MALFORMED: u32 = 1 << 5;
+
+    /// Every reason bit with its name, in bit order.
+    pub const NAMED: [(u32, &str); 6] = [
+        (FRICTION, "friction"),
+        (ACTUATOR, "actuator"),
+        (OFF_ROAD, "off road"),
+        (COLLISION, "collision"),
+        (NEGATIVE_SPEED, "negative speed"),
+        (MALFORMED, "malformed"),
+    ];
+
+    /// The names of the reason bits in `bits`, comma-separated, in bit order.
+    pub fn names(bits: u32) -> String {
+        NAMED
+            .iter()
+            .filter(|(bit, _)| bits & bit != 0)
+            .map(|(_, name)| *name)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 pub use model::CheckCounts;

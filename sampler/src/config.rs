@@ -215,8 +215,9 @@ pub struct FamilyConfig {
     pub emergency_scales: Vec<f64>,
     /// Scales of `U1(mu_t)` at whose boundary the front-tyre-free family brakes (family 6). Default [1.0]:
     /// at the polygon's braking vertex the rear axle has no lateral capacity left, so the Euler model's
-    /// unstable rear slip has no force to chatter with while the car slows; at 0.9 it chatters at the rear
-    /// tyre's limit every step from 8 m/s on the wet curve (tests/physics.rs).
+    /// unstable rear slip has no force to chatter with while the car slows; at 0.9 it chattered at the rear
+    /// tyre's limit every step from 8 m/s on the wet curve (measured in the physics test's case,
+    /// docs/CHOICES.md).
     pub free_front_scales: Vec<f64>,
     /// Scale of `U1(mu_t)` at whose boundary swerve-then-brake and brake-then-swerve brake, and the
     /// near-limit perturbation of the previous plan. Default 0.9: at the polygon's boundary the rear axle,

@@ -83,9 +83,6 @@ pub struct Spec {
     pub limit_scale: f64,
     /// Whether the front force is held within `U(mu_t)` at the step's `Fx` (every family but the grid).
     pub saturate: bool,
-    /// Whether the front force is zero at every step instead of the tracking law's (the front-tyre-free
-    /// family); the lateral reference is then unused.
-    pub free_front: bool,
 }
 
 impl Spec {
@@ -99,8 +96,13 @@ impl Spec {
         limit_from: NEVER,
         limit_scale: 1.0,
         saturate: true,
-        free_front: false,
     };
+
+    /// Whether the front force is zero at every step instead of the tracking law's (the front-tyre-free
+    /// family, a fallback); the lateral reference is then unused.
+    pub fn free_front(&self) -> bool {
+        self.family == Family::FreeFrontBraking
+    }
 }
 
 /// The lower rows of `U(mu_t)` as `Fx >= offset + slope Fyf` (rows whose normal has a negative `Fx` part):
@@ -396,7 +398,6 @@ impl Sampler {
                 limit_from: NEVER,
                 limit_scale: 1.0,
                 saturate: false,
-                free_front: false,
             };
         }
         let families = std::sync::Arc::clone(&self.families);
@@ -522,7 +523,6 @@ impl Sampler {
                 acceleration: self.braking.strongest_braking(0.0, scale) / mass,
                 limit_from: 0,
                 limit_scale: scale,
-                free_front: true,
                 ..Spec::EMPTY
             };
             next += 1;
@@ -670,7 +670,7 @@ impl Sampler {
     /// reference is two pieces, and for the front-tyre-free family, which has none).
     pub fn quintic(&self, index: usize) -> Option<LateralQuintic> {
         let spec = self.spec(index)?;
-        if spec.delay > 0.0 || spec.free_front {
+        if spec.delay > 0.0 || spec.free_front() {
             return None;
         }
         let fr = &self.frenet;
@@ -801,9 +801,9 @@ impl Sampler {
             limit_from[lane] = spec.limit_from;
             limit_scale[lane] = spec.limit_scale;
             saturate[lane] = spec.saturate;
-            free_front[lane] = spec.free_front;
+            free_front[lane] = spec.free_front();
             candidate.index = index as u32;
-            candidate.origin = if spec.free_front {
+            candidate.origin = if free_front[lane] {
                 CandidateOrigin::SampledFallback
             } else {
                 CandidateOrigin::Sampled

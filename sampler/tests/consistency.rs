@@ -172,7 +172,7 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_famil
         assert_eq!(c.index as usize, i);
         if i < grid {
             let spec = sampler.spec(i).unwrap();
-            let origin = if spec.free_front {
+            let origin = if spec.free_front() {
                 CandidateOrigin::SampledFallback
             } else {
                 CandidateOrigin::Sampled
@@ -182,7 +182,7 @@ fn candidates_carry_their_grid_point_and_the_previous_plan_comes_after_the_famil
             let (d_t, t, a) = sampler.grid_point(i).unwrap();
             assert_eq!((c.lateral_target, c.duration, c.acceleration), (d_t, t, a));
             let fx0 = c.trajectory.inputs[0][idx::FX];
-            if spec.free_front {
+            if spec.free_front() {
                 // no front lateral force at any step, and no lateral reference to follow
                 assert!(
                     c.trajectory.inputs[..50].iter().all(|u| u[idx::FYF] == 0.0),
@@ -326,7 +326,7 @@ fn the_lanes_roll_out_every_candidate_as_the_scalar_path_does_bit_for_bit() {
         // The sampled set's last eight together, so that the front-tyre-free candidate (the last) shares a
         // group with seven that follow the law (in a whole set it lands in the tail, alone).
         let grid = sampler.grid_size();
-        assert!(sampler.spec(grid - 1).unwrap().free_front);
+        assert!(sampler.spec(grid - 1).unwrap().free_front());
         for instructions in [Instructions::Portable, Instructions::Avx2, Instructions::Avx512] {
             let mut window = [Candidate::zeroed(); 8];
             sampler.generate_in(instructions, grid - 8, &mut window).unwrap();

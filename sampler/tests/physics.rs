@@ -252,7 +252,7 @@ fn braking_to_a_stop_ends_at_rest_without_chatter() {
             if !checker.assess(c, &scene, &set).feasible() {
                 continue;
             }
-            if let Some(spec) = sampler.spec(c.index as usize).filter(|s| s.free_front) {
+            if let Some(spec) = sampler.spec(c.index as usize).filter(|s| s.free_front()) {
                 // Braking with the front tyre free does not steer, so nothing holds the Euler model's rear
                 // slip at rest, where it chatters whatever the front does (sampler::tracking). What it
                 // promises is the stop without chatter while moving: at rest within the time its braking
@@ -354,7 +354,7 @@ fn at_walking_pace_near_the_edge_braking_with_the_front_tyre_free_is_feasible_wh
     for c in &candidates {
         let spec = sampler.spec(c.index as usize).unwrap();
         let feasible = checker.assess(c, &scene, &set).feasible();
-        if spec.free_front {
+        if spec.free_front() {
             free_front_feasible += usize::from(feasible);
             // it stops: 2.8 m/s at the braking vertex's 5.4 m/s^2 takes 0.52 s
             let rest = (0..=50).find(|&k| c.trajectory.states[k][idx::VX] < 1e-6);

@@ -59,23 +59,8 @@ pub struct TickDiagnosis {
     pub last_input: Input,
 }
 
-/// The names of the checker's reason bits in `bits` (`sampler::reasons`), comma-separated, in bit order.
-pub fn reason_names(bits: u32) -> String {
-    use sampler::reasons;
-    [
-        (reasons::FRICTION, "friction"),
-        (reasons::ACTUATOR, "actuator"),
-        (reasons::OFF_ROAD, "off road"),
-        (reasons::COLLISION, "collision"),
-        (reasons::NEGATIVE_SPEED, "negative speed"),
-        (reasons::MALFORMED, "malformed"),
-    ]
-    .iter()
-    .filter(|(bit, _)| bits & bit != 0)
-    .map(|(_, name)| *name)
-    .collect::<Vec<_>>()
-    .join(", ")
-}
+/// The names of the checker's reason bits in a [`TickDiagnosis::rollout_reasons`], for the CLI.
+pub use sampler::reasons::names as reason_names;
 
 /// The diagnosis of one run: every tick without a feasible candidate.
 #[derive(Debug, Clone, PartialEq, Serialize)]

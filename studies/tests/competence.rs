@@ -129,7 +129,7 @@ fn the_diagnostic_counts_the_zero_slack_plans_whose_roll_out_the_checker_refused
             .all(|t| t.rollout_reasons == 0)
     );
     assert_eq!(
-        studies::feasibility::reason_names(sampler::reasons::OFF_ROAD | sampler::reasons::COLLISION),
+        sampler::reasons::names(sampler::reasons::OFF_ROAD | sampler::reasons::COLLISION),
         "off road, collision"
     );
 }
